@@ -1,0 +1,91 @@
+"""The overhead RGB-D camera: renders what a policy sees, plus ground-truth segmentation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from harness import gl
+from harness.observation import Observation
+from harness.scene import CAMERA_NAME, Scene
+
+# MuJoCo cameras look along their -z axis with +y up; OpenCV cameras look along +z with +y down.
+_OPENCV_FROM_MUJOCO_CAMERA = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class DepthNoise:
+    """A simple structured-light noise model: Gaussian error growing with depth squared, and dropouts."""
+
+    sigma_at_1m: float = 0.002
+    dropout: float = 0.0
+
+    def apply(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        noisy = depth + rng.normal(0.0, 1.0, depth.shape) * self.sigma_at_1m * depth**2
+        if self.dropout > 0:
+            noisy[rng.random(depth.shape) < self.dropout] = 0.0
+        return noisy.astype(np.float32)
+
+
+class OverheadCamera:
+    """Renders the scene's overhead camera; one renderer reused for every frame."""
+
+    def __init__(self, scene: Scene, noise: DepthNoise | None = None, rng: np.random.Generator | None = None) -> None:
+        self.scene = scene
+        self.intrinsics = scene.camera_intrinsics
+        self.noise = noise
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.camera_id = scene.model.camera(CAMERA_NAME).id
+        try:
+            self.renderer = mujoco.Renderer(scene.model, height=self.intrinsics.height, width=self.intrinsics.width)
+        except Exception as exc:  # GL failures surface as several exception types
+            raise gl.rendering_failed(exc) from exc
+
+    def pose(self) -> np.ndarray:
+        """world_from_camera (4 x 4), OpenCV axes."""
+        data = self.scene.data
+        transform = np.eye(4)
+        transform[:3, :3] = data.cam_xmat[self.camera_id].reshape(3, 3) @ _OPENCV_FROM_MUJOCO_CAMERA
+        transform[:3, 3] = data.cam_xpos[self.camera_id]
+        return transform
+
+    def _render(self, depth: bool = False, segmentation: bool = False) -> np.ndarray:
+        self.renderer.update_scene(self.scene.data, camera=self.camera_id)
+        if depth:
+            self.renderer.enable_depth_rendering()
+        if segmentation:
+            self.renderer.enable_segmentation_rendering()
+        try:
+            return self.renderer.render()
+        finally:
+            self.renderer.disable_depth_rendering()
+            self.renderer.disable_segmentation_rendering()
+
+    def rgb(self) -> np.ndarray:
+        return self._render()
+
+    def depth(self) -> np.ndarray:
+        """Metres along the optical axis (the renderer linearises the depth buffer)."""
+        depth = self._render(depth=True).astype(np.float32)
+        return self.noise.apply(depth, self.rng) if self.noise else depth
+
+    def observe(self, rgb: bool = True) -> Observation:
+        """What a policy receives. ``rgb=False`` skips the colour render for depth-only policies."""
+        mujoco.mj_forward(self.scene.model, self.scene.data)
+        height, width = self.intrinsics.height, self.intrinsics.width
+        colour = self.rgb() if rgb else np.zeros((height, width, 3), np.uint8)
+        return Observation(colour, self.depth(), self.intrinsics, self.pose(), self.scene.time)
+
+    def segmentation(self) -> np.ndarray:
+        """(H, W) object index per pixel, -1 for everything that is not an object (ground truth only)."""
+        ids = self._render(segmentation=True)
+        geom_ids, types = ids[..., 0], ids[..., 1]
+        result = np.full(geom_ids.shape, -1, dtype=np.int32)
+        is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)
+        result[is_geom] = self.scene.geom_object[geom_ids[is_geom]]
+        return result
+
+    def close(self) -> None:
+        self.renderer.close()

@@ -1,0 +1,110 @@
+"""What a policy sees: RGB-D images, pinhole intrinsics and the camera pose; pure geometry.
+
+Frames: the camera frame follows OpenCV (x right, y down, z forward along the optical
+axis); ``camera_pose`` maps camera-frame points to the world (``world_from_camera``).
+Depth is the distance along the optical axis, in metres, as RealSense cameras report it.
+This module imports no simulator, so policies can depend on it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """A pinhole camera with square pixels."""
+
+    width: int = 640
+    height: int = 480
+    fx: float = 615.0
+    """RealSense D435i colour stream at 640 x 480 (about 69 x 42 degrees field of view)."""
+    fy: float = 615.0
+    cx: float | None = None
+    cy: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0 or self.fx <= 0 or self.fy <= 0:
+            raise ValueError(f"camera intrinsics must be positive, got {self}")
+        if self.cx is None:
+            object.__setattr__(self, "cx", (self.width - 1) / 2)
+        if self.cy is None:
+            object.__setattr__(self, "cy", (self.height - 1) / 2)
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The 3 x 3 matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def fovy_degrees(self) -> float:
+        return math.degrees(2 * math.atan(self.height / 2 / self.fy))
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One RGB-D frame and everything needed to turn its pixels into world points."""
+
+    rgb: np.ndarray
+    """(H, W, 3) uint8."""
+    depth: np.ndarray
+    """(H, W) float32 metres along the optical axis."""
+    intrinsics: CameraIntrinsics
+    camera_pose: np.ndarray
+    """(4, 4) world_from_camera, OpenCV camera axes."""
+    timestamp: float
+    """Simulated seconds when the frame was taken."""
+
+    def point_cloud(self, frame: str = "world") -> np.ndarray:
+        """(H, W, 3) points of every pixel, in the ``world`` or ``camera`` frame."""
+        points = depth_to_camera_points(self.depth, self.intrinsics)
+        if frame == "camera":
+            return points
+        if frame == "world":
+            return transform_points(self.camera_pose, points)
+        raise ValueError(f"frame must be 'world' or 'camera', got {frame!r}")
+
+
+def project_camera_points(points_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """Pixel coordinates (u right, v down) of camera-frame points, shape (..., 2)."""
+    points_camera = np.asarray(points_camera, dtype=float)
+    z = points_camera[..., 2]
+    u = intrinsics.fx * points_camera[..., 0] / z + intrinsics.cx
+    v = intrinsics.fy * points_camera[..., 1] / z + intrinsics.cy
+    return np.stack([u, v], axis=-1)
+
+
+def depth_to_camera_points(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """Back-project a depth image into (H, W, 3) camera-frame points."""
+    height, width = depth.shape
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64)
+    z = depth.astype(np.float64)
+    x = (u - intrinsics.cx) * z / intrinsics.fx
+    y = (v - intrinsics.cy) * z / intrinsics.fy
+    return np.stack([x, y, z], axis=-1)
+
+
+def pixel_to_camera_point(u: float, v: float, depth_m: float, intrinsics: CameraIntrinsics) -> np.ndarray:
+    """The camera-frame point seen at pixel (u, v) at the given depth."""
+    return np.array([(u - intrinsics.cx) * depth_m / intrinsics.fx, (v - intrinsics.cy) * depth_m / intrinsics.fy, depth_m])
+
+
+def transform_points(transform: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a 4 x 4 rigid transform to points of shape (..., 3)."""
+    return np.asarray(points) @ transform[:3, :3].T + transform[:3, 3]
+
+
+def invert_transform(transform: np.ndarray) -> np.ndarray:
+    rotation, translation = transform[:3, :3], transform[:3, 3]
+    inverse = np.eye(4)
+    inverse[:3, :3] = rotation.T
+    inverse[:3, 3] = -rotation.T @ translation
+    return inverse
+
+
+def world_to_pixel(points_world: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: np.ndarray) -> np.ndarray:
+    """Pixel coordinates of world points seen by a camera at ``camera_pose``."""
+    return project_camera_points(transform_points(invert_transform(camera_pose), points_world), intrinsics)

@@ -1,0 +1,70 @@
+"""Every MuJoCo setting that decides contact quality, in one documented place.
+
+The values come from what made the Kinova KG-3 hand hold objects on this machine
+(``shared/spec/simulation.md``): elliptic friction cones with a high ``impratio``
+stop slip, ``noslip_iterations`` removes residual creep, and condim 4 (torsional
+friction) keeps a pinched object from spinning about the contact normal.
+Scenes and grippers read these values; nothing else sets physics options.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dm_control import mjcf
+
+
+@dataclass(frozen=True)
+class PhysicsOptions:
+    """Solver and contact settings applied to every scene."""
+
+    timestep: float = 0.002
+    """2 ms: stiff finger-pad contacts stay stable; 1 ms doubles cost for no measured gain."""
+    integrator: str = "implicitfast"
+    """Damped joints (finger servos, wrist) stay stable at 2 ms without full implicit cost."""
+    cone: str = "elliptic"
+    """Required with a high impratio; pyramidal cones dropped objects during lifts."""
+    impratio: float = 10.0
+    """Friction-to-normal impedance ratio; 10 (Menagerie Robotiq) to 20 (robosuite) stop slip."""
+    noslip_iterations: int = 10
+    """Post-solve slip removal; cuts creep of a held object about 100x."""
+    settling_noslip_iterations: int = 0
+    """While a dropped pile settles nothing is held, and noslip triples the cost of a step (measured)."""
+    solver: str = "Newton"
+    iterations: int = 50
+    ls_iterations: int = 20
+    object_friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    """Sliding, torsional, rolling friction of household objects (plastic and card on rubber)."""
+    object_condim: int = 4
+    """Torsional friction on: a pinched object does not spin about the contact normal."""
+    max_hull_vertices: int = 64
+    """Cap on vertices per collision hull: fewer vertices, faster collision, same shape to 1 mm."""
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    sleep: bool = True
+    """MuJoCo's island sleeping: objects at rest in the pile stop costing solver time (a settled
+    10-object scene stepped 4-10x faster, measured) and wake when an awake body touches them."""
+    sleep_tolerance: float = 0.001
+
+    def apply(self, root: mjcf.RootElement) -> None:
+        """Write the options into an MJCF model's ``<option>`` and ``<compiler>``."""
+        root.option.timestep = self.timestep
+        root.option.integrator = self.integrator
+        root.option.cone = self.cone
+        root.option.impratio = self.impratio
+        root.option.noslip_iterations = self.noslip_iterations
+        root.option.solver = self.solver
+        root.option.iterations = self.iterations
+        root.option.ls_iterations = self.ls_iterations
+        root.option.gravity = self.gravity
+        root.compiler.autolimits = True
+
+    def configure(self, model: "mujoco.MjModel") -> None:
+        """Set the options that the MJCF schema of dm_control does not know, on a compiled model."""
+        import mujoco
+
+        flag = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        model.opt.enableflags = (model.opt.enableflags | flag) if self.sleep else (model.opt.enableflags & ~flag)
+        model.opt.sleep_tolerance = self.sleep_tolerance
+
+
+DEFAULT_PHYSICS = PhysicsOptions()

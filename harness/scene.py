@@ -1,0 +1,279 @@
+"""Procedural bin scenes: a table, a bin at its centre, a receptacle beside it, objects dropped in.
+
+:class:`Scene` is the one owner of simulation state (the compiled model and its data);
+everything else (camera, grippers, protocols) reads or changes the world through it.
+Every random choice takes a ``numpy.random.Generator`` made from the set's seed, so the
+same seed gives the same poses (seed 0 is a seed like any other).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+from harness import assets as asset_lib
+from harness.errors import ObjectSetError, SceneError
+from harness.observation import CameraIntrinsics
+from harness.physics import DEFAULT_PHYSICS, PhysicsOptions
+
+CAMERA_NAME = "overhead"
+
+
+@dataclass(frozen=True)
+class ArenaConfig:
+    """Sizes of the fixed furniture, in metres; the table top is at z = 0."""
+
+    bin_inner: float = 0.40
+    bin_wall_height: float = 0.08
+    wall_thickness: float = 0.01
+    floor_thickness: float = 0.005
+    receptacle_centre: tuple[float, float] = (0.0, 0.42)
+    receptacle_inner: float = 0.20
+    receptacle_wall_height: float = 0.10
+    camera_height: float = 0.75
+    """Above the table; at 615 px focal length the 640 x 480 view covers 0.78 x 0.59 m of the bin floor."""
+
+    @property
+    def floor_z(self) -> float:
+        return self.floor_thickness
+
+
+def _open_box(body: mjcf.Element, prefix: str, inner: float, height: float, config: ArenaConfig, rgba) -> None:
+    """A square floor plate and four walls, as box geoms under ``body``."""
+    half, t = inner / 2, config.wall_thickness / 2
+    body.add("geom", name=f"{prefix}_floor", type="box", size=[half + 2 * t, half + 2 * t, config.floor_thickness / 2],
+             pos=[0, 0, config.floor_thickness / 2], rgba=rgba)
+    for index, (x, y, sx, sy) in enumerate([(half + t, 0, t, half + 2 * t), (-half - t, 0, t, half + 2 * t),
+                                            (0, half + t, half, t), (0, -half - t, half, t)]):
+        body.add("geom", name=f"{prefix}_wall{index}", type="box", size=[sx, sy, height / 2],
+                 pos=[x, y, height / 2], rgba=rgba)
+
+
+def build_arena(config: ArenaConfig, camera: CameraIntrinsics, options: PhysicsOptions) -> mjcf.RootElement:
+    """The fixed world: table, bin, receptacle, lights and the overhead camera."""
+    root = mjcf.RootElement(model="grasp_arena")
+    options.apply(root)
+    getattr(root.visual, "global").offwidth = max(camera.width, 640)
+    getattr(root.visual, "global").offheight = max(camera.height, 480)
+    root.visual.quality.shadowsize = 0
+    root.visual.quality.offsamples = 0
+    root.visual.headlight.ambient = [0.45, 0.45, 0.45]
+    root.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    root.visual.map.znear = 0.01
+    root.size.memory = "128M"
+    root.worldbody.add("light", name="top", pos=[0, 0, 1.5], dir=[0, 0, -1], directional=True, castshadow=False,
+                       diffuse=[0.5, 0.5, 0.5])
+    root.worldbody.add("geom", name="table", type="box", size=[0.8, 0.8, 0.02], pos=[0, 0, -0.02],
+                       rgba=[0.55, 0.42, 0.30, 1])
+    bin_body = root.worldbody.add("body", name="bin")
+    _open_box(bin_body, "bin", config.bin_inner, config.bin_wall_height, config, [0.62, 0.64, 0.66, 1])
+    receptacle = root.worldbody.add("body", name="receptacle", pos=[*config.receptacle_centre, 0])
+    _open_box(receptacle, "receptacle", config.receptacle_inner, config.receptacle_wall_height, config,
+              [0.25, 0.45, 0.75, 1])
+    root.worldbody.add("camera", name=CAMERA_NAME, pos=[0, 0, config.camera_height], xyaxes=[1, 0, 0, 0, 1, 0],
+                       fovy=camera.fovy_degrees)
+    return root
+
+
+def random_quaternion(rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random unit quaternion (w, x, y, z) (Shoemake's method)."""
+    u1, u2, u3 = rng.random(3)
+    a, b = np.sqrt(1 - u1), np.sqrt(u1)
+    return np.array([a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2), b * np.sin(2 * np.pi * u3),
+                     b * np.cos(2 * np.pi * u3)])[[3, 0, 1, 2]]
+
+
+@dataclass(frozen=True)
+class ObjectState:
+    name: str
+    position: np.ndarray
+    quaternion: np.ndarray
+    in_bin: bool
+
+
+class Scene:
+    """A compiled bin scene with its objects; the only holder of MjModel and MjData.
+
+    ``parts`` are callables that add more to the MJCF root before compiling (a gripper).
+    """
+
+    def __init__(
+        self,
+        objects: Sequence[asset_lib.ObjectAsset],
+        arena: ArenaConfig = ArenaConfig(),
+        camera: CameraIntrinsics = CameraIntrinsics(),
+        options: PhysicsOptions = DEFAULT_PHYSICS,
+        parts: Sequence[Callable[[mjcf.RootElement], None]] = (),
+    ) -> None:
+        self.arena, self.camera_intrinsics, self.options = arena, camera, options
+        self.objects = list(objects)
+        self.mjcf_root = build_arena(arena, camera, options)
+        frames = []
+        for asset in self.objects:
+            frame = self.mjcf_root.attach(asset_lib.object_model(asset, options.object_friction, options.object_condim))
+            frame.add("freejoint")
+            frames.append(frame)
+        for part in parts:
+            part(self.mjcf_root)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.mjcf_root.to_xml_string(), self.mjcf_root.get_assets())
+        except ValueError as exc:
+            raise SceneError(f"the scene did not compile: {exc}") from exc
+        options.configure(self.model)
+        self.data = mujoco.MjData(self.model)
+        self.body_ids = np.array([self.model.body(frame.full_identifier).id for frame in frames], dtype=int)
+        joints = [self.model.body_jntadr[b] for b in self.body_ids]
+        self.qpos_adr = np.array([self.model.jnt_qposadr[j] for j in joints], dtype=int)
+        self.dof_adr = np.array([self.model.jnt_dofadr[j] for j in joints], dtype=int)
+        self.geom_object = np.full(self.model.ngeom, -1, dtype=int)
+        """Object index of every geom (-1 for the arena and grippers)."""
+        for index, body in enumerate(self.body_ids):
+            self.geom_object[self.model.geom_bodyid == body] = index
+        self.radii = np.array([float(np.linalg.norm(a.extents) / 2) for a in self.objects])
+        for index in range(len(self.objects)):
+            self.park(index)
+        mujoco.mj_forward(self.model, self.data)
+
+    # ------------------------------------------------------------ state
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def step(self, count: int = 1) -> None:
+        mujoco.mj_step(self.model, self.data, nstep=count)
+
+    def set_object_pose(self, index: int, position: Sequence[float], quaternion: Sequence[float]) -> None:
+        adr, dof = self.qpos_adr[index], self.dof_adr[index]
+        self.data.qpos[adr:adr + 3] = position
+        self.data.qpos[adr + 3:adr + 7] = np.asarray(quaternion) / np.linalg.norm(quaternion)
+        self.data.qvel[dof:dof + 6] = 0.0
+
+    def park(self, index: int) -> None:
+        """Move an object out of the workspace, to a spot of its own beyond the table, at rest."""
+        self.set_object_pose(index, [2.0 + 0.4 * index, 2.0, 0.5], [1.0, 0.0, 0.0, 0.0])
+
+    def object_position(self, index: int) -> np.ndarray:
+        return self.data.xpos[self.body_ids[index]].copy()
+
+    def object_quaternion(self, index: int) -> np.ndarray:
+        return self.data.xquat[self.body_ids[index]].copy()
+
+    def object_speeds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Linear (m/s) and angular (rad/s) speed of every object."""
+        velocity = self.data.qvel[self.dof_adr[:, None] + np.arange(6)]
+        return np.linalg.norm(velocity[:, :3], axis=1), np.linalg.norm(velocity[:, 3:], axis=1)
+
+    def in_bin(self, index: int) -> bool:
+        """Inside the bin's walls (in plan view) and not below its floor."""
+        x, y, z = self.object_position(index)
+        half = self.arena.bin_inner / 2
+        return bool(abs(x) < half and abs(y) < half and z > self.arena.floor_z - 0.01)
+
+    def states(self) -> list[ObjectState]:
+        return [ObjectState(a.name, self.object_position(i), self.object_quaternion(i), self.in_bin(i))
+                for i, a in enumerate(self.objects)]
+
+    # ------------------------------------------------------------ dropping
+
+    def drop(self, rng: np.random.Generator, indices: Sequence[int] | None = None, max_redrops: int = 3) -> float:
+        """Drop objects above the bin centre at random poses and settle; re-drop any that leave.
+
+        Returns the simulated seconds it took. Raises :class:`SceneError` if objects keep
+        leaving the bin.
+        """
+        pending = list(range(len(self.objects)) if indices is None else indices)
+        start = self.time
+        for _ in range(max_redrops + 1):
+            self._place_in_column(pending, rng)
+            self.settle()
+            pending = [i for i in range(len(self.objects)) if not self.in_bin(i)]
+            if not pending:
+                return self.time - start
+        names = ", ".join(self.objects[i].name for i in pending)
+        raise SceneError(f"{names} left the bin {max_redrops + 1} times in a row; use fewer or smaller objects")
+
+    def _place_in_column(self, indices: Sequence[int], rng: np.random.Generator) -> None:
+        """Stack the objects' bounding spheres above the bin centre, each with a random pose."""
+        z = self.arena.floor_z + 0.02 + max(
+            (self.object_position(i)[2] + self.radii[i] for i in range(len(self.objects)) if i not in indices),
+            default=0.0,
+        )
+        for index in indices:
+            z += self.radii[index]
+            radius, angle = 0.05 * np.sqrt(rng.random()), 2 * np.pi * rng.random()
+            self.set_object_pose(index, [radius * np.cos(angle), radius * np.sin(angle), z], random_quaternion(rng))
+            z += self.radii[index] + 0.005
+        mujoco.mj_forward(self.model, self.data)
+
+    def settle(self, max_seconds: float = 5.0, linear: float = 0.01, angular: float = 0.3) -> bool:
+        """Step until every object is at rest (two checks 50 ms apart) or ``max_seconds`` pass."""
+        chunk = max(1, round(0.05 / self.model.opt.timestep))
+        calm = 0
+        end = self.time + max_seconds
+        self.model.opt.noslip_iterations = self.options.settling_noslip_iterations
+        try:
+            while self.time < end:
+                self.step(chunk)
+                if not np.isfinite(self.data.qpos).all():
+                    raise SceneError("physics diverged while settling (non-finite state)")
+                speed, spin = self.object_speeds()
+                calm = calm + 1 if (speed < linear).all() and (spin < angular).all() else 0
+                if calm >= 2:
+                    return True
+            return False
+        finally:
+            self.model.opt.noslip_iterations = self.options.noslip_iterations
+
+
+def sample_objects(set_name: str, count: int, rng: np.random.Generator) -> list[asset_lib.ObjectAsset]:
+    """``count`` different objects of a set, chosen at random, decomposed or from the cache."""
+    object_set = asset_lib.load_object_set(set_name)
+    if count < 1:
+        raise ObjectSetError(f"a scene needs at least one object, got {count}")
+    if count > len(object_set.objects):
+        raise ObjectSetError(
+            f"object set {set_name!r} has {len(object_set.objects)} objects; cannot place {count} different ones"
+        )
+    chosen = rng.choice(len(object_set.objects), size=count, replace=False)
+    return [asset_lib.load_object(object_set.objects[i]) for i in sorted(chosen)]
+
+
+def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
+    """Build, drop and photograph a scene; write the images and a JSON description."""
+    from PIL import Image
+
+    from harness.camera import OverheadCamera
+
+    rng = np.random.default_rng(seed)
+    scene = Scene(sample_objects(set_name, count, rng))
+    settle_seconds = scene.drop(rng)
+    camera = OverheadCamera(scene)
+    observation = camera.observe()
+    segmentation = camera.segmentation()
+    out.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(observation.rgb).save(out / "rgb.png")
+    np.save(out / "depth.npy", observation.depth.astype(np.float32))
+    Image.fromarray((segmentation + 1).astype(np.uint8)).save(out / "segmentation.png")
+    description = {
+        "set": set_name,
+        "seed": seed,
+        "settle_sim_seconds": settle_seconds,
+        "segmentation": "pixel value = object index + 1; 0 = table, bin and receptacle",
+        "intrinsics": {k: getattr(scene.camera_intrinsics, k) for k in ("width", "height", "fx", "fy", "cx", "cy")},
+        "camera_pose_world_from_camera_opencv": observation.camera_pose.tolist(),
+        "objects": [
+            {"index": i, "name": s.name, "position": s.position.tolist(), "quaternion_wxyz": s.quaternion.tolist(),
+             "in_bin": s.in_bin, "mass_kg": scene.objects[i].mass_kg}
+            for i, s in enumerate(scene.states())
+        ],
+    }
+    (out / "scene.json").write_text(json.dumps(description, indent=2))
+    camera.close()
+    return out

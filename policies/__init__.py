@@ -1,0 +1,4 @@
+"""Grasp policies: the policy interface, the grasp representations and their networks.
+
+Policies receive a :class:`harness.observation.Observation` and never touch MuJoCo.
+"""

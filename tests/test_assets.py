@@ -1,0 +1,133 @@
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import assets
+from harness.errors import AssetError, ObjectSetError
+
+PAPER_A_MASS_LIMIT_KG = 0.200
+
+
+def _spec(path: Path) -> assets.ObjectSpec:
+    return assets.ObjectSpec(name=path.stem, source=str(path))
+
+
+def test_second_build_decomposes_nothing_and_changed_parameter_rebuilds(mesh_folder, monkeypatch):
+    calls = []
+    real = assets.decompose
+    monkeypatch.setattr(assets, "decompose", lambda mesh, params: calls.append(params) or real(mesh, params))
+    spec = _spec(mesh_folder / "box.stl")
+
+    first, fresh = assets.build_object(spec)
+    assert fresh and len(calls) == 1
+    second, fresh = assets.build_object(spec)
+    assert not fresh and len(calls) == 1
+    np.testing.assert_array_equal(first.visual_vertices, second.visual_vertices)
+
+    changed = replace(assets.DEFAULT_PARAMS, threshold=0.2)
+    _, fresh = assets.build_object(spec, changed)
+    assert fresh and len(calls) == 2
+
+
+def test_changed_mesh_content_rebuilds(mesh_folder, monkeypatch):
+    spec = _spec(mesh_folder / "box.stl")
+    assets.build_object(spec)
+    import trimesh
+
+    trimesh.creation.box(extents=(0.06, 0.04, 0.03)).export(mesh_folder / "box.stl")
+    _, fresh = assets.build_object(spec)
+    assert fresh
+
+
+def test_built_object_is_centred_in_metres_with_mass_from_density(mesh_folder):
+    asset, _ = assets.build_object(_spec(mesh_folder / "box.stl"))
+    np.testing.assert_allclose(asset.extents, [0.05, 0.04, 0.03], atol=1e-6)
+    np.testing.assert_allclose(asset.visual_vertices.mean(axis=0), 0.0, atol=1e-6)
+    assert asset.mass_kg == pytest.approx(0.05 * 0.04 * 0.03 * assets.DEFAULT_DENSITY_KG_M3, rel=1e-3)
+    assert asset.hull_volume == pytest.approx(0.05 * 0.04 * 0.03, rel=1e-3)
+
+
+@pytest.mark.parametrize("content", [b"", b"solid broken\nfacet normal nonsense\n", b"\x00\x01garbage" * 10])
+def test_corrupt_or_empty_mesh_names_the_file_and_leaves_no_cache(tmp_path, user_home, content):
+    path = tmp_path / "broken.stl"
+    path.write_bytes(content)
+    with pytest.raises(AssetError, match="broken.stl"):
+        assets.build_object(_spec(path))
+    assert not list(user_home.rglob("*.npz")) and not list(user_home.rglob("*.tmp*"))
+
+
+def test_millimetre_mesh_is_refused_with_the_fix(tmp_path):
+    import trimesh
+
+    path = tmp_path / "big.stl"
+    trimesh.creation.box(extents=(50, 40, 30)).export(path)
+    with pytest.raises(AssetError, match="--scale 0.001"):
+        assets.build_object(_spec(path))
+    asset, _ = assets.build_object(replace(_spec(path), scale=0.001))
+    np.testing.assert_allclose(asset.extents, [0.05, 0.04, 0.03], atol=1e-6)
+
+
+def test_import_folder_makes_a_loadable_set_and_reports_broken_files(mesh_folder, capsys):
+    from harness.cli import main
+
+    (mesh_folder / "broken.ply").write_bytes(b"ply\nformat nonsense\n")
+    assert main(["assets", "import", str(mesh_folder), "--name", "mine"]) == 0
+    err = capsys.readouterr().err
+    assert "broken" in err
+    loaded = assets.load_object_set("mine")
+    assert sorted(loaded.names) == ["box", "can"]
+    assert "broken" in loaded.excluded
+    assert "mine" in assets.set_names()
+    assert assets.load_object(loaded.objects[0]).mass_kg > 0
+
+
+def test_unknown_set_lists_the_available_ones():
+    with pytest.raises(ObjectSetError, match="no_such_set.*available: .*known"):
+        assets.load_object_set("no_such_set")
+
+
+def test_default_sets_follow_the_papers():
+    sizes = {name: len(assets.load_object_set(name).objects) for name in ("known", "unknown", "common", "adversarial")}
+    assert sizes == {"known": 20, "unknown": 20, "common": 10, "adversarial": 5}
+    known = set(assets.load_object_set("known").names)
+    unknown = set(assets.load_object_set("unknown").names)
+    train = set(assets.load_object_set("train").names)
+    assert known <= train
+    assert not train & unknown
+    assert not known & unknown
+
+
+def test_left_out_objects_have_reasons_and_are_in_no_set():
+    excluded = assets.load_object_set("known").excluded
+    assert excluded and all(reason.strip() for reason in excluded.values())
+    for name in assets.set_names():
+        assert not set(assets.load_object_set(name).names) & set(excluded)
+
+
+def test_shipped_objects_match_the_catalog_so_a_first_run_decomposes_nothing():
+    """Every object of the default sets has a shipped decomposition whose key matches its mesh and parameters."""
+    for set_name in ("train", "known", "unknown", "common", "adversarial"):
+        for spec in assets.load_object_set(set_name).objects:
+            shipped = assets.SHIPPED_OBJECTS_DIR / f"{spec.name}.npz"
+            assert shipped.exists(), f"{spec.name} is not shipped; run python -m harness assets build"
+            assert assets.load_asset(shipped).cache_key == assets.cache_key(spec, assets.DEFAULT_PARAMS)
+
+
+def test_paper_a_test_objects_weigh_under_200_g():
+    for set_name in ("known", "unknown"):
+        for spec in assets.load_object_set(set_name).objects:
+            asset = assets.load_asset(assets.SHIPPED_OBJECTS_DIR / f"{spec.name}.npz")
+            assert 0 < asset.mass_kg < PAPER_A_MASS_LIMIT_KG, spec.name
+
+
+def test_adversarial_objects_are_deterministic_watertight_and_concave():
+    for name in assets.load_object_set("adversarial").names:
+        mesh = assets.adversarial_mesh(name)
+        again = assets.adversarial_mesh(name)
+        np.testing.assert_array_equal(mesh.vertices, again.vertices)
+        assert mesh.is_watertight
+        assert mesh.convex_hull.volume > 1.02 * mesh.volume, f"{name} should have dents"

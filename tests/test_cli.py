@@ -1,0 +1,36 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from PIL import Image
+
+from harness.cli import main
+
+
+def test_scene_command_writes_the_observation_and_says_where(tmp_path, capsys):
+    out = tmp_path / "scene"
+    assert main(["scene", "--objects", "2", "--set", "known", "--seed", "3", "--out", str(out)]) == 0
+    assert str(out) in capsys.readouterr().out
+    depth = np.load(out / "depth.npy")
+    assert depth.dtype == np.float32 and depth.shape == (480, 640)
+    assert np.asarray(Image.open(out / "rgb.png")).shape == (480, 640, 3)
+    segmentation = np.asarray(Image.open(out / "segmentation.png"))
+    assert set(np.unique(segmentation)) == {0, 1, 2}
+    description = json.loads((out / "scene.json").read_text())
+    assert len(description["objects"]) == 2 and all(o["in_bin"] for o in description["objects"])
+
+
+def test_bad_input_gives_a_message_not_a_traceback(tmp_path, capsys):
+    assert main(["scene", "--set", "nope", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown object set 'nope'" in capsys.readouterr().err
+    assert main(["scene", "--set", "adversarial", "--objects", "9", "--out", str(tmp_path / "y")]) == 2
+    assert "cannot place 9" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_assets_list_shows_every_default_set(capsys):
+    assert main(["assets", "list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("known", "unknown", "train", "common", "adversarial"):
+        assert name in out
