@@ -9,9 +9,10 @@ same seed gives the same poses (seed 0 is a seed like any other).
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -22,6 +23,9 @@ from harness.errors import ObjectSetError, SceneError
 from harness.observation import CameraIntrinsics
 from harness.physics import DEFAULT_PHYSICS, PhysicsOptions
 
+if TYPE_CHECKING:
+    from harness.grippers import Gripper
+
 CAMERA_NAME = "overhead"
 
 
@@ -31,10 +35,11 @@ class ArenaConfig:
 
     bin_inner: float = 0.40
     bin_wall_height: float = 0.08
-    wall_thickness: float = 0.01
-    floor_thickness: float = 0.005
-    receptacle_centre: tuple[float, float] = (0.0, 0.42)
-    receptacle_inner: float = 0.20
+    wall_thickness: float = 0.02
+    floor_thickness: float = 0.02
+    """Thick plates: a light object that hits a thin plate fast can be pushed through it."""
+    receptacle_centre: tuple[float, float] = (0.0, 0.45)
+    receptacle_inner: float = 0.24
     receptacle_wall_height: float = 0.10
     camera_height: float = 0.75
     """Above the table; at 615 px focal length the 640 x 480 view covers 0.78 x 0.59 m of the bin floor."""
@@ -100,7 +105,7 @@ class ObjectState:
 class Scene:
     """A compiled bin scene with its objects; the only holder of MjModel and MjData.
 
-    ``parts`` are callables that add more to the MJCF root before compiling (a gripper).
+    A ``gripper``, if given, is added to the model and waits at its home pose.
     """
 
     def __init__(
@@ -109,9 +114,10 @@ class Scene:
         arena: ArenaConfig = ArenaConfig(),
         camera: CameraIntrinsics = CameraIntrinsics(),
         options: PhysicsOptions = DEFAULT_PHYSICS,
-        parts: Sequence[Callable[[mjcf.RootElement], None]] = (),
+        gripper: "Gripper | None" = None,
     ) -> None:
         self.arena, self.camera_intrinsics, self.options = arena, camera, options
+        self.gripper = gripper
         self.objects = list(objects)
         self.mjcf_root = build_arena(arena, camera, options)
         frames = []
@@ -119,8 +125,8 @@ class Scene:
             frame = self.mjcf_root.attach(asset_lib.object_model(asset, options.object_friction, options.object_condim))
             frame.add("freejoint")
             frames.append(frame)
-        for part in parts:
-            part(self.mjcf_root)
+        if gripper is not None:
+            gripper.attach(self.mjcf_root)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.mjcf_root.to_xml_string(), self.mjcf_root.get_assets())
         except ValueError as exc:
@@ -138,6 +144,9 @@ class Scene:
         self.radii = np.array([float(np.linalg.norm(a.extents) / 2) for a in self.objects])
         for index in range(len(self.objects)):
             self.park(index)
+        if gripper is not None:
+            gripper.bind(self.model)
+            gripper.park(self.data)
         mujoco.mj_forward(self.model, self.data)
 
     # ------------------------------------------------------------ state

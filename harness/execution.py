@@ -1,0 +1,322 @@
+"""One physical grasp attempt: open, approach, descend, close, lift, carry, release, judge.
+
+Physics decides the outcome. The hand moves by servo targets that advance at limited
+speeds (no teleporting through objects); only in free space above the bin, before the
+descent and after the release, is the hand placed directly. Each phase has a time cap.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import Enum
+
+import mujoco
+import numpy as np
+
+from harness.scene import Scene
+
+
+class Outcome(str, Enum):
+    SUCCESS = "success"
+    BLOCKED = "blocked"
+    """The hand hit another object or the bin before reaching grasp depth."""
+    PUSHED = "pushed"
+    """The target moved away during approach or closing and was not held."""
+    DROPPED = "dropped"
+    """Held after closing, lost during lift or transport."""
+    EMPTY = "empty"
+    """Closed on nothing."""
+    MULTIPLE = "multiple"
+    """More than one object ended in the receptacle or in the hand."""
+    INVALID = "invalid"
+    """Physics warnings or divergence: the attempt does not count and the scene is rebuilt."""
+
+
+@dataclass(frozen=True)
+class WorldGrasp:
+    """A top-down grasp in the world frame.
+
+    ``yaw`` is the direction of the OAR arrow: from the grasp point toward the d1 jaw (the
+    single finger of the three-fingered hand), about +z from world +x, in [0, 2 pi).
+    """
+
+    point: np.ndarray
+    """Grasp point: (x, y) where the jaws close, z the surface height seen there."""
+    yaw: float
+    opening: float
+    """Pre-grasp pad gap, metres."""
+    depth: float
+    """Height of the TCP (pad centres) when the fingers close, metres."""
+
+
+@dataclass(frozen=True)
+class ExecutionConfig:
+    """Speeds, heights and time caps of the motion; every phase is bounded."""
+
+    control_dt: float = 0.01
+    approach_clearance: float = 0.10
+    """The descent starts this far above the highest of the grasp point and the bin walls."""
+    descend_speed: float = 0.15
+    lift_height: float = 0.30
+    """TCP height for the carry, above the receptacle walls with a held object."""
+    lift_speed: float = 0.25
+    carry_speed: float = 0.5
+    release_height: float = 0.17
+    """TCP height when the fingers open over the receptacle: a short drop that does not bounce out."""
+    turn_speed: float = 3.0
+    depth_tolerance: float = 0.012
+    close_timeout: float = 1.5
+    stall_speed: float = 0.05
+    stall_time: float = 0.1
+    release_time: float = 0.4
+    rest_timeout: float = 2.0
+    moved_threshold: float = 0.02
+    """A target that moved more than this before being held was pushed."""
+    phase_slack: float = 1.0
+    """Seconds a motion may take beyond its distance / speed before it is capped."""
+
+
+@dataclass
+class AttemptRecord:
+    outcome: Outcome
+    target: str | None
+    """The object under the grasp point when the attempt started."""
+    transported: list[str] = field(default_factory=list)
+    held_after_close: list[str] = field(default_factory=list)
+    moved: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
+    """Objects that moved more than 1 cm: name -> (start, end) position."""
+    contacts: list[tuple[str, str]] = field(default_factory=list)
+    """(phase, what the hand touched) for each new contact pair of hand and world."""
+    phase_seconds: dict[str, float] = field(default_factory=dict)
+    sim_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    reached_depth: bool = True
+    detail: str = ""
+
+
+class PhysicsInvalid(Exception):
+    pass
+
+
+class Executor:
+    """Runs attempts on a scene that holds a gripper. ``on_tick`` (if set) sees every control tick."""
+
+    def __init__(self, scene: Scene, config: ExecutionConfig = ExecutionConfig(),
+                 on_tick: Callable[[str], None] | None = None) -> None:
+        if scene.gripper is None:
+            raise ValueError("the scene has no gripper")
+        self.scene, self.gripper, self.config, self.on_tick = scene, scene.gripper, config, on_tick
+        self.substeps = max(1, round(config.control_dt / scene.model.opt.timestep))
+        self._hand_geoms = set(self.gripper.geom_ids.tolist())
+        self._pads = set(self.gripper.pad_geoms.tolist())
+
+    # ------------------------------------------------------------ low level
+
+    def _tick(self, phase: str) -> None:
+        self.scene.step(self.substeps)
+        data = self.scene.data
+        if not np.isfinite(data.qpos).all() or not np.isfinite(data.qvel).all():
+            raise PhysicsInvalid(f"non-finite state during {phase}")
+        warnings = [w for w in range(int(mujoco.mjtWarning.mjNWARNING)) if data.warning[w].number > 0]
+        bad = [w for w in warnings if w in (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
+                                           int(mujoco.mjtWarning.mjWARN_BADQVEL))]
+        if bad:
+            raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(bad[0]).name} during {phase}")
+        self._note_contacts(phase)
+        if self.on_tick:
+            self.on_tick(phase)
+
+    def _note_contacts(self, phase: str) -> None:
+        data, model = self.scene.data, self.scene.model
+        for contact in data.contact[: data.ncon]:
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            if (g1 in self._hand_geoms) == (g2 in self._hand_geoms):
+                continue
+            other = g2 if g1 in self._hand_geoms else g1
+            index = self.scene.geom_object[other]
+            what = self.scene.objects[index].name if index >= 0 else (model.geom(other).name or "furniture")
+            if (phase, what) not in self._seen:
+                self._seen.add((phase, what))
+                self.record.contacts.append((phase, what))
+
+    def _move(self, phase: str, goal: np.ndarray, speed: float, opening: float | None,
+              until: Callable[[], bool] | None = None) -> bool:
+        """Servo the wrist to ``goal`` (x, y, z, yaw) at limited speed; True if it got there."""
+        gripper, data = self.gripper, self.scene.data
+        target = gripper.wrist_pose(data)
+        start_target = data.ctrl[gripper.wrist_actuators].copy()
+        target[:] = start_target
+        goal_pose = np.array([*goal[:3], goal[3], 0.0, 0.0])
+        distance = np.linalg.norm(goal_pose[:3] - target[:3])
+        turn = abs(goal_pose[3] - target[3])
+        cap = max(distance / speed, turn / self.config.turn_speed) + self.config.phase_slack
+        step_linear, step_turn = speed * self.config.control_dt, self.config.turn_speed * self.config.control_dt
+        start = self.scene.time
+        while self.scene.time - start < cap:
+            delta = goal_pose[:3] - target[:3]
+            norm = np.linalg.norm(delta)
+            target[:3] += delta if norm <= step_linear else delta * step_linear / norm
+            target[3] += np.clip(goal_pose[3] - target[3], -step_turn, step_turn)
+            gripper.command_wrist(data, target)
+            if opening is None:
+                gripper.command_close(data)
+            else:
+                gripper.command_opening(data, opening)
+            self._tick(phase)
+            if until is not None and until():
+                return True
+            if np.allclose(target, goal_pose) and np.linalg.norm(gripper.wrist_pose(data)[:3] - goal_pose[:3]) < 0.003:
+                return True
+        return False
+
+    def _move_for(self, phase: str, hold: np.ndarray, seconds: float, until: Callable[[], bool]) -> bool:
+        """Hold the wrist still and close the fingers until ``until`` or ``seconds`` pass."""
+        start = self.scene.time
+        pose = np.array([*hold[:3], hold[3], 0.0, 0.0])
+        while self.scene.time - start < seconds:
+            self.gripper.command_wrist(self.scene.data, pose)
+            self.gripper.command_close(self.scene.data)
+            self._tick(phase)
+            if until():
+                return True
+        return False
+
+    def _held(self) -> set[int]:
+        """Objects touching a pad of the single finger and a pad of the opposing jaw."""
+        data = self.scene.data
+        touches: dict[int, set[int]] = {}
+        for contact in data.contact[: data.ncon]:
+            g1, g2 = int(contact.geom1), int(contact.geom2)
+            for pad, other in ((g1, g2), (g2, g1)):
+                if pad in self._pads and self.scene.geom_object[other] >= 0:
+                    touches.setdefault(int(self.scene.geom_object[other]), set()).add(pad)
+        return {index for index, pads in touches.items() if len(pads) >= 2}
+
+    def _in_receptacle(self, index: int) -> bool:
+        arena = self.scene.arena
+        x, y, z = self.scene.object_position(index) - np.array([*arena.receptacle_centre, 0.0])
+        half = arena.receptacle_inner / 2
+        return bool(abs(x) < half and abs(y) < half and z < arena.receptacle_wall_height)
+
+    def target_under(self, point: np.ndarray) -> int | None:
+        """The object first hit by a ray cast straight down onto the grasp point."""
+        geom = np.zeros(1, dtype=np.int32)
+        origin = np.array([point[0], point[1], 1.0])
+        groups = np.array([1, 0, 1, 1, 1, 1], dtype=np.uint8)  # not group 1: the hulls, which physics uses, decide
+        distance = mujoco.mj_ray(self.scene.model, self.scene.data, origin, np.array([0.0, 0.0, -1.0]), groups, 1, -1, geom)
+        if distance < 0:
+            return None
+        index = int(self.scene.geom_object[geom[0]])
+        return index if index >= 0 else None
+
+    # ------------------------------------------------------------ the attempt
+
+    def attempt(self, grasp: WorldGrasp) -> AttemptRecord:
+        wall_start, sim_start = time.perf_counter(), self.scene.time
+        target = self.target_under(grasp.point)
+        self.record = AttemptRecord(outcome=Outcome.EMPTY, target=self.scene.objects[target].name if target is not None else None)
+        self._seen: set[tuple[str, str]] = set()
+        start_positions = np.array([self.scene.object_position(i) for i in range(len(self.scene.objects))])
+        self.scene.data.warning.number[:] = 0
+        try:
+            self._run(grasp, target, start_positions)
+        except PhysicsInvalid as exc:
+            self.record.outcome, self.record.detail = Outcome.INVALID, str(exc)
+        finally:
+            self.gripper.park(self.scene.data)
+            mujoco.mj_forward(self.scene.model, self.scene.data)
+        end_positions = np.array([self.scene.object_position(i) for i in range(len(self.scene.objects))])
+        for index, (a, b) in enumerate(zip(start_positions, end_positions)):
+            if np.linalg.norm(b - a) > 0.01:
+                self.record.moved[self.scene.objects[index].name] = (a.round(4).tolist(), b.round(4).tolist())
+        self.record.sim_seconds = self.scene.time - sim_start
+        self.record.wall_seconds = time.perf_counter() - wall_start
+        return self.record
+
+    def _phase(self, name: str, run: Callable[[], bool]) -> bool:
+        start = self.scene.time
+        result = run()
+        self.record.phase_seconds[name] = round(self.scene.time - start, 4)
+        return result
+
+    def _run(self, grasp: WorldGrasp, target: int | None, start_positions: np.ndarray) -> None:
+        config, gripper, scene, data = self.config, self.gripper, self.scene, self.scene.data
+        names = [o.name for o in scene.objects]
+        hand_yaw = float(grasp.yaw - gripper.jaw_axis_yaw)
+        hand_yaw = (hand_yaw + np.pi) % (2 * np.pi) - np.pi
+        rotation = np.array([[np.cos(hand_yaw), -np.sin(hand_yaw), 0], [np.sin(hand_yaw), np.cos(hand_yaw), 0], [0, 0, 1]])
+        offset = rotation @ gripper.tcp_offset(grasp.opening)
+        grasp_wrist = np.array([grasp.point[0], grasp.point[1], grasp.depth]) - offset
+        safe_tcp = max(grasp.point[2], scene.arena.bin_wall_height) + config.approach_clearance
+        above = np.array([grasp_wrist[0], grasp_wrist[1], safe_tcp - offset[2], hand_yaw])
+
+        # Open, above the grasp point: free space, so the hand is placed there pre-shaped.
+        gripper.set_wrist_pose(data, [*above[:3], hand_yaw, 0.0, 0.0])
+        gripper.set_open(data)
+        self._phase("open", lambda: self._move("open", above, config.descend_speed, grasp.opening,
+                                               until=lambda: abs(gripper.opening(data) - grasp.opening) < 0.003))
+
+        descend = np.array([*grasp_wrist, hand_yaw])
+        self._phase("descend", lambda: self._move("descend", descend, config.descend_speed, grasp.opening))
+        tcp_error = gripper.tcp(data)[2] - grasp.depth
+        if tcp_error > config.depth_tolerance:
+            self.record.reached_depth = False
+            self.record.outcome = Outcome.BLOCKED
+            hit = sorted({what for phase, what in self.record.contacts if phase == "descend"})
+            self.record.detail = f"stopped {tcp_error * 1000:.0f} mm above grasp depth; touched {', '.join(hit) or 'nothing'}"
+            self._move("retreat", above, config.lift_speed, grasp.opening)
+            return
+
+        closing_started = moving_at = scene.time
+
+        def stalled() -> bool:
+            nonlocal moving_at
+            if gripper.finger_speed(data) > config.stall_speed:
+                moving_at = scene.time
+            return scene.time - moving_at > config.stall_time and scene.time - closing_started > 0.2
+
+        hold = descend.copy()
+        self._phase("close", lambda: self._move_for("close", hold, config.close_timeout, until=stalled))
+        held = self._held()
+        self.record.held_after_close = [names[i] for i in sorted(held)]
+
+        lift = np.array([*grasp_wrist[:2], config.lift_height - offset[2], hand_yaw])
+        self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
+        receptacle = scene.arena.receptacle_centre
+        carry = np.array([receptacle[0] - offset[0], receptacle[1] - offset[1], lift[2], hand_yaw])
+        self._phase("carry", lambda: self._move("carry", carry, config.carry_speed, None))
+        lower = np.array([*carry[:2], config.release_height - offset[2], hand_yaw])
+        self._phase("lower", lambda: self._move("lower", lower, config.lift_speed, None))
+        in_hand = self._held()
+
+        def released() -> bool:
+            gripper.command_opening(data, gripper.max_opening)
+            start = scene.time
+            while scene.time - start < config.release_time:
+                gripper.command_opening(data, gripper.max_opening)
+                self._tick("release")
+            return True
+
+        self._phase("release", released)
+        self._phase("retreat", lambda: self._move("retreat", carry, config.lift_speed, gripper.max_opening))
+        # Out of the receptacle the hand is in free space and goes home; objects come to rest.
+        gripper.park(data)
+        self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
+
+        arrived = [i for i in range(len(names)) if self._in_receptacle(i)]
+        self.record.transported = [names[i] for i in arrived]
+        moved_target = (target is not None
+                        and np.linalg.norm(scene.object_position(target)[:2] - start_positions[target][:2]) > config.moved_threshold)
+        if len(arrived) == 1:
+            self.record.outcome = Outcome.SUCCESS
+        elif len(arrived) > 1 or len(in_hand) > 1:
+            self.record.outcome = Outcome.MULTIPLE
+        elif held:
+            self.record.outcome = Outcome.DROPPED
+            self.record.detail = "held after closing, lost before the receptacle" if not in_hand else "not released in the receptacle"
+        elif moved_target:
+            self.record.outcome = Outcome.PUSHED
+        else:
+            self.record.outcome = Outcome.EMPTY

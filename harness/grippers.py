@@ -1,0 +1,413 @@
+"""Grippers on a free-floating wrist: the Kinova KG-3 three-fingered hand and its parallel-jaw variant.
+
+A gripper is a model part (it adds itself to a scene's MJCF) plus a small controller
+(open, close, pre-shape to a width, report its opening). Execution code talks only to
+:class:`Gripper`, so a new hand is a new subclass registered in :data:`GRIPPERS`.
+
+Frames: the wrist frame has z up and the fingers hanging below it. The jaw axis is the
+hand-frame direction from the d2 jaw (the finger pair) to the d1 jaw (the single finger);
+the tool centre point (TCP) is the midpoint between the pads.
+
+Contact settings that make the KG-3 hold objects (``shared/spec/simulation.md``): flat box
+pads on the distal links (finger-tip mesh collision off), friction 1.5 with condim 4, the
+stiff contact defaults of dm_control's ``common.xml``, and the single finger's force limit
+at twice each paired finger's, so the pair does not push the object into the single finger.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
+from harness.errors import HarnessError
+
+WRIST_JOINTS = ("x", "y", "z", "yaw", "pitch", "roll")
+HAND_MOUNT_QUAT = (0.0, 1.0, 0.0, 0.0)
+"""Half a turn about x: the stock Jaco hand points its fingers up; mounted so, they hang down."""
+
+
+@dataclass(frozen=True)
+class WristConfig:
+    """PD servos of the free-floating 6-DoF base; force limits let the hand be blocked by what it hits."""
+
+    kp_linear: float = 3000.0
+    kv_linear: float = 120.0
+    force_limit: float = 40.0
+    kp_angular: float = 60.0
+    kv_angular: float = 4.0
+    torque_limit: float = 8.0
+    home: tuple[float, float, float] = (0.0, -0.6, 0.45)
+    """Where the hand waits out of the camera's view while a policy looks at the bin."""
+
+
+class Gripper(abc.ABC):
+    """A hand on the free-floating wrist. Subclasses define the hand; the wrist is shared."""
+
+    name: str = ""
+    d1: float = 0.0
+    """Footprint of the single (d1) jaw across the jaw axis, metres."""
+    d2: float = 0.0
+    """Footprint of the d2 jaw (for the KG-3, the finger pair) across the jaw axis, metres."""
+    max_opening: float = 0.0
+    """Widest gap between the pads, metres."""
+    jaw_thickness: float = 0.02
+    """Extent of a jaw along the jaw axis, for checking that a jaw fits beside an object."""
+
+    def __init__(self, wrist: WristConfig = WristConfig()) -> None:
+        self.wrist = wrist
+        self._bound = False
+
+    # ------------------------------------------------------------ model
+
+    @abc.abstractmethod
+    def hand_model(self) -> mjcf.RootElement:
+        """The hand, fingers pointing down -z of its root frame, with a site named ``tcp``."""
+
+    def attach(self, root: mjcf.RootElement) -> None:
+        """Add the wrist (six servoed joints, gravity compensated) and the hand to a scene."""
+        base = root.worldbody.add("body", name="wrist", gravcomp=1)
+        base.add("inertial", pos=[0, 0, 0], mass=0.5, diaginertia=[0.002, 0.002, 0.002])
+        for axis, name in zip(("1 0 0", "0 1 0", "0 0 1"), ("x", "y", "z")):
+            base.add("joint", name=f"wrist_{name}", type="slide", axis=axis, damping=5.0, armature=0.1)
+        for axis, name in zip(("0 0 1", "0 1 0", "1 0 0"), ("yaw", "pitch", "roll")):
+            base.add("joint", name=f"wrist_{name}", type="hinge", axis=axis, damping=0.5, armature=0.01)
+        for name in WRIST_JOINTS:
+            linear = name in ("x", "y", "z")
+            root.actuator.add(
+                "position", name=f"wrist_{name}", joint=f"wrist_{name}",
+                kp=self.wrist.kp_linear if linear else self.wrist.kp_angular,
+                kv=self.wrist.kv_linear if linear else self.wrist.kv_angular,
+                forcerange=[-(self.wrist.force_limit if linear else self.wrist.torque_limit),
+                            self.wrist.force_limit if linear else self.wrist.torque_limit],
+                ctrlrange=[-3.0, 3.0] if linear else [-7.0, 7.0],
+            )
+        hand = self.hand_model()
+        for body in hand.find_all("body"):
+            body.gravcomp = 1
+        base.add("site", name="hand_mount", quat=list(HAND_MOUNT_QUAT)).attach(hand)
+        self._hand_prefix = hand.model + "/"
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        """Look up ids in the compiled scene; subclasses extend it for their fingers."""
+        self.model = model
+        self.wrist_qpos = np.array([model.jnt_qposadr[model.joint(f"wrist_{n}").id] for n in WRIST_JOINTS])
+        self.wrist_dof = np.array([model.jnt_dofadr[model.joint(f"wrist_{n}").id] for n in WRIST_JOINTS])
+        self.wrist_actuators = np.array([model.actuator(f"wrist_{n}").id for n in WRIST_JOINTS])
+        wrist_body = model.body("wrist").id
+        self.wrist_body = wrist_body
+        self.body_ids = np.array([b for b in range(model.nbody) if self._descends_from(model, b, wrist_body)])
+        self.geom_ids = np.nonzero(np.isin(model.geom_bodyid, self.body_ids))[0]
+        self._bound = True
+
+    @staticmethod
+    def _descends_from(model: mujoco.MjModel, body: int, ancestor: int) -> bool:
+        while body > 0:
+            if body == ancestor:
+                return True
+            body = model.body_parentid[body]
+        return False
+
+    # ------------------------------------------------------------ wrist
+
+    def park(self, data: mujoco.MjData) -> None:
+        """Wait at the home pose, out of the camera's view, fingers open."""
+        self.set_wrist_pose(data, [*self.wrist.home, 0.0, 0.0, 0.0])
+        self.set_open(data)
+
+    def wrist_pose(self, data: mujoco.MjData) -> np.ndarray:
+        """(x, y, z, yaw, pitch, roll) of the wrist joints; the slides measure world coordinates."""
+        return data.qpos[self.wrist_qpos].copy()
+
+    def set_wrist_pose(self, data: mujoco.MjData, pose: Sequence[float]) -> None:
+        """Place the wrist (and its servo targets) at a pose, at rest: only for free space."""
+        data.qpos[self.wrist_qpos] = pose
+        data.qvel[self.wrist_dof] = 0.0
+        data.ctrl[self.wrist_actuators] = pose
+
+    def command_wrist(self, data: mujoco.MjData, pose: Sequence[float]) -> None:
+        data.ctrl[self.wrist_actuators] = pose
+
+    @abc.abstractmethod
+    def tcp(self, data: mujoco.MjData) -> np.ndarray:
+        """Present TCP (midpoint between the pads, at their centre height), world frame."""
+
+    @abc.abstractmethod
+    def reach_below_tcp(self, width: float) -> float:
+        """How far the lowest pad point is below the TCP with the fingers at ``width``, metres."""
+
+    @abc.abstractmethod
+    def tcp_offset(self, width: float) -> np.ndarray:
+        """TCP minus wrist position, in the wrist frame, with the fingers pre-shaped to ``width``."""
+
+    # ------------------------------------------------------------ fingers
+
+    @property
+    @abc.abstractmethod
+    def jaw_axis_yaw(self) -> float:
+        """Angle of the d2 -> d1 jaw direction in the hand frame (radians about z)."""
+
+    @property
+    @abc.abstractmethod
+    def pad_geoms(self) -> np.ndarray:
+        """Geom ids of the surfaces that hold objects."""
+
+    @abc.abstractmethod
+    def command_opening(self, data: mujoco.MjData, width: float) -> None:
+        """Drive the fingers toward a pad gap of ``width`` metres (call every control tick)."""
+
+    @abc.abstractmethod
+    def command_close(self, data: mujoco.MjData) -> None:
+        """Close with full force until stalled."""
+
+    @abc.abstractmethod
+    def opening(self, data: mujoco.MjData) -> float:
+        """Present pad gap, metres."""
+
+    @abc.abstractmethod
+    def finger_speed(self, data: mujoco.MjData) -> float:
+        """Fastest finger joint speed, rad/s (near 0 when stalled)."""
+
+    def set_open(self, data: mujoco.MjData) -> None:
+        """Put the fingers fully open at rest (with the wrist, only in free space)."""
+
+
+def _pad_frame(inward: np.ndarray, along: np.ndarray) -> np.ndarray:
+    """Rotation whose columns are (width, length, thickness) axes of a pad facing ``inward``."""
+    n = inward / np.linalg.norm(inward)
+    a = along - (along @ n) * n
+    a /= np.linalg.norm(a)
+    return np.column_stack([np.cross(a, n), a, n])
+
+
+class KinovaKG3(Gripper):
+    """The Kinova KG-3 (dm_control's Jaco hand): finger 1 opposes fingers 2 and 3.
+
+    The single finger is on the hand's +x side and the pair on -x, so the jaw axis is +x.
+    """
+
+    name = "three-finger"
+    pad_size = (0.021, 0.030, 0.005)
+    """Width, length and thickness of a pad (metres)."""
+    pad_proud = 0.0015
+    """How far a pad stands out of the finger's inner face."""
+    pad_friction = (1.5, 0.01, 0.0002)
+    single_finger_torque = 2.0
+    paired_finger_torque = 1.0
+    finger_speed_limit = 3.0
+    frozen_fingers: tuple[int, ...] = ()
+    reference_angle = 0.45
+    """Finger angle at which the pads' faces are vertical. Closer than this (most household
+    widths), the pads lean in at the bottom as real fingertips do, so flat objects are pinched
+    at the tips rather than missed by the pads' upper edges."""
+
+    def __init__(self, wrist: WristConfig = WristConfig()) -> None:
+        super().__init__(wrist)
+        self._active = [f for f in (1, 2, 3) if f not in self.frozen_fingers]
+
+    @property
+    def d1(self) -> float:  # type: ignore[override]
+        return self.pad_size[0]
+
+    @property
+    def d2(self) -> float:  # type: ignore[override]
+        return 0.062 + self.pad_size[0] if 3 not in self.frozen_fingers else self.pad_size[0]
+
+    max_opening = 0.105
+    jaw_thickness = 0.02
+
+    def hand_model(self) -> mjcf.RootElement:
+        from dm_control.entities.manipulators.kinova import JacoHand
+
+        hand = JacoHand(name="kg3").mjcf_model
+        for actuator in hand.find_all("actuator"):
+            actuator.remove()
+        pads = self._pad_placements(JacoHand(name="kg3").mjcf_model)
+        # A class of their own: under the distal class the stock mesh would be fitted as the box.
+        hand.default.add("default", dclass="pad").geom.set_attributes(type="box", condim=4, friction=self.pad_friction,
+                                                                       solref=[0.004, 1], rgba=[0.9, 0.3, 0.2, 1])
+        for finger in (1, 2, 3):
+            hand.find("geom", f"finger_tip_{finger}").set_attributes(contype=0, conaffinity=0)
+            position, quat = pads[finger]
+            hand.find("body", f"b_finger_tip_{finger}").add(
+                "geom", name=f"pad_{finger}", dclass="pad", size=[s / 2 for s in self.pad_size], pos=position,
+                quat=quat, mass=0.005,
+            )
+        for finger in self._active:
+            limit = self.single_finger_torque if finger == 1 else self.paired_finger_torque
+            hand.actuator.add(
+                "velocity", name=f"finger_{finger}", joint=f"finger_{finger}", kv=10.0,
+                ctrlrange=[-self.finger_speed_limit, self.finger_speed_limit], forcerange=[-limit, limit],
+            )
+        for finger in self.frozen_fingers:
+            hand.equality.add("joint", name=f"freeze_{finger}", joint1=f"finger_{finger}", polycoef=[0.15, 0, 0, 0, 0])
+        return hand
+
+    def _pad_placements(self, hand: mjcf.RootElement) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Pad pose in each distal link's frame, from the finger mesh of a scratch hand at the reference angle."""
+        scratch = mjcf.RootElement()
+        scratch.worldbody.add("site", name="mount", quat=list(HAND_MOUNT_QUAT)).attach(hand)
+        model = mujoco.MjModel.from_xml_string(scratch.to_xml_string(), scratch.get_assets())
+        data = mujoco.MjData(model)
+        data.qpos[:] = self.reference_angle
+        mujoco.mj_kinematics(model, data)
+        placements = {}
+        for finger in (1, 2, 3):
+            geom = model.geom(f"kg3/finger_tip_{finger}").id
+            body = model.geom_bodyid[geom]
+            mesh = model.geom_dataid[geom]
+            local = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+            world = data.geom_xpos[geom] + local @ data.geom_xmat[geom].reshape(3, 3).T
+            inward = np.array([-1.0, 0.0, 0.0]) if finger == 1 else np.array([1.0, 0.0, 0.0])
+            rotation = _pad_frame(inward, np.array([0.0, 0.0, -1.0]))
+            along = world @ rotation[:, 1]
+            centre_along = along.max() - self.pad_size[1] / 2 - 0.002
+            band = world[np.abs(along - centre_along) < self.pad_size[1] / 2]
+            face = (band @ rotation[:, 2]).max()
+            across = band @ rotation[:, 0]
+            centre = (rotation[:, 1] * centre_along + rotation[:, 2] * (face + self.pad_proud - self.pad_size[2] / 2)
+                      + rotation[:, 0] * (across.max() + across.min()) / 2)
+            body_rotation = data.xmat[body].reshape(3, 3)
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, (body_rotation.T @ rotation).ravel())
+            placements[finger] = (body_rotation.T @ (centre - data.xpos[body]), quat)
+        return placements
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        super().bind(model)
+        prefix = self._hand_prefix
+        self.finger_qpos = {f: model.jnt_qposadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
+        self.finger_dof = {f: model.jnt_dofadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
+        self.finger_actuators = {f: model.actuator(f"{prefix}finger_{f}").id for f in self._active}
+        self._pads = np.array([model.geom(f"{prefix}pad_{f}").id for f in (1, 2, 3)])
+        self._measure_openings(model)
+
+    def _pad_faces(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[int, np.ndarray]:
+        faces = {}
+        for finger, geom in zip((1, 2, 3), self._pads):
+            rotation = data.geom_xmat[geom].reshape(3, 3)
+            faces[finger] = data.geom_xpos[geom] + rotation[:, 2] * self.pad_size[2] / 2
+        return faces
+
+    def _opposing(self) -> list[int]:
+        return [f for f in (2, 3) if f not in self.frozen_fingers]
+
+    def _gap(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        """Pad gap along the jaw axis, between the single pad and the nearest opposing pad."""
+        faces = self._pad_faces(model, data)
+        yaw = data.qpos[self.wrist_qpos[3]] + self.jaw_axis_yaw
+        axis = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        return float(min((faces[1] - faces[f]) @ axis for f in self._opposing()))
+
+    def tcp(self, data: mujoco.MjData) -> np.ndarray:
+        faces = self._pad_faces(self.model, data)
+        opposing = np.mean([faces[f] for f in self._opposing()], axis=0)
+        return (faces[1] + opposing) / 2
+
+    def _measure_openings(self, model: mujoco.MjModel) -> None:
+        """Pad gap and TCP offset against finger angle, by forward kinematics of this very model."""
+        data = mujoco.MjData(model)
+        angles = np.linspace(0.15, 1.35, 49)
+        gaps, offsets, reach = [], [], []
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.array(self.pad_size) / 2
+        for angle in angles:
+            for finger in (1, 2, 3):
+                data.qpos[self.finger_qpos[finger]] = 0.15 if finger in self.frozen_fingers else angle
+            mujoco.mj_kinematics(model, data)
+            gaps.append(self._gap(model, data))
+            tcp = self.tcp(data)
+            offsets.append(tcp - data.xpos[self.wrist_body])
+            lowest = min((data.geom_xpos[g] + corners @ data.geom_xmat[g].reshape(3, 3).T)[:, 2].min() for g in self._pads)
+            reach.append(tcp[2] - lowest)
+        self._angles, self._gaps, self._offsets = angles, np.array(gaps), np.array(offsets)
+        self._reach = np.array(reach)
+        self.max_opening = float(self._gaps.max())
+
+    def angle_for_opening(self, width: float) -> float:
+        return float(np.interp(width, self._gaps[::-1], self._angles[::-1]))
+
+    def reach_below_tcp(self, width: float) -> float:
+        return float(np.interp(self.angle_for_opening(width), self._angles, self._reach))
+
+    def tcp_offset(self, width: float) -> np.ndarray:
+        angle = self.angle_for_opening(width)
+        return np.array([np.interp(angle, self._angles, self._offsets[:, k]) for k in range(3)])
+
+    @property
+    def jaw_axis_yaw(self) -> float:
+        return 0.0
+
+    @property
+    def pad_geoms(self) -> np.ndarray:
+        return self._pads[[f - 1 for f in self._active]]
+
+    def command_opening(self, data: mujoco.MjData, width: float) -> None:
+        target = self.angle_for_opening(width)
+        for finger, actuator in self.finger_actuators.items():
+            error = target - data.qpos[self.finger_qpos[finger]]
+            data.ctrl[actuator] = np.clip(8.0 * error, -self.finger_speed_limit, self.finger_speed_limit)
+
+    def command_close(self, data: mujoco.MjData) -> None:
+        for actuator in self.finger_actuators.values():
+            data.ctrl[actuator] = self.finger_speed_limit
+
+    def opening(self, data: mujoco.MjData) -> float:
+        return self._gap(self.model, data)
+
+    def finger_speed(self, data: mujoco.MjData) -> float:
+        return float(max(abs(data.qvel[self.finger_dof[f]]) for f in self._active))
+
+    def set_open(self, data: mujoco.MjData) -> None:
+        for finger in (1, 2, 3):
+            data.qpos[self.finger_qpos[finger]] = 0.15
+            data.qvel[self.finger_dof[finger]] = 0.0
+        for actuator in self.finger_actuators.values():
+            data.ctrl[actuator] = 0.0
+
+
+class KinovaParallel(KinovaKG3):
+    """Paper A's parallel jaw: the KG-3 with finger 3 frozen open, finger 1 against finger 2.
+
+    Finger 2 sits off the hand's x axis, so the jaw axis is the line from finger 2's pad to
+    finger 1's and the TCP lies on that line; the two active fingers get equal torque.
+    """
+
+    name = "parallel"
+    frozen_fingers = (3,)
+    single_finger_torque = 1.5
+    paired_finger_torque = 1.5
+
+    @property
+    def jaw_axis_yaw(self) -> float:
+        return self._jaw_axis_yaw
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self._jaw_axis_yaw = 0.0
+        Gripper.bind(self, model)
+        prefix = self._hand_prefix
+        self.finger_qpos = {f: model.jnt_qposadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
+        self.finger_dof = {f: model.jnt_dofadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
+        self.finger_actuators = {f: model.actuator(f"{prefix}finger_{f}").id for f in self._active}
+        self._pads = np.array([model.geom(f"{prefix}pad_{f}").id for f in (1, 2, 3)])
+        data = mujoco.MjData(model)
+        for finger in (1, 2):
+            data.qpos[self.finger_qpos[finger]] = self.reference_angle
+        data.qpos[self.finger_qpos[3]] = 0.15
+        mujoco.mj_kinematics(model, data)
+        faces = self._pad_faces(model, data)
+        direction = faces[1] - faces[2]
+        self._jaw_axis_yaw = float(np.arctan2(direction[1], direction[0]))
+        self._measure_openings(model)
+
+
+GRIPPERS: dict[str, type[Gripper]] = {cls.name: cls for cls in (KinovaKG3, KinovaParallel)}
+
+
+def make_gripper(name: str) -> Gripper:
+    if name not in GRIPPERS:
+        raise HarnessError(f"unknown gripper {name!r}; available: {', '.join(sorted(GRIPPERS))}")
+    return GRIPPERS[name]()
