@@ -20,11 +20,17 @@ import tomllib
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
 
 from harness.errors import AssetError, ObjectSetError
+
+if TYPE_CHECKING:
+    from dm_control import mjcf
+
+    from harness.physics import PhysicsOptions
 
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 SHIPPED_OBJECTS_DIR = ASSETS_DIR / "objects"
@@ -516,7 +522,7 @@ def msh_bytes(vertices: np.ndarray, faces: np.ndarray | None = None) -> bytes:
     return header.tobytes() + np.asarray(vertices, np.float32).tobytes() + np.asarray(faces, np.int32).tobytes()
 
 
-def object_model(asset: ObjectAsset, friction: tuple[float, float, float], condim: int) -> "mjcf.RootElement":
+def object_model(asset: ObjectAsset, options: "PhysicsOptions") -> "mjcf.RootElement":
     """An MJCF model of one object: a visual mesh plus one collision geom per convex hull.
 
     Mass and inertia come from the hulls: each hull geom gets the density that makes
@@ -526,6 +532,7 @@ def object_model(asset: ObjectAsset, friction: tuple[float, float, float], condi
     from dm_control import mjcf
 
     root = mjcf.RootElement(model=asset.name)
+    options.apply_contact_defaults(root)
     visual = mjcf.Asset(msh_bytes(asset.visual_vertices, asset.visual_faces), ".msh")
     root.asset.add("mesh", name="visual", file=visual, inertia="convex")
     root.worldbody.add(
@@ -537,6 +544,6 @@ def object_model(asset: ObjectAsset, friction: tuple[float, float, float], condi
         root.asset.add("mesh", name=f"hull_{index}", file=mjcf.Asset(msh_bytes(hull), ".msh"))
         root.worldbody.add(
             "geom", name=f"hull_{index}", type="mesh", mesh=f"hull_{index}", group=3,
-            density=density, friction=friction, condim=condim, rgba=(0.5, 0.5, 0.5, 0.0),
+            density=density, friction=options.object_friction, condim=options.object_condim, rgba=(0.5, 0.5, 0.5, 0.0),
         )
     return root

@@ -103,6 +103,35 @@ def cmd_scene(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_grasp(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+
+    from harness.recording import AttemptRecorder
+    from harness.trial import grasp_once
+    from policies.registry import make_policy
+
+    policy = make_policy(args.policy)
+    factory = AttemptRecorder if args.video else None
+    result, _, recorder = grasp_once(args.set, args.object, policy, args.gripper, args.seed, factory, args.hold)
+    summary = {
+        "outcome": result.outcome,
+        "detail": result.detail,
+        "candidates": result.candidates,
+        "image_grasp": dataclasses.asdict(result.candidate) if result.candidate else None,
+        "eq11_and_depth": result.conversion.heights if result.conversion else None,
+        "attempt": dataclasses.asdict(result.attempt) if result.attempt else None,
+        "rejections": result.rejections[:10],
+    }
+    print(json.dumps(summary, indent=2, default=lambda value: value.value if hasattr(value, "value") else float(value)))
+    if recorder is not None:
+        video = Path(args.video)
+        recorder.save_video(video)
+        strip = recorder.save_strip(video.with_suffix(".png"))
+        print(f"video written to {video}, phase strip to {strip}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -144,6 +173,16 @@ def build_parser() -> argparse.ArgumentParser:
     scene.add_argument("--seed", type=int, default=0)
     scene.add_argument("--out", required=True)
     scene.set_defaults(func=cmd_scene)
+
+    grasp = commands.add_parser("grasp", help="one grasp attempt at one object, with an optional video")
+    grasp.add_argument("--set", default="known")
+    grasp.add_argument("--object", required=True)
+    grasp.add_argument("--policy", default="oracle")
+    grasp.add_argument("--gripper", default="three-finger")
+    grasp.add_argument("--seed", type=int, default=0)
+    grasp.add_argument("--hold", type=float, default=0.0, help="seconds to hold the object still after the lift")
+    grasp.add_argument("--video", help="write an MP4 of the attempt here (and a PNG strip beside it)")
+    grasp.set_defaults(func=cmd_grasp)
 
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")

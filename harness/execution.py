@@ -15,6 +15,7 @@ from enum import Enum
 import mujoco
 import numpy as np
 
+from harness.grasps import WorldGrasp
 from harness.scene import Scene
 
 
@@ -35,23 +36,6 @@ class Outcome(str, Enum):
 
 
 @dataclass(frozen=True)
-class WorldGrasp:
-    """A top-down grasp in the world frame.
-
-    ``yaw`` is the direction of the OAR arrow: from the grasp point toward the d1 jaw (the
-    single finger of the three-fingered hand), about +z from world +x, in [0, 2 pi).
-    """
-
-    point: np.ndarray
-    """Grasp point: (x, y) where the jaws close, z the surface height seen there."""
-    yaw: float
-    opening: float
-    """Pre-grasp pad gap, metres."""
-    depth: float
-    """Height of the TCP (pad centres) when the fingers close, metres."""
-
-
-@dataclass(frozen=True)
 class ExecutionConfig:
     """Speeds, heights and time caps of the motion; every phase is bounded."""
 
@@ -63,7 +47,7 @@ class ExecutionConfig:
     """TCP height for the carry, above the receptacle walls with a held object."""
     lift_speed: float = 0.25
     carry_speed: float = 0.5
-    release_height: float = 0.17
+    release_height: float = 0.13
     """TCP height when the fingers open over the receptacle: a short drop that does not bounce out."""
     turn_speed: float = 3.0
     depth_tolerance: float = 0.012
@@ -93,6 +77,8 @@ class AttemptRecord:
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
     reached_depth: bool = True
+    hold_slip_m: float | None = None
+    """With a hold after the lift: how far the object moved relative to the TCP during it."""
     detail: str = ""
 
 
@@ -183,6 +169,18 @@ class Executor:
                 return True
         return False
 
+    def _hold(self, pose: np.ndarray, index: int) -> bool:
+        """Hold still in the air; record how far the object crept relative to the TCP."""
+        start = self.scene.object_position(index) - self.gripper.tcp(self.scene.data)
+        begin = self.scene.time
+        while self.scene.time - begin < self.hold_seconds:
+            self.gripper.command_wrist(self.scene.data, np.array([*pose[:3], pose[3], 0.0, 0.0]))
+            self.gripper.command_close(self.scene.data)
+            self._tick("hold")
+        end = self.scene.object_position(index) - self.gripper.tcp(self.scene.data)
+        self.record.hold_slip_m = float(np.linalg.norm(end - start))
+        return True
+
     def _held(self) -> set[int]:
         """Objects touching a pad of the single finger and a pad of the opposing jaw."""
         data = self.scene.data
@@ -204,7 +202,8 @@ class Executor:
         """The object first hit by a ray cast straight down onto the grasp point."""
         geom = np.zeros(1, dtype=np.int32)
         origin = np.array([point[0], point[1], 1.0])
-        groups = np.array([1, 0, 1, 1, 1, 1], dtype=np.uint8)  # not group 1: the hulls, which physics uses, decide
+        # Furniture (group 0) and visual meshes (group 1): rays do not see vertex-only hull meshes.
+        groups = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
         distance = mujoco.mj_ray(self.scene.model, self.scene.data, origin, np.array([0.0, 0.0, -1.0]), groups, 1, -1, geom)
         if distance < 0:
             return None
@@ -213,7 +212,9 @@ class Executor:
 
     # ------------------------------------------------------------ the attempt
 
-    def attempt(self, grasp: WorldGrasp) -> AttemptRecord:
+    def attempt(self, grasp: WorldGrasp, hold_seconds: float = 0.0) -> AttemptRecord:
+        """Execute one grasp; ``hold_seconds`` > 0 holds still after the lift and measures slip."""
+        self.hold_seconds = hold_seconds
         wall_start, sim_start = time.perf_counter(), self.scene.time
         target = self.target_under(grasp.point)
         self.record = AttemptRecord(outcome=Outcome.EMPTY, target=self.scene.objects[target].name if target is not None else None)
@@ -284,6 +285,8 @@ class Executor:
 
         lift = np.array([*grasp_wrist[:2], config.lift_height - offset[2], hand_yaw])
         self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
+        if self.hold_seconds > 0 and held:
+            self._phase("hold", lambda: self._hold(lift, sorted(held)[0]))
         receptacle = scene.arena.receptacle_centre
         carry = np.array([receptacle[0] - offset[0], receptacle[1] - offset[1], lift[2], hand_yaw])
         self._phase("carry", lambda: self._move("carry", carry, config.carry_speed, None))

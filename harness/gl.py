@@ -31,8 +31,16 @@ def choose_backend() -> str | None:
     return None
 
 
+_LATE = False
+"""True when MuJoCo was imported before the backend was chosen (then it may be using another one)."""
+
+
 def configure() -> str | None:
     """Set ``MUJOCO_GL`` (and PyOpenGL's platform) for this process and its children."""
+    global _LATE
+    import sys
+
+    _LATE = "mujoco" in sys.modules and not os.environ.get("MUJOCO_GL")
     backend = choose_backend()
     if backend is not None:
         os.environ["MUJOCO_GL"] = backend
@@ -44,4 +52,9 @@ def configure() -> str | None:
 def rendering_failed(cause: BaseException) -> RenderingError:
     """The error to raise when a renderer cannot be created, saying what to install."""
     backend = os.environ.get("MUJOCO_GL", "<unset>")
+    if _LATE:
+        return RenderingError(
+            f"MuJoCo could not render ({cause}): mujoco was imported before harness, so it did not see "
+            f"MUJOCO_GL={backend}. Import harness first, or set MUJOCO_GL={backend} in the environment."
+        )
     return RenderingError(f"MuJoCo could not render with MUJOCO_GL={backend} ({cause}); {INSTALL_HINT}")

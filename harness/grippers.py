@@ -25,6 +25,7 @@ import numpy as np
 from dm_control import mjcf
 
 from harness.errors import HarnessError
+from harness.grasps import JawGeometry
 
 WRIST_JOINTS = ("x", "y", "z", "yaw", "pitch", "roll")
 HAND_MOUNT_QUAT = (0.0, 1.0, 0.0, 0.0)
@@ -174,6 +175,12 @@ class Gripper(abc.ABC):
 
     def set_open(self, data: mujoco.MjData) -> None:
         """Put the fingers fully open at rest (with the wrist, only in free space)."""
+
+    def jaws(self) -> JawGeometry:
+        """The jaw geometry that image-plane grasps are converted with (after :meth:`bind`)."""
+        widths = np.linspace(0.01, self.max_opening, 20)
+        return JawGeometry(d1=self.d1, d2=self.d2, jaw_thickness=self.jaw_thickness, max_opening=self.max_opening,
+                           reach_below_tcp=max(self.reach_below_tcp(w) for w in widths))
 
 
 def _pad_frame(inward: np.ndarray, along: np.ndarray) -> np.ndarray:

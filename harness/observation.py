@@ -68,6 +68,19 @@ class Observation:
         raise ValueError(f"frame must be 'world' or 'camera', got {frame!r}")
 
 
+@dataclass(frozen=True)
+class GroundTruth:
+    """Simulator truth, for oracles and labels only: what a real robot's policy never sees."""
+
+    names: tuple[str, ...]
+    vertices: tuple[np.ndarray, ...]
+    """Each object's visual mesh vertices in the world frame."""
+    centres_of_mass: np.ndarray
+    floor_z: float
+    target: int | None = None
+    """The object a single-object trial is about, if any."""
+
+
 def project_camera_points(points_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Pixel coordinates (u right, v down) of camera-frame points, shape (..., 2)."""
     points_camera = np.asarray(points_camera, dtype=float)

@@ -33,10 +33,15 @@ class PhysicsOptions:
     solver: str = "Newton"
     iterations: int = 50
     ls_iterations: int = 20
-    object_friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
-    """Sliding, torsional, rolling friction of household objects (plastic and card on rubber)."""
-    object_condim: int = 4
-    """Torsional friction on: a pinched object does not spin about the contact normal."""
+    object_friction: tuple[float, float, float] = (1.0, 0.005, 0.002)
+    """Sliding, torsional and rolling friction of household objects (plastic and card on rubber)."""
+    object_condim: int = 6
+    """Torsional and rolling friction on: a pinched object does not spin about the contact normal,
+    and a fruit or ball comes to rest (with condim 4 a lemon rocked on the bin floor for ever)."""
+    contact_solref: tuple[float, float] = (0.005, 1.0)
+    """Objects and furniture: a 5 ms contact time constant (MuJoCo's 20 ms default let a marker dropped
+    into the receptacle sink 10 mm into the floor and spring out of the box)."""
+    contact_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
     max_hull_vertices: int = 64
     """Cap on vertices per collision hull: fewer vertices, faster collision, same shape to 1 mm."""
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
@@ -57,6 +62,12 @@ class PhysicsOptions:
         root.option.ls_iterations = self.ls_iterations
         root.option.gravity = self.gravity
         root.compiler.autolimits = True
+        self.apply_contact_defaults(root)
+
+    def apply_contact_defaults(self, root: mjcf.RootElement) -> None:
+        """Contact softness for every geom of a model (arena or object) that does not set its own."""
+        root.default.geom.solref = self.contact_solref
+        root.default.geom.solimp = self.contact_solimp
 
     def configure(self, model: "mujoco.MjModel") -> None:
         """Set the options that the MJCF schema of dm_control does not know, on a compiled model."""

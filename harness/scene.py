@@ -20,29 +20,37 @@ from dm_control import mjcf
 
 from harness import assets as asset_lib
 from harness.errors import ObjectSetError, SceneError
-from harness.observation import CameraIntrinsics
+from harness.observation import CameraIntrinsics, GroundTruth
 from harness.physics import DEFAULT_PHYSICS, PhysicsOptions
 
 if TYPE_CHECKING:
     from harness.grippers import Gripper
 
 CAMERA_NAME = "overhead"
+SIDE_CAMERA_NAME = "side"
+"""For videos of attempts only; policies see the overhead camera."""
+SIDE_CAMERA_POS = (0.95, -0.35, 0.65)
+SIDE_CAMERA_TARGET = (0.0, 0.15, 0.08)
 
 
 @dataclass(frozen=True)
 class ArenaConfig:
     """Sizes of the fixed furniture, in metres; the table top is at z = 0."""
 
-    bin_inner: float = 0.40
+    bin_inner: float = 0.50
     bin_wall_height: float = 0.08
     wall_thickness: float = 0.02
     floor_thickness: float = 0.02
     """Thick plates: a light object that hits a thin plate fast can be pushed through it."""
-    receptacle_centre: tuple[float, float] = (0.0, 0.45)
+    receptacle_centre: tuple[float, float] = (0.0, 0.50)
     receptacle_inner: float = 0.24
     receptacle_wall_height: float = 0.10
-    camera_height: float = 0.75
-    """Above the table; at 615 px focal length the 640 x 480 view covers 0.78 x 0.59 m of the bin floor."""
+    wall_clearance: float = 0.03
+    """Objects that settle closer than this to a bin wall are re-dropped (best effort): the papers'
+    objects lay on an open platform, where no wall stands beside them."""
+    camera_height: float = 0.85
+    """Above the table; at 615 px focal length the 640 x 480 view covers 0.86 x 0.64 m of the bin floor,
+    the whole bin but not the receptacle."""
 
     @property
     def floor_z(self) -> float:
@@ -83,7 +91,18 @@ def build_arena(config: ArenaConfig, camera: CameraIntrinsics, options: PhysicsO
               [0.25, 0.45, 0.75, 1])
     root.worldbody.add("camera", name=CAMERA_NAME, pos=[0, 0, config.camera_height], xyaxes=[1, 0, 0, 0, 1, 0],
                        fovy=camera.fovy_degrees)
+    root.worldbody.add("camera", name=SIDE_CAMERA_NAME, pos=SIDE_CAMERA_POS, xyaxes=_look_at_axes(SIDE_CAMERA_POS, SIDE_CAMERA_TARGET),
+                       fovy=50)
     return root
+
+
+def _look_at_axes(eye: Sequence[float], target: Sequence[float]) -> list[float]:
+    """MuJoCo camera ``xyaxes`` looking from ``eye`` at ``target`` with world z up."""
+    forward = np.asarray(target, float) - np.asarray(eye, float)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    return [*right, *np.cross(right, forward)]
 
 
 def random_quaternion(rng: np.random.Generator) -> np.ndarray:
@@ -122,7 +141,7 @@ class Scene:
         self.mjcf_root = build_arena(arena, camera, options)
         frames = []
         for asset in self.objects:
-            frame = self.mjcf_root.attach(asset_lib.object_model(asset, options.object_friction, options.object_condim))
+            frame = self.mjcf_root.attach(asset_lib.object_model(asset, options))
             frame.add("freejoint")
             frames.append(frame)
         if gripper is not None:
@@ -185,9 +204,24 @@ class Scene:
         half = self.arena.bin_inner / 2
         return bool(abs(x) < half and abs(y) < half and z > self.arena.floor_z - 0.01)
 
+    def wall_gap(self, index: int) -> float:
+        """Horizontal distance from the object's mesh to the nearest bin wall (negative if through it)."""
+        rotation = self.data.xmat[self.body_ids[index]].reshape(3, 3)
+        xy = (self.objects[index].visual_vertices @ rotation.T + self.data.xpos[self.body_ids[index]])[:, :2]
+        return float(self.arena.bin_inner / 2 - np.abs(xy).max())
+
     def states(self) -> list[ObjectState]:
         return [ObjectState(a.name, self.object_position(i), self.object_quaternion(i), self.in_bin(i))
                 for i, a in enumerate(self.objects)]
+
+    def ground_truth(self, target: int | None = None) -> GroundTruth:
+        """Object meshes and centres of mass in the world frame, for oracles and labels."""
+        vertices = []
+        for index, asset in enumerate(self.objects):
+            rotation = self.data.xmat[self.body_ids[index]].reshape(3, 3)
+            vertices.append(asset.visual_vertices @ rotation.T + self.data.xpos[self.body_ids[index]])
+        return GroundTruth(tuple(a.name for a in self.objects), tuple(vertices), self.data.xipos[self.body_ids].copy(),
+                           self.arena.floor_z, target)
 
     # ------------------------------------------------------------ dropping
 
@@ -199,14 +233,19 @@ class Scene:
         """
         pending = list(range(len(self.objects)) if indices is None else indices)
         start = self.time
-        for _ in range(max_redrops + 1):
+        for attempt in range(max_redrops + 1):
             self._place_in_column(pending, rng)
-            self.settle()
+            settled = self.settle()
             pending = [i for i in range(len(self.objects)) if not self.in_bin(i)]
+            if not settled:
+                speed, spin = self.object_speeds()
+                pending = sorted(set(pending) | set(np.nonzero((speed > 0.01) | (spin > 0.3))[0].tolist()))
+            if not pending and attempt < max_redrops:
+                pending = [i for i in range(len(self.objects)) if self.wall_gap(i) < self.arena.wall_clearance]
             if not pending:
                 return self.time - start
         names = ", ".join(self.objects[i].name for i in pending)
-        raise SceneError(f"{names} left the bin {max_redrops + 1} times in a row; use fewer or smaller objects")
+        raise SceneError(f"{names} left the bin or kept moving {max_redrops + 1} drops in a row; use fewer or smaller objects")
 
     def _place_in_column(self, indices: Sequence[int], rng: np.random.Generator) -> None:
         """Stack the objects' bounding spheres above the bin centre, each with a random pose."""

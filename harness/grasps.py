@@ -1,0 +1,211 @@
+"""From an image-plane grasp to a top-down grasp in the world: pure geometry, no simulator.
+
+Every representation (OAR, triangle, rectangle) converts to an :class:`ImageGrasp`; this
+module turns it into a :class:`WorldGrasp` with paper A's eq. 11 check and a grasp depth
+found by stepping the jaws down the depth image, or says why it cannot.
+
+Image angles: ``theta`` is measured from the image's +u axis (right) toward image up
+(-v), counter-clockwise as the image is shown, and the arrow points from the grasp point
+toward the d1 jaw (the three-fingered hand's single finger).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from harness.observation import Observation, pixel_to_camera_point, transform_points
+
+
+@dataclass(frozen=True)
+class WorldGrasp:
+    """A top-down grasp in the world frame.
+
+    ``yaw`` is the direction of the arrow, from the grasp point toward the d1 jaw, about +z
+    from world +x, in [0, 2 pi).
+    """
+
+    point: np.ndarray
+    """Grasp point: (x, y) midway between the jaws; z the surface height seen there."""
+    yaw: float
+    opening: float
+    """Pre-grasp pad gap, metres."""
+    depth: float
+    """Height of the TCP (the pads' centres) when the fingers close, metres."""
+    width: float = 0.0
+    """The grasp width the policy asked for, metres."""
+
+
+@dataclass(frozen=True)
+class ImageGrasp:
+    """A grasp in the image: the common form that every representation converts to."""
+
+    u: float
+    v: float
+    theta: float
+    width_px: float
+    jaw_sizes_px: tuple[float, float] | None = None
+    """(d1, d2) footprints across the jaw axis in pixels; None: the gripper's own, mapped by depth."""
+    confidence: float = 1.0
+
+
+@dataclass(frozen=True)
+class JawGeometry:
+    """What the conversion needs to know of a gripper (all metres)."""
+
+    d1: float
+    d2: float
+    jaw_thickness: float
+    max_opening: float
+    reach_below_tcp: float
+    """How far the pads reach below the TCP."""
+    opening_margin: float = 0.02
+    """Pre-grasp gap beyond the grasp width."""
+
+
+@dataclass(frozen=True)
+class ConversionSettings:
+    jaw_clearance_m: float = 0.005
+    """D_th of eq. 11: each jaw must land at least this much below the grasp point."""
+    depth_step_m: float = 0.003
+    max_descent_m: float = 0.03
+    floor_margin_m: float = 0.003
+    """Pads stop this far above the platform."""
+
+
+@dataclass
+class Conversion:
+    """A converted grasp, or the reason it was refused, with the eq. 11 heights."""
+
+    grasp: WorldGrasp | None
+    reason: str = ""
+    heights: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.grasp is not None
+
+
+def _median_depth(depth: np.ndarray, u: float, v: float, radius: int = 2) -> float:
+    height, width = depth.shape
+    iu, iv = int(round(u)), int(round(v))
+    window = depth[max(0, iv - radius):min(height, iv + radius + 1), max(0, iu - radius):min(width, iu + radius + 1)]
+    valid = window[(window > 0) & np.isfinite(window)]
+    return float(np.median(valid)) if valid.size else float("nan")
+
+
+def _world_point(observation: Observation, u: float, v: float, depth: float) -> np.ndarray:
+    return transform_points(observation.camera_pose, pixel_to_camera_point(u, v, depth, observation.intrinsics))
+
+
+def _footprint_top(observation: Observation, heights: np.ndarray, centre: np.ndarray, axis: np.ndarray,
+                   along_px: float, across_px: float) -> float:
+    """Highest surface inside a jaw's rectangular footprint in the image."""
+    normal = np.array([-axis[1], axis[0]])
+    s = np.linspace(-0.5, 0.5, max(2, int(along_px) + 1))
+    t = np.linspace(-0.5, 0.5, max(2, int(across_px) + 1))
+    points = centre + np.outer(s * along_px, axis)[:, None, :] + np.outer(t * across_px, normal)[None, :, :]
+    points = points.reshape(-1, 2)
+    height, width = heights.shape
+    inside = (points[:, 0] >= 0) & (points[:, 0] <= width - 1) & (points[:, 1] >= 0) & (points[:, 1] <= height - 1)
+    if not inside.all():
+        return math.inf
+    cols, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
+    return float(np.nanmax(heights[rows, cols]))
+
+
+def surface_heights(observation: Observation) -> np.ndarray:
+    """World height of the surface seen at every pixel (NaN where depth is missing)."""
+    cloud = observation.point_cloud()
+    heights = cloud[..., 2].copy()
+    heights[~(observation.depth > 0)] = np.nan
+    return heights
+
+
+def image_to_world(
+    grasp: ImageGrasp,
+    observation: Observation,
+    jaws: JawGeometry,
+    floor_z: float,
+    settings: ConversionSettings = ConversionSettings(),
+    heights: np.ndarray | None = None,
+) -> Conversion:
+    """Convert an image-plane grasp; refusals name the check that failed.
+
+    ``heights`` (from :func:`surface_heights`) may be passed in when many candidates are
+    converted against the same observation.
+    """
+    numbers = (grasp.u, grasp.v, grasp.theta, grasp.width_px)
+    if not all(math.isfinite(x) for x in numbers):
+        return Conversion(None, f"not a number in the grasp {numbers}")
+    intrinsics = observation.intrinsics
+    if not (0 <= grasp.u <= intrinsics.width - 1 and 0 <= grasp.v <= intrinsics.height - 1):
+        return Conversion(None, f"grasp point ({grasp.u:.1f}, {grasp.v:.1f}) is outside the {intrinsics.width}x{intrinsics.height} image")
+    if grasp.width_px <= 0:
+        return Conversion(None, f"grasp width {grasp.width_px} px is not positive")
+    depth = _median_depth(observation.depth, grasp.u, grasp.v)
+    if not math.isfinite(depth):
+        return Conversion(None, "no depth at the grasp point")
+    point = _world_point(observation, grasp.u, grasp.v, depth)
+    axis = np.array([math.cos(grasp.theta), -math.sin(grasp.theta)])
+    half = grasp.width_px / 2
+    jaw1_px, jaw2_px = np.array([grasp.u, grasp.v]) + half * axis, np.array([grasp.u, grasp.v]) - half * axis
+    jaw1_world = _world_point(observation, *jaw1_px, depth)
+    jaw2_world = _world_point(observation, *jaw2_px, depth)
+    width = float(np.linalg.norm((jaw1_world - jaw2_world)[:2]))
+    direction = jaw1_world - jaw2_world
+    yaw = float(math.atan2(direction[1], direction[0]) % (2 * math.pi))
+    centre = (jaw1_world + jaw2_world) / 2
+    if width > jaws.max_opening:
+        return Conversion(None, f"grasp width {width * 1000:.0f} mm is more than the gripper opens ({jaws.max_opening * 1000:.0f} mm)")
+
+    heights = surface_heights(observation) if heights is None else heights
+    metres_per_px = depth / intrinsics.fx
+    d_xy = point[2] - floor_z
+    record = {"D_xy": d_xy}
+    for name, jaw_px in (("D_1", jaw1_px), ("D_2", jaw2_px)):
+        iu, iv = int(round(jaw_px[0])), int(round(jaw_px[1]))
+        if not (0 <= iu < intrinsics.width and 0 <= iv < intrinsics.height):
+            return Conversion(None, f"jaw {name[-1]} falls outside the image", record)
+        jaw_height = heights[iv, iu]
+        record[name] = float(jaw_height - floor_z)
+        if not d_xy - record[name] >= settings.jaw_clearance_m:
+            return Conversion(
+                None,
+                f"eq. 11: jaw {name[-1]} lands {1000 * (d_xy - record[name]):.1f} mm below the grasp point, "
+                f"less than D_th = {settings.jaw_clearance_m * 1000:.0f} mm",
+                record,
+            )
+
+    if grasp.jaw_sizes_px is not None:
+        d1_px, d2_px = grasp.jaw_sizes_px
+    else:
+        d1_px, d2_px = jaws.d1 / metres_per_px, jaws.d2 / metres_per_px
+    thickness_px = jaws.jaw_thickness / metres_per_px
+    # The jaws come down pre-opened by the margin, so each footprint starts that far outside its jaw centre.
+    outward = (min(width + jaws.opening_margin, jaws.max_opening) - width) / 2 / metres_per_px + thickness_px / 2
+    tops = [_footprint_top(observation, heights, jaw1_px + axis * outward, axis, thickness_px, d1_px),
+            _footprint_top(observation, heights, jaw2_px - axis * outward, axis, thickness_px, d2_px)]
+    record["footprint_top_1"], record["footprint_top_2"] = tops[0] - floor_z, tops[1] - floor_z
+    lowest = floor_z + jaws.reach_below_tcp + settings.floor_margin_m
+
+    def free(tcp_z: float) -> bool:
+        return tcp_z - jaws.reach_below_tcp > max(tops) + settings.floor_margin_m and tcp_z >= lowest
+
+    # Start at the grasp point's surface (or as low as the floor lets the pads go) and step down.
+    tcp_z = max(float(point[2]), lowest)
+    if not free(tcp_z):
+        return Conversion(None, "a jaw's footprint is blocked at the grasp point's height", record)
+    steps = int(settings.max_descent_m / settings.depth_step_m + 1e-9)
+    for _ in range(steps):
+        if tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9 or not free(tcp_z - settings.depth_step_m):
+            break
+        tcp_z -= settings.depth_step_m
+    if tcp_z - jaws.reach_below_tcp > point[2] - settings.jaw_clearance_m:
+        return Conversion(None, "the pads would not reach below the grasp point's surface", record)
+    record["grasp_depth"] = tcp_z - floor_z
+    opening = min(width + jaws.opening_margin, jaws.max_opening)
+    return Conversion(WorldGrasp(point=np.array([centre[0], centre[1], point[2]]), yaw=yaw, opening=opening,
+                                 depth=float(tcp_z), width=width), "", record)

@@ -1,0 +1,108 @@
+"""One trial, as the papers run it: observe, let the policy plan, select a grasp, execute.
+
+Selection follows paper A: candidates with confidence above the threshold, best first; the
+first that passes the image-to-world conversion (eq. 11 and the jaw-footprint check) is
+executed. Every refusal is kept, so a table can say why a policy proposed nothing usable.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+
+from harness.camera import OverheadCamera
+from harness.execution import AttemptRecord, Executor
+from harness.grasps import Conversion, ConversionSettings, ImageGrasp, image_to_world, surface_heights
+from policies.base import Policy
+
+NO_GRASP = "no_grasp"
+POLICY_ERROR = "policy_error"
+
+
+@dataclass
+class TrialResult:
+    outcome: str
+    """An :class:`harness.execution.Outcome` value, ``no_grasp`` or ``policy_error``."""
+    candidate: ImageGrasp | None = None
+    conversion: Conversion | None = None
+    attempt: AttemptRecord | None = None
+    candidates: int = 0
+    rejections: list[str] = field(default_factory=list)
+    planning_seconds: float = 0.0
+    detail: str = ""
+
+
+def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_threshold: float) -> tuple[int | None, Conversion | None, list[str]]:
+    """The first candidate above the threshold (by confidence) that converts."""
+    rejections = []
+    ranked = sorted(range(len(candidates)), key=lambda i: -candidates[i].confidence)
+    for index in ranked:
+        candidate = candidates[index]
+        if not candidate.confidence > confidence_threshold:
+            rejections.append(f"#{index}: confidence {candidate.confidence:.2f} <= {confidence_threshold}")
+            continue
+        conversion = conversion_for(candidate)
+        if conversion.ok:
+            return index, conversion, rejections
+        rejections.append(f"#{index}: {conversion.reason}")
+    return None, None, rejections
+
+
+def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target: int | None = None,
+              confidence_threshold: float = 0.5, settings: ConversionSettings = ConversionSettings(),
+              hold_seconds: float = 0.0) -> TrialResult:
+    scene = executor.scene
+    observation = camera.observe()
+    jaws = executor.gripper.jaws()
+    truth = scene.ground_truth(target) if policy.needs_ground_truth else None
+    start = time.perf_counter()
+    try:
+        candidates = list(policy.plan(observation, jaws, truth))
+    except Exception as exc:  # a third-party policy's failure is recorded, never fatal
+        return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
+                           planning_seconds=time.perf_counter() - start)
+    planning = time.perf_counter() - start
+    heights = surface_heights(observation)
+    index, conversion, rejections = select_grasp(
+        candidates,
+        lambda c: image_to_world(c, observation, jaws, scene.arena.floor_z, settings, heights),
+        confidence_threshold,
+    )
+    if index is None or conversion is None or conversion.grasp is None:
+        detail = "the policy proposed nothing" if not candidates else f"none of {len(candidates)} candidates was usable"
+        return TrialResult(NO_GRASP, candidates=len(candidates), rejections=rejections, planning_seconds=planning, detail=detail)
+    record = executor.attempt(conversion.grasp, hold_seconds=hold_seconds)
+    return TrialResult(record.outcome.value, candidates[index], conversion, record, len(candidates), rejections, planning,
+                       record.detail)
+
+
+def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: str, seed: int,
+               recorder_factory=None, hold_seconds: float = 0.0):
+    """Drop one object of a set at a seeded random pose and make one trial at it.
+
+    Returns the result, the scene and the recorder (if ``recorder_factory`` made one).
+    """
+    import numpy as np
+
+    from harness import assets
+    from harness.errors import ObjectSetError
+    from harness.grippers import make_gripper
+    from harness.scene import Scene
+
+    object_set = assets.load_object_set(set_name)
+    specs = {spec.name: spec for spec in object_set.objects}
+    if object_name not in specs:
+        raise ObjectSetError(f"object set {set_name!r} has no object {object_name!r}; it has: {', '.join(sorted(specs))}")
+    scene = Scene([assets.load_object(specs[object_name])], gripper=make_gripper(gripper_name))
+    scene.drop(np.random.default_rng(seed))
+    camera = OverheadCamera(scene)
+    recorder = recorder_factory(scene) if recorder_factory else None
+    executor = Executor(scene, on_tick=recorder)
+    try:
+        result = run_trial(executor, camera, policy, target=0, hold_seconds=hold_seconds)
+    finally:
+        camera.close()
+        if recorder is not None:
+            recorder.finish()
+    return result, scene, recorder

@@ -1,0 +1,27 @@
+"""Policies by name: the built-in ones and any that a package registers under the
+``harness.policies`` entry-point group."""
+
+from __future__ import annotations
+
+from importlib.metadata import entry_points
+
+from harness.errors import HarnessError
+from policies.base import Policy
+from policies.oracle import OraclePolicy
+
+BUILTIN: dict[str, type[Policy]] = {OraclePolicy.name: OraclePolicy}
+ENTRY_POINT_GROUP = "harness.policies"
+
+
+def available() -> dict[str, type[Policy]]:
+    policies = dict(BUILTIN)
+    for entry in entry_points(group=ENTRY_POINT_GROUP):
+        policies.setdefault(entry.name, entry.load())
+    return policies
+
+
+def make_policy(name: str) -> Policy:
+    policies = available()
+    if name not in policies:
+        raise HarnessError(f"unknown policy {name!r}; available: {', '.join(sorted(policies))}")
+    return policies[name]()

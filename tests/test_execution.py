@@ -1,0 +1,106 @@
+"""Physical grasp attempts: outcomes are decided by physics, and the grippers hold."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness import assets
+from harness.camera import OverheadCamera
+from harness.execution import Executor, Outcome
+from harness.grasps import WorldGrasp
+from harness.grippers import GRIPPERS, make_gripper
+from harness.errors import HarnessError
+from harness.scene import Scene
+from harness.trial import grasp_once, run_trial
+from policies.oracle import OraclePolicy
+
+
+def _object(name: str) -> assets.ObjectAsset:
+    return assets.load_object(assets.catalog()[name])
+
+
+def _placed(names_and_xy: list[tuple[str, float, float]], gripper: str = "three-finger") -> Scene:
+    """Objects set down upright at given spots and settled (no random drop)."""
+    scene = Scene([_object(name) for name, _, _ in names_and_xy], gripper=make_gripper(gripper))
+    for index, (_, x, y) in enumerate(names_and_xy):
+        half_height = scene.objects[index].extents[2] / 2
+        scene.set_object_pose(index, [x, y, scene.arena.floor_z + half_height + 0.002], [1, 0, 0, 0])
+    scene.settle()
+    return scene
+
+
+def _top(scene: Scene, index: int) -> float:
+    return float(scene.ground_truth().vertices[index][:, 2].max())
+
+
+def test_a_grasp_3_cm_beside_the_object_is_judged_empty():
+    scene = _placed([("061_foam_brick", 0.0, 0.0)])
+    gripper = scene.gripper
+    extent_y = scene.objects[0].extents[1] / 2
+    point = np.array([0.0, extent_y + 0.03 + 0.01, _top(scene, 0)])  # jaws close along x, 3 cm past the brick's side
+    grasp = WorldGrasp(point, yaw=0.0, opening=0.06, depth=scene.arena.floor_z + gripper.reach_below_tcp(0.06) + 0.004)
+    record = Executor(scene).attempt(grasp)
+    assert record.outcome is Outcome.EMPTY
+    assert record.transported == [] and record.held_after_close == []
+
+
+def test_a_grasp_whose_jaw_comes_down_on_another_object_is_blocked():
+    scene = _placed([("056_tennis_ball", 0.0, 0.0), ("077_rubiks_cube", 0.085, 0.0)])
+    top = _top(scene, 0)
+    grasp = WorldGrasp(np.array([0.0, 0.0, top]), yaw=0.0, opening=0.09, depth=top - 0.03)
+    record = Executor(scene).attempt(grasp)
+    assert record.outcome is Outcome.BLOCKED
+    assert not record.reached_depth
+    assert "077_rubiks_cube" in record.detail
+
+
+@pytest.mark.parametrize("gripper", sorted(GRIPPERS))
+@pytest.mark.parametrize("name", ["011_banana", "025_mug", "073-a_lego_duplo"])
+def test_the_oracle_transports_objects_to_the_receptacle(gripper, name):
+    result, scene, _ = grasp_once("known", name, OraclePolicy(), gripper, seed=1)
+    assert result.outcome == Outcome.SUCCESS.value, (result.detail, result.rejections[:3])
+    assert result.attempt.transported == [name]
+    index = 0
+    x, y, _ = scene.object_position(index)
+    rx, ry = scene.arena.receptacle_centre
+    assert abs(x - rx) < scene.arena.receptacle_inner / 2 and abs(y - ry) < scene.arena.receptacle_inner / 2
+
+
+def test_a_held_object_does_not_creep_during_a_5_s_hold():
+    result, _, _ = grasp_once("known", "055_baseball", OraclePolicy(), "three-finger", seed=2, hold_seconds=5.0)
+    assert result.outcome == Outcome.SUCCESS.value
+    assert result.attempt.hold_slip_m is not None and result.attempt.hold_slip_m < 0.005
+
+
+def test_physics_divergence_is_judged_invalid():
+    scene = _placed([("056_tennis_ball", 0.0, 0.0)])
+    ball_dof = scene.dof_adr[0]
+
+    def poison(phase: str) -> None:
+        if phase == "close":
+            scene.data.qvel[ball_dof] = np.nan
+
+    top = _top(scene, 0)
+    record = Executor(scene, on_tick=poison).attempt(WorldGrasp(np.array([0.0, 0.0, top]), 0.0, 0.09, top - 0.03))
+    assert record.outcome is Outcome.INVALID
+    assert "non-finite" in record.detail or "mjWARN_BAD" in record.detail
+
+
+def test_the_oracle_goes_through_image_plane_conversion():
+    scene = _placed([("013_apple", 0.05, -0.04)])
+    result = run_trial(Executor(scene), OverheadCamera(scene), OraclePolicy(), target=0)
+    assert result.candidate is not None and result.conversion is not None and result.conversion.ok
+    assert {"D_xy", "D_1", "D_2", "grasp_depth"} <= set(result.conversion.heights)
+    assert result.attempt.target == "013_apple"
+
+
+def test_both_grippers_report_their_jaws_and_openings():
+    for name in GRIPPERS:
+        gripper = make_gripper(name)
+        Scene([], gripper=gripper)
+        jaws = gripper.jaws()
+        assert 0 < jaws.d1 <= jaws.d2 and 0.09 < jaws.max_opening < 0.14
+        assert gripper.angle_for_opening(0.03) > gripper.angle_for_opening(0.08)
+    with pytest.raises(HarnessError, match="available: parallel, three-finger"):
+        make_gripper("robotiq")

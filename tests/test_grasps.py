@@ -1,0 +1,107 @@
+"""Image-plane grasp conversion on synthetic depth images (no simulator)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.grasps import ConversionSettings, ImageGrasp, JawGeometry, image_to_world
+from harness.observation import CameraIntrinsics, Observation
+
+K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
+CAMERA_Z = 0.8
+JAWS = JawGeometry(d1=0.02, d2=0.06, jaw_thickness=0.02, max_opening=0.12, reach_below_tcp=0.015)
+
+
+def _looking_down() -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = [0.0, 0.0, CAMERA_Z]
+    return pose
+
+
+def _scene(boxes: list[tuple[float, float, float, float, float]]) -> Observation:
+    """A flat floor at z = 0 with boxes (x0, x1, y0, y1, height) in world metres."""
+    heights = np.zeros((K.height, K.width))
+    v, u = np.mgrid[0 : K.height, 0 : K.width]
+    for x0, x1, y0, y1, h in boxes:
+        # A point of height h at (x, y) appears at u = cx + fx x / (Z - h), v = cy - fy y / (Z - h).
+        x = (u - K.cx) * (CAMERA_Z - h) / K.fx
+        y = -(v - K.cy) * (CAMERA_Z - h) / K.fy
+        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        heights[inside] = np.maximum(heights[inside], h)
+    depth = (CAMERA_Z - heights).astype(np.float32)
+    return Observation(np.zeros((K.height, K.width, 3), np.uint8), depth, K, _looking_down(), 0.0)
+
+
+def _grasp_across_box(theta: float = 0.0, box_half: float = 0.02, height: float = 0.05) -> ImageGrasp:
+    scale = K.fx / (CAMERA_Z - height)
+    return ImageGrasp(u=K.cx, v=K.cy, theta=theta, width_px=2 * box_half * scale)
+
+
+def test_grasp_across_a_box_converts_with_eq11_heights_and_stepped_depth():
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05)])
+    conversion = image_to_world(_grasp_across_box(), observation, JAWS, floor_z=0.0)
+    assert conversion.ok, conversion.reason
+    grasp = conversion.grasp
+    np.testing.assert_allclose(grasp.point, [0.0, 0.0, 0.05], atol=1e-3)
+    assert grasp.width == pytest.approx(0.04, abs=1e-3)
+    assert grasp.opening == pytest.approx(0.04 + JAWS.opening_margin, abs=1e-3)
+    assert grasp.yaw == pytest.approx(0.0, abs=1e-6)
+    # Free space beside the box: the TCP steps down the full 30 mm in 3 mm steps.
+    assert grasp.depth == pytest.approx(0.05 - 0.03, abs=1e-6)
+    assert conversion.heights["D_xy"] - conversion.heights["D_1"] >= 0.005
+
+
+def test_arrow_angle_follows_the_image_convention():
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05)])
+    # theta = pi/2 points to image up, which is world +y for a camera looking straight down.
+    up = image_to_world(_grasp_across_box(math.pi / 2), observation, JAWS, 0.0).grasp
+    assert up.yaw == pytest.approx(math.pi / 2, abs=1e-6)
+    left = image_to_world(_grasp_across_box(math.pi), observation, JAWS, 0.0).grasp
+    assert left.yaw == pytest.approx(math.pi, abs=1e-6)
+
+
+def test_low_object_depth_stops_above_the_floor():
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.012)])
+    grasp = image_to_world(_grasp_across_box(height=0.012), observation, JAWS, 0.0).grasp
+    assert grasp.depth == pytest.approx(JAWS.reach_below_tcp + ConversionSettings().floor_margin_m, abs=1e-6)
+
+
+def test_eq11_refuses_a_jaw_that_lands_on_a_neighbour():
+    neighbour = (0.02, 0.08, -0.04, 0.04, 0.05)  # as tall as the target and touching its +x side
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05), neighbour])
+    conversion = image_to_world(_grasp_across_box(), observation, JAWS, 0.0)
+    assert not conversion.ok and "eq. 11: jaw 1" in conversion.reason
+
+
+def test_a_jaw_footprint_on_a_taller_neighbour_is_refused():
+    neighbour = (0.035, 0.08, -0.04, 0.04, 0.10)  # leaves a gap at the jaw centre but fills its footprint
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05), neighbour])
+    conversion = image_to_world(_grasp_across_box(), observation, JAWS, 0.0)
+    assert not conversion.ok and "footprint" in conversion.reason
+
+
+def test_jaw_clearance_is_a_setting():
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05), (0.02, 0.08, -0.04, 0.04, 0.047)])
+    strict = image_to_world(_grasp_across_box(), observation, JAWS, 0.0, ConversionSettings(jaw_clearance_m=0.005))
+    loose = image_to_world(_grasp_across_box(), observation, JAWS, 0.0, ConversionSettings(jaw_clearance_m=0.002))
+    assert not strict.ok and "eq. 11" in strict.reason
+    assert "eq. 11" not in loose.reason
+
+
+@pytest.mark.parametrize(
+    ("grasp", "reason"),
+    [
+        (ImageGrasp(float("nan"), 10, 0, 10), "not a number"),
+        (ImageGrasp(500, 10, 0, 10), "outside"),
+        (ImageGrasp(-1, 10, 0, 10), "outside"),
+        (ImageGrasp(100, 80, 0, -3), "not positive"),
+        (ImageGrasp(100, 80, 0, 400), "more than the gripper opens"),
+    ],
+)
+def test_bad_grasps_are_refused_with_the_reason(grasp, reason):
+    conversion = image_to_world(grasp, _scene([]), JAWS, 0.0)
+    assert not conversion.ok and reason in conversion.reason
