@@ -75,12 +75,64 @@ def scene_figures(set_name: str = "known", objects: int = 10, seeds: range = ran
     }
 
 
-def run(out: Path) -> dict:
-    _pin_to_one_core()
-    figures = {
-        "machine": {"platform": platform.platform(), "processor": platform.processor(), "cores_used": 1},
-        "scene": scene_figures(),
+def grasp_figures(objects: int, attempts: int = 10, gripper: str = "three-finger", set_name: str = "known") -> dict:
+    """Wall seconds per oracle attempt and simulated/real time, in scenes of ``objects`` objects."""
+    from harness.camera import OverheadCamera
+    from harness.execution import Executor
+    from harness.grippers import make_gripper
+    from harness.scene import Scene, sample_objects
+    from harness.trial import run_trial
+    from policies.oracle import OraclePolicy
+
+    walls, sims, outcomes = [], [], []
+    for seed in range(attempts):
+        rng = np.random.default_rng(seed)
+        scene = Scene(sample_objects(set_name, objects, rng), gripper=make_gripper(gripper))
+        scene.drop(rng)
+        camera = OverheadCamera(scene)
+        result = run_trial(Executor(scene), camera, OraclePolicy(), target=0 if objects == 1 else None)
+        camera.close()
+        outcomes.append(result.outcome)
+        if result.attempt is not None:
+            walls.append(result.attempt.wall_seconds)
+            sims.append(result.attempt.sim_seconds)
+    return {
+        "objects": objects,
+        "gripper": gripper,
+        "attempts": len(walls),
+        "wall_seconds_per_attempt_mean": float(np.mean(walls)),
+        "wall_seconds_per_attempt_max": float(np.max(walls)),
+        "sim_seconds_per_attempt_mean": float(np.mean(sims)),
+        "sim_to_real_ratio": float(np.sum(sims) / np.sum(walls)),
+        "successes": outcomes.count("success"),
     }
+
+
+def oracle_table(set_name: str, repeats: int, grippers: tuple[str, ...] = ("three-finger", "parallel")) -> list[dict]:
+    """Every object of a set, ``repeats`` times at seeded random poses, per gripper: one row per attempt."""
+    from harness import assets
+    from harness.trial import grasp_once
+    from policies.oracle import OraclePolicy
+
+    rows = []
+    for gripper in grippers:
+        for spec in assets.load_object_set(set_name).objects:
+            for repeat in range(repeats):
+                result, _, _ = grasp_once(set_name, spec.name, OraclePolicy(), gripper, seed=1000 + repeat)
+                rows.append({"gripper": gripper, "object": spec.name, "seed": 1000 + repeat, "outcome": result.outcome,
+                             "detail": result.detail,
+                             "wall_seconds": result.attempt.wall_seconds if result.attempt else 0.0})
+    return rows
+
+
+def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
+    _pin_to_one_core()
+    figures: dict = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cores_used": 1}}
+    if "scene" in parts:
+        figures["scene"] = scene_figures()
+    if "grasp" in parts:
+        figures["grasp_single"] = grasp_figures(objects=1)
+        figures["grasp_clutter10"] = grasp_figures(objects=10)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=2))
     return figures

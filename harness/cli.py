@@ -132,17 +132,100 @@ def cmd_grasp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _print_summary(summary) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    if summary.empty:
+        print("no attempts were made")
+        return
+    table = Table("protocol", "gripper", "M", "objects", "attempts", "success %", "95 % CI", "failures",
+                  title="success rates")
+    for row in summary.itertuples():
+        failures = ", ".join(f"{name[9:]} {getattr(row, name)}" for name in summary.columns
+                             if name.startswith("failures_") and getattr(row, name))
+        table.add_row(row.protocol, row.gripper, str(row.objects_per_scene), row.group, str(row.attempts),
+                      f"{100 * row.success_rate:.2f}", f"{100 * row.ci95_low:.1f}-{100 * row.ci95_high:.1f}",
+                      failures or "-")
+    Console().print(table)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from harness import protocols
+    from harness.campaign import run_campaign
+    from harness.grippers import GRIPPERS
+    from harness.runner import SetSpec
+    from policies.registry import make_policy
+
+    protocol = protocols.load(args.protocol, protocols.parse_overrides(args.override))
+    make_policy(args.policy)  # an unknown name fails here, listing the available ones
+    grippers = sorted(GRIPPERS) if args.gripper == "all" else [args.gripper]
+    for gripper in grippers:
+        if gripper not in GRIPPERS:
+            raise HarnessError(f"unknown gripper {gripper!r}; available: {', '.join(sorted(GRIPPERS))}, all")
+    groups = args.objects or list(protocol.groups)
+    for group in groups:
+        assets.load_object_set(group)
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    run_id = f"{protocol.name}-{args.policy}"
+    specs = [SetSpec(protocol, args.policy, g, group, seed, run_id=run_id) for g in grippers for group in groups
+             for seed in seeds]
+    out = Path(args.out or f"results/{protocol.name}-{args.policy}")
+    result = run_campaign(specs, out, workers=args.workers, backend=args.backend, resume=args.resume)
+    _print_summary(result.summary)
+    print(f"results in {out}: trials.csv ({len(result.trials)} attempts), summary.csv, manifest.json")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from harness.campaign import rebuild
+
+    out = Path(args.dir)
+    result = rebuild(out)
+    _print_summary(result.summary)
+    print(f"rebuilt {out}/trials.csv, {out}/summary.csv and {out}/summary.png")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from harness import protocols
+    from harness.reproduce import reproduce
+
+    out = Path(args.out or f"results/{args.table}-{args.policy}")
+    layout, path = reproduce(args.table, args.policy, args.seed, out, args.workers, args.backend, args.resume,
+                             protocols.parse_overrides(args.override))
+    print(layout.to_string(index=False))
+    print(f"paper-layout table written to {path}; all rows in {out}/trials.csv")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
     from harness import bench
 
-    figures = bench.run(Path(args.out))
-    table = Table("figure", "value", title="scene benchmark (one core)")
-    for key, value in figures["scene"].items():
-        table.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
-    Console().print(table)
+    if args.oracle_table:
+        import pandas as pd
+
+        rows = pd.DataFrame(bench.oracle_table(args.set, args.repeats))
+        out = Path(args.out).with_name("oracle_attempts.csv")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        rows.to_csv(out, index=False)
+        table = rows.pivot_table(index="object", columns="gripper", values="outcome",
+                                 aggfunc=lambda o: f"{(o == 'success').sum()}/{len(o)}")
+        print(table.to_string())
+        print(rows.groupby("gripper")["outcome"].value_counts().to_string())
+        print(f"attempts written to {out}")
+        return 0
+    figures = bench.run(Path(args.out), tuple(args.parts))
+    for part, values in figures.items():
+        if part == "machine":
+            continue
+        table = Table("figure", "value", title=f"{part} (one core)")
+        for key, value in values.items():
+            table.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
+        Console().print(table)
     print(f"figures written to {args.out}")
     return 0
 
@@ -174,6 +257,35 @@ def build_parser() -> argparse.ArgumentParser:
     scene.add_argument("--out", required=True)
     scene.set_defaults(func=cmd_scene)
 
+    run = commands.add_parser("run", help="run a protocol and write trials.csv, summary.csv and manifest.json")
+    run.add_argument("--protocol", required=True, help="a name in protocols/ or a path to a .toml file")
+    run.add_argument("--policy", required=True)
+    run.add_argument("--gripper", default="three-finger", help="three-finger, parallel or all")
+    run.add_argument("--objects", nargs="+", help="object sets (default: the protocol's groups)")
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seeds", type=int, default=1, help="how many consecutive seeds, one set each")
+    run.add_argument("--workers", type=int, default=1)
+    run.add_argument("--backend", default="local", choices=["local", "ray"])
+    run.add_argument("--out", help="results folder (default results/PROTOCOL-POLICY)")
+    run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    run.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="change one protocol rule")
+    run.set_defaults(func=cmd_run)
+
+    report = commands.add_parser("report", help="rebuild the tables and a PNG chart of a run folder")
+    report.add_argument("dir")
+    report.set_defaults(func=cmd_report)
+
+    reproduce = commands.add_parser("reproduce", help="a paper's grid, laid out as the paper's table")
+    reproduce.add_argument("table", choices=["table5", "table4b"])
+    reproduce.add_argument("--policy", required=True)
+    reproduce.add_argument("--seed", type=int, default=0)
+    reproduce.add_argument("--workers", type=int, default=1)
+    reproduce.add_argument("--backend", default="local", choices=["local", "ray"])
+    reproduce.add_argument("--out")
+    reproduce.add_argument("--resume", action="store_true")
+    reproduce.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE")
+    reproduce.set_defaults(func=cmd_reproduce)
+
     grasp = commands.add_parser("grasp", help="one grasp attempt at one object, with an optional video")
     grasp.add_argument("--set", default="known")
     grasp.add_argument("--object", required=True)
@@ -186,6 +298,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")
+    bench.add_argument("--parts", nargs="+", default=["scene", "grasp"], choices=["scene", "grasp"])
+    bench.add_argument("--oracle-table", action="store_true",
+                       help="instead: every object of --set, --repeats times, with both grippers and the oracle")
+    bench.add_argument("--set", default="known")
+    bench.add_argument("--repeats", type=int, default=5)
     bench.set_defaults(func=cmd_bench)
     return parser
 

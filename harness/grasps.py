@@ -192,7 +192,8 @@ def image_to_world(
     lowest = floor_z + jaws.reach_below_tcp + settings.floor_margin_m
 
     def free(tcp_z: float) -> bool:
-        return tcp_z - jaws.reach_below_tcp > max(tops) + settings.floor_margin_m and tcp_z >= lowest
+        # 0.1 mm of slack: the floor's own depth pixels are the footprint's top in free space.
+        return tcp_z - jaws.reach_below_tcp >= max(tops) + settings.floor_margin_m - 1e-4 and tcp_z >= lowest - 1e-9
 
     # Start at the grasp point's surface (or as low as the floor lets the pads go) and step down.
     tcp_z = max(float(point[2]), lowest)

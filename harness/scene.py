@@ -29,6 +29,10 @@ if TYPE_CHECKING:
 CAMERA_NAME = "overhead"
 SIDE_CAMERA_NAME = "side"
 """For videos of attempts only; policies see the overhead camera."""
+SHELF_ORIGIN = (3.0, -1.5)
+"""Where objects wait while they are not in the scene: a floor far from the bin, one spot each."""
+SHELF_COLUMNS = 10
+SHELF_PITCH = 0.35
 SIDE_CAMERA_POS = (0.95, -0.35, 0.65)
 SIDE_CAMERA_TARGET = (0.0, 0.15, 0.08)
 
@@ -45,6 +49,8 @@ class ArenaConfig:
     receptacle_centre: tuple[float, float] = (0.0, 0.50)
     receptacle_inner: float = 0.24
     receptacle_wall_height: float = 0.10
+    drop_radius: float = 0.10
+    """Objects are released above a random point of this disc around the bin centre."""
     wall_clearance: float = 0.03
     """Objects that settle closer than this to a bin wall are re-dropped (best effort): the papers'
     objects lay on an open platform, where no wall stands beside them."""
@@ -84,6 +90,9 @@ def build_arena(config: ArenaConfig, camera: CameraIntrinsics, options: PhysicsO
                        diffuse=[0.5, 0.5, 0.5])
     root.worldbody.add("geom", name="table", type="box", size=[0.8, 0.8, 0.02], pos=[0, 0, -0.02],
                        rgba=[0.55, 0.42, 0.30, 1])
+    root.worldbody.add("geom", name="shelf", type="box", size=[SHELF_COLUMNS * SHELF_PITCH / 2 + 0.2, 2.0, 0.02],
+                       pos=[SHELF_ORIGIN[0] + SHELF_COLUMNS * SHELF_PITCH / 2, SHELF_ORIGIN[1] + 1.8, -0.02],
+                       rgba=[0.3, 0.3, 0.3, 1])
     bin_body = root.worldbody.add("body", name="bin")
     _open_box(bin_body, "bin", config.bin_inner, config.bin_wall_height, config, [0.62, 0.64, 0.66, 1])
     receptacle = root.worldbody.add("body", name="receptacle", pos=[*config.receptacle_centre, 0])
@@ -161,6 +170,8 @@ class Scene:
         for index, body in enumerate(self.body_ids):
             self.geom_object[self.model.geom_bodyid == body] = index
         self.radii = np.array([float(np.linalg.norm(a.extents) / 2) for a in self.objects])
+        self.active = set(range(len(self.objects)))
+        """Objects in the workspace; the others wait on the shelf (see :meth:`park`)."""
         for index in range(len(self.objects)):
             self.park(index)
         if gripper is not None:
@@ -183,9 +194,17 @@ class Scene:
         self.data.qpos[adr + 3:adr + 7] = np.asarray(quaternion) / np.linalg.norm(quaternion)
         self.data.qvel[dof:dof + 6] = 0.0
 
+    def remove(self, index: int) -> None:
+        """Take an object out of the workspace (to the shelf)."""
+        self.active.discard(index)
+        self.park(index)
+
     def park(self, index: int) -> None:
-        """Move an object out of the workspace, to a spot of its own beyond the table, at rest."""
-        self.set_object_pose(index, [2.0 + 0.4 * index, 2.0, 0.5], [1.0, 0.0, 0.0, 0.0])
+        """Move an object out of the workspace to a spot of its own on the shelf, out of every view."""
+        row, column = divmod(index, SHELF_COLUMNS)
+        x = SHELF_ORIGIN[0] + SHELF_PITCH * column
+        y = SHELF_ORIGIN[1] + SHELF_PITCH * row
+        self.set_object_pose(index, [x, y, self.radii[index] + 0.01], [1.0, 0.0, 0.0, 0.0])
 
     def object_position(self, index: int) -> np.ndarray:
         return self.data.xpos[self.body_ids[index]].copy()
@@ -215,13 +234,18 @@ class Scene:
                 for i, a in enumerate(self.objects)]
 
     def ground_truth(self, target: int | None = None) -> GroundTruth:
-        """Object meshes and centres of mass in the world frame, for oracles and labels."""
+        """Meshes and centres of mass of the objects in the workspace, world frame, for oracles and labels.
+
+        ``target`` is an object index of this scene; in the result it indexes the listed objects.
+        """
+        indices = sorted(self.active)
         vertices = []
-        for index, asset in enumerate(self.objects):
+        for index in indices:
             rotation = self.data.xmat[self.body_ids[index]].reshape(3, 3)
-            vertices.append(asset.visual_vertices @ rotation.T + self.data.xpos[self.body_ids[index]])
-        return GroundTruth(tuple(a.name for a in self.objects), tuple(vertices), self.data.xipos[self.body_ids].copy(),
-                           self.arena.floor_z, target)
+            vertices.append(self.objects[index].visual_vertices @ rotation.T + self.data.xpos[self.body_ids[index]])
+        return GroundTruth(tuple(self.objects[i].name for i in indices), tuple(vertices),
+                           self.data.xipos[self.body_ids[indices]].copy(), self.arena.floor_z,
+                           indices.index(target) if target in indices else None)
 
     # ------------------------------------------------------------ dropping
 
@@ -231,17 +255,20 @@ class Scene:
         Returns the simulated seconds it took. Raises :class:`SceneError` if objects keep
         leaving the bin.
         """
-        pending = list(range(len(self.objects)) if indices is None else indices)
+        pending = sorted(self.active if indices is None else indices)
+        self.active |= set(pending)
         start = self.time
         for attempt in range(max_redrops + 1):
             self._place_in_column(pending, rng)
             settled = self.settle()
-            pending = [i for i in range(len(self.objects)) if not self.in_bin(i)]
+            active = sorted(self.active)
+            pending = [i for i in active if not self.in_bin(i)]
             if not settled:
                 speed, spin = self.object_speeds()
-                pending = sorted(set(pending) | set(np.nonzero((speed > 0.01) | (spin > 0.3))[0].tolist()))
+                moving = {i for i in active if speed[i] > 0.01 or spin[i] > 0.3}
+                pending = sorted(set(pending) | moving)
             if not pending and attempt < max_redrops:
-                pending = [i for i in range(len(self.objects)) if self.wall_gap(i) < self.arena.wall_clearance]
+                pending = [i for i in active if self.wall_gap(i) < self.arena.wall_clearance]
             if not pending:
                 return self.time - start
         names = ", ".join(self.objects[i].name for i in pending)
@@ -250,12 +277,12 @@ class Scene:
     def _place_in_column(self, indices: Sequence[int], rng: np.random.Generator) -> None:
         """Stack the objects' bounding spheres above the bin centre, each with a random pose."""
         z = self.arena.floor_z + 0.02 + max(
-            (self.object_position(i)[2] + self.radii[i] for i in range(len(self.objects)) if i not in indices),
+            (self.object_position(i)[2] + self.radii[i] for i in self.active if i not in indices),
             default=0.0,
         )
         for index in indices:
             z += self.radii[index]
-            radius, angle = 0.05 * np.sqrt(rng.random()), 2 * np.pi * rng.random()
+            radius, angle = self.arena.drop_radius * np.sqrt(rng.random()), 2 * np.pi * rng.random()
             self.set_object_pose(index, [radius * np.cos(angle), radius * np.sin(angle), z], random_quaternion(rng))
             z += self.radii[index] + 0.005
         mujoco.mj_forward(self.model, self.data)

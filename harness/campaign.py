@@ -1,0 +1,161 @@
+"""A run: many sets, on local worker processes or a Ray cluster, with progress and final tables.
+
+Sets are independent (each has its own scene and seed), so results do not depend on the
+number of workers or the backend; ``trials.csv`` lists the sets in the run's own order.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from harness import results
+from harness.errors import HarnessError
+from harness.protocols import Protocol
+from harness.runner import SetSpec, check_output_folder, run_set
+
+
+@dataclass
+class CampaignResult:
+    out: Path
+    trials: pd.DataFrame
+    summary: pd.DataFrame
+
+
+def expected_attempts(spec: SetSpec) -> int:
+    """A lower bound on a set's attempts, for the progress bar."""
+    from harness import assets
+
+    protocol = spec.protocol
+    objects = protocol.objects_used or len(assets.load_object_set(spec.group).objects)
+    if protocol.kind == "quota":
+        return min(protocol.max_attempts, objects * protocol.successes_per_object)
+    if protocol.kind == "attempts":
+        return min(protocol.max_attempts, objects * protocol.attempts_per_object)
+    return min(protocol.max_attempts, protocol.rounds)
+
+
+def _count_rows(out: Path, set_ids: list[str]) -> tuple[int, int]:
+    """Rows and successes written so far (the files are flushed per attempt)."""
+    rows = successes = 0
+    for path in results.set_files(out, set_ids):
+        if path.exists():
+            with path.open() as stream:
+                lines = stream.read().splitlines()[1:]
+            rows += len(lines)
+            successes += sum(1 for line in lines if ",success," in line)
+    return rows, successes
+
+
+def _check_resume(out: Path, manifest: dict) -> None:
+    path = out / "manifest.json"
+    if not path.exists():
+        return
+    previous = json.loads(path.read_text())
+    for key in ("sets", "policy"):
+        if previous.get(key) != manifest.get(key):
+            raise HarnessError(f"--resume: {out} holds a different run ({key} differs); use another --out")
+    for name, info in manifest["protocols"].items():
+        if previous["protocols"].get(name, {}).get("sha256") != info["sha256"]:
+            raise HarnessError(f"--resume: protocol {name!r} changed since {out} was started; use another --out")
+
+
+def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str = "local", resume: bool = False,
+                 weights: dict[str, str] | None = None, show_progress: bool = True) -> CampaignResult:
+    from tqdm import tqdm
+
+    if not specs:
+        raise HarnessError("nothing to run: no sets")
+    check_output_folder(out, resume)
+    protocols: dict[str, Protocol] = {s.protocol.name: s.protocol for s in specs}
+    set_ids = [s.set_id for s in specs]
+    if len(set(set_ids)) != len(set_ids):
+        raise HarnessError("two sets have the same id; give each a different seed, gripper or group")
+    manifest = results.manifest(protocols, set_ids, sorted({s.seed for s in specs}), specs[0].policy, weights or {},
+                                sys.argv)
+    if resume:
+        _check_resume(out, manifest)
+    results.write_manifest(out, manifest)
+
+    total = sum(expected_attempts(s) for s in specs)
+    bar = tqdm(total=total, unit="attempt", desc=f"{len(specs)} set(s)", disable=not show_progress)
+
+    def refresh() -> None:
+        rows, successes = _count_rows(out, set_ids)
+        bar.total = max(bar.total, rows)
+        bar.n = rows
+        bar.set_postfix_str(f"success {100 * successes / rows:.1f}%" if rows else "")
+        bar.refresh()
+
+    refresh()
+    try:
+        if backend == "ray":
+            _run_ray(specs, out, workers, refresh)
+        elif backend == "local" and workers <= 1:
+            for spec in specs:
+                run_set(spec, out, on_row=lambda _row: refresh())
+        elif backend == "local":
+            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+                futures = [pool.submit(run_set, spec, out) for spec in specs]
+                while not all(f.done() for f in futures):
+                    time.sleep(0.5)
+                    refresh()
+                for future in futures:
+                    future.result()
+        else:
+            raise HarnessError(f"unknown backend {backend!r}; use local or ray")
+    finally:
+        refresh()
+        bar.close()
+    trials = results.assemble_trials(out, set_ids)
+    summary = results.summarize(trials, protocols)
+    results.write_summary(out, summary)
+    return CampaignResult(out, trials, summary)
+
+
+def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise HarnessError("--backend ray needs Ray: pip install -e '.[ray]'") from exc
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(run_set)
+        pending = [remote.remote(spec, out) for spec in specs]
+        while pending:
+            done, pending = ray.wait(pending, timeout=0.5)
+            for ref in done:
+                ray.get(ref)
+            refresh()
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def rebuild(out: Path) -> CampaignResult:
+    """``report``: trials.csv and summary.csv again from the per-set rows, plus a chart."""
+    from harness import protocols as protocol_files
+
+    path = out / "manifest.json"
+    if not path.exists():
+        raise HarnessError(f"{out} has no manifest.json: it is not a run folder")
+    manifest = json.loads(path.read_text())
+    protocols = {}
+    for name, info in manifest["protocols"].items():
+        effective = dict(info["effective"], groups=tuple(info["effective"]["groups"]))
+        protocols[name] = protocol_files.Protocol(**effective, text=info["text"], source=Path(info["file"]))
+    trials = results.assemble_trials(out, manifest["sets"])
+    summary = results.summarize(trials, protocols)
+    results.write_summary(out, summary)
+    if not summary.empty:
+        results.chart(summary, out / "summary.png")
+    return CampaignResult(out, trials, summary)

@@ -1,0 +1,400 @@
+"""The protocol runner: replays the papers' trial rules, one set at a time, crash-safe.
+
+A *set* (protocol, policy, gripper, object group, seed) is the unit of work. Each set
+writes ``sets/<id>.csv``, one row flushed per attempt, and a checkpoint of everything
+the next attempt depends on (counters, the random generator, the full MuJoCo state).
+Every attempt starts from a state that went through that checkpoint, in an interrupted
+run and an uninterrupted one alike, so ``--resume`` continues exactly where it stopped.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from harness import assets
+from harness.camera import OverheadCamera
+from harness.errors import HarnessError, SceneError
+from harness.execution import Executor, Outcome
+from harness.grasps import ConversionSettings
+from harness.grippers import make_gripper
+from harness.protocols import Protocol
+from harness.scene import Scene
+from harness.trial import NO_GRASP, TrialResult, run_trial
+
+COLUMNS = [
+    "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
+    "object", "consecutive_failures", "grasp_u", "grasp_v", "grasp_theta", "grasp_width_px", "confidence",
+    "world_x", "world_y", "world_z", "world_yaw", "opening_m", "depth_m", "outcome", "failure_type", "counted",
+    "credited", "transported", "replaced", "detail", "sim_seconds", "planning_seconds", "wall_seconds",
+]
+TIMING_COLUMNS = ("planning_seconds", "wall_seconds")
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+@dataclass(frozen=True)
+class SetSpec:
+    protocol: Protocol
+    policy: str
+    gripper: str
+    group: str
+    seed: int
+    run_id: str = ""
+
+    @property
+    def set_id(self) -> str:
+        return f"{self.protocol.name}-{self.policy}-{self.gripper}-{self.group}-m{self.protocol.objects_per_scene}-s{self.seed}"
+
+
+@dataclass
+class _Counters:
+    attempt: int = 0
+    round: int = 0
+    consecutive: int = 0
+    successes: dict[str, int] = field(default_factory=dict)
+    attempts_of: dict[str, int] = field(default_factory=dict)
+    queue: list[int] = field(default_factory=list)
+    """Objects waiting to enter the workspace (quota) or to be tried (attempts)."""
+    active: list[int] = field(default_factory=list)
+    done: bool = False
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class SetRunner:
+    """Runs one set to its end, or resumes it from its checkpoint."""
+
+    def __init__(self, spec: SetSpec, out: Path, policy_factory: Callable[[], object],
+                 on_row: Callable[[dict], None] | None = None) -> None:
+        self.spec, self.protocol = spec, spec.protocol
+        self.out = out
+        self.rows_path = out / "sets" / f"{spec.set_id}.csv"
+        self.state_path = out / "sets" / f"{spec.set_id}.state.npz"
+        self.policy = policy_factory()
+        self.on_row = on_row
+        object_set = assets.load_object_set(spec.group)
+        self.rng = np.random.default_rng(spec.seed)
+        self.object_group = spec.group
+        self.settings = ConversionSettings(jaw_clearance_m=self.protocol.jaw_clearance_m)
+        used = self.protocol.objects_used or len(object_set.objects)
+        if used > len(object_set.objects):
+            raise HarnessError(f"protocol {self.protocol.name!r} uses {used} objects but set {spec.group!r} has "
+                               f"{len(object_set.objects)}")
+        chosen = sorted(int(i) for i in self.rng.permutation(len(object_set.objects))[:used])
+        self.specs = [object_set.objects[i] for i in chosen]
+        self.scene = Scene([assets.load_object(s) for s in self.specs], gripper=make_gripper(spec.gripper))
+        self.scene.active = set()
+        for index in range(len(self.specs)):
+            self.scene.park(index)
+        self.camera = OverheadCamera(self.scene)
+        self.executor = Executor(self.scene)
+        self.names = [s.name for s in self.specs]
+        self.counters = _Counters()
+
+    # ------------------------------------------------------------ checkpoint
+
+    def _save(self, pending_row: dict | None) -> None:
+        state = np.empty(mujoco.mj_stateSize(self.scene.model, _STATE_SPEC))
+        mujoco.mj_getState(self.scene.model, self.scene.data, state, _STATE_SPEC)
+        meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
+                "active": sorted(self.scene.active), "pending_row": pending_row}
+        buffer = io.BytesIO()
+        np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
+        _atomic_write(self.state_path, buffer.getvalue())
+
+    def _canonical_state(self) -> None:
+        """Pass the state through what a checkpoint keeps, so a resumed run continues identically."""
+        state = np.empty(mujoco.mj_stateSize(self.scene.model, _STATE_SPEC))
+        mujoco.mj_getState(self.scene.model, self.scene.data, state, _STATE_SPEC)
+        mujoco.mj_resetData(self.scene.model, self.scene.data)
+        mujoco.mj_setState(self.scene.model, self.scene.data, state, _STATE_SPEC)
+        mujoco.mj_forward(self.scene.model, self.scene.data)
+
+    def _load(self) -> bool:
+        if not self.state_path.exists():
+            return False
+        with np.load(self.state_path) as data:
+            meta = json.loads(str(data["meta"]))
+            mujoco.mj_resetData(self.scene.model, self.scene.data)
+            mujoco.mj_setState(self.scene.model, self.scene.data, data["physics"], _STATE_SPEC)
+            mujoco.mj_forward(self.scene.model, self.scene.data)
+        counters = meta["counters"]
+        self.counters = _Counters(**counters)
+        self.rng.bit_generator.state = meta["rng"]
+        self.scene.active = set(meta["active"])
+        written = self._rows_written()
+        if meta["pending_row"] is not None and written < self.counters.attempt:
+            self._append(meta["pending_row"])
+        return True
+
+    def _rows_written(self) -> int:
+        if not self.rows_path.exists():
+            return 0
+        with self.rows_path.open(newline="") as stream:
+            return max(0, sum(1 for _ in csv.reader(stream)) - 1)
+
+    def _append(self, row: dict) -> None:
+        new = not self.rows_path.exists()
+        with self.rows_path.open("a", newline="") as stream:
+            writer = csv.DictWriter(stream, fieldnames=COLUMNS)
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+            stream.flush()
+            os.fsync(stream.fileno())
+        if self.on_row:
+            self.on_row(row)
+
+    # ------------------------------------------------------------ the set
+
+    def run(self) -> None:
+        self.rows_path.parent.mkdir(parents=True, exist_ok=True)
+        if not self._load():
+            self._start()
+            self._canonical_state()
+            self._save(None)
+        while not self.counters.done:
+            row = self._one_attempt()
+            self._canonical_state()
+            self._save(row)
+            self._append(row)
+        self.camera.close()
+
+    def _drop(self, indices: list[int]) -> None:
+        try:
+            self.scene.drop(self.rng, indices)
+        except SceneError:
+            # Objects that keep leaving the bin are placed one by one at the centre as a last resort.
+            for index in indices:
+                self.scene.drop(self.rng, [index], max_redrops=6)
+
+    def _start(self) -> None:
+        protocol, counters = self.protocol, self.counters
+        order = [int(i) for i in self.rng.permutation(len(self.specs))]
+        counters.successes = {n: 0 for n in self.names}
+        counters.attempts_of = {n: 0 for n in self.names}
+        if protocol.kind == "clear":
+            counters.queue = order
+            self._new_round()
+        else:
+            counters.queue = order
+            self._fill()
+
+    def _fill(self) -> None:
+        """Bring objects from the queue into the workspace until it holds M (quota) or one (attempts)."""
+        counters = self.counters
+        limit = self.protocol.objects_per_scene
+        entering = []
+        while counters.queue and len(self.scene.active) + len(entering) < limit:
+            entering.append(counters.queue.pop(0))
+        if entering:
+            self._drop(entering)
+        counters.active = sorted(self.scene.active)
+        if not self.scene.active:
+            counters.done = True
+
+    def _new_round(self) -> None:
+        counters, protocol = self.counters, self.protocol
+        for index in list(self.scene.active):
+            self.scene.remove(index)
+        if counters.round >= protocol.rounds:
+            counters.done = True
+            return
+        chosen = [int(i) for i in self.rng.choice(len(self.specs), size=min(protocol.objects_per_scene, len(self.specs)),
+                                                   replace=False)]
+        counters.round += 1
+        counters.consecutive = 0
+        if protocol.placement == "packed":
+            self._place_upright(chosen)
+        else:
+            self._drop(chosen)
+        counters.active = sorted(self.scene.active)
+
+    def _place_upright(self, indices: list[int]) -> None:
+        """Packed scenes: objects set down upright at random non-overlapping spots, then settled."""
+        placed: list[tuple[np.ndarray, float]] = []
+        half = self.scene.arena.bin_inner / 2
+        for index in indices:
+            radius = float(np.linalg.norm(self.scene.objects[index].extents[:2]) / 2)
+            for _ in range(200):
+                xy = self.rng.uniform(-half + radius + 0.02, half - radius - 0.02, 2)
+                if all(np.linalg.norm(xy - other) > radius + r + 0.005 for other, r in placed):
+                    break
+            placed.append((xy, radius))
+            height = self.scene.objects[index].extents[2] / 2
+            yaw = self.rng.uniform(0, 2 * np.pi)
+            self.scene.set_object_pose(index, [xy[0], xy[1], self.scene.arena.floor_z + height + 0.002],
+                                       [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+            self.scene.active.add(index)
+        self.scene.settle()
+
+    def _credit(self, result: TrialResult) -> str | None:
+        """The object the attempt is credited with (success, or one of several taken at random)."""
+        attempt = result.attempt
+        if attempt is None:
+            return None
+        if result.outcome == Outcome.SUCCESS.value:
+            return attempt.transported[0]
+        if result.outcome == Outcome.MULTIPLE.value and self.protocol.multiple_counts_as_success:
+            taken = attempt.transported or attempt.held_after_close
+            return str(self.rng.choice(sorted(taken))) if taken else None
+        return None
+
+    def _one_attempt(self) -> dict:
+        protocol, counters, scene = self.protocol, self.counters, self.scene
+        if protocol.kind == "attempts":
+            # Paper B: every trial of an object starts from a fresh random pose.
+            self._drop(sorted(scene.active))
+        target = next(iter(scene.active)) if len(scene.active) == 1 else None
+        result = run_trial(self.executor, self.camera, self.policy, target=target,
+                           confidence_threshold=protocol.confidence_threshold, settings=self.settings)
+        counters.attempt += 1
+        credited = self._credit(result)
+        replaced: list[str] = []
+        counted = result.outcome != Outcome.INVALID.value
+        before = counters.consecutive
+        in_receptacle = [i for i in sorted(scene.active) if self.executor._in_receptacle(i)]
+
+        if result.outcome == Outcome.INVALID.value:
+            # The attempt does not count; the scene is rebuilt from scratch.
+            for index in range(len(self.specs)):
+                scene.park(index)
+            self._drop(sorted(scene.active))
+            replaced = [self.names[i] for i in sorted(scene.active)]
+        elif credited is not None:
+            counters.consecutive = 0
+            counters.successes[credited] += 1
+            index = self.names.index(credited)
+            others = [i for i in in_receptacle if i != index]
+            if protocol.kind == "attempts":
+                pass  # the object stays; the next trial drops it afresh
+            else:
+                scene.remove(index)
+                for i in others:
+                    scene.remove(i)
+                back = others if protocol.kind == "quota" else []
+                if protocol.kind == "quota" and counters.successes[credited] < protocol.successes_per_object:
+                    back.append(index)
+                if back:
+                    self._drop(back)
+                    replaced = [self.names[i] for i in back]
+        else:
+            counters.consecutive += 1
+            for index in in_receptacle:  # transported but not credited: back into the bin
+                scene.remove(index)
+                if protocol.kind != "clear":
+                    self._drop([index])
+            strays = [i for i in sorted(scene.active) if not scene.in_bin(i)]
+            if strays:
+                if protocol.kind == "clear":
+                    for index in strays:
+                        scene.remove(index)
+                else:
+                    self._drop(strays)
+                    replaced += [self.names[i] for i in strays]
+            if protocol.kind == "quota" and counters.consecutive >= protocol.max_consecutive_failures:
+                self._drop(sorted(scene.active))
+                replaced = [self.names[i] for i in sorted(scene.active)]
+                counters.consecutive = 0
+
+        focus = credited or (result.attempt.target if result.attempt else None)
+        if focus is None and target is not None:
+            focus = self.names[target]
+        if focus in counters.attempts_of and counted:
+            counters.attempts_of[focus] += 1
+        self._advance(result, focus)
+        return self._row(result, credited, focus, before, counted, replaced)
+
+    def _advance(self, result: TrialResult, focus: str | None) -> None:
+        """Retire objects at quota, bring in the next ones, end rounds and sets."""
+        protocol, counters, scene = self.protocol, self.counters, self.scene
+        if protocol.kind == "quota":
+            self._fill()
+        elif protocol.kind == "attempts":
+            current = next(iter(scene.active), None)
+            if current is not None and counters.attempts_of[self.names[current]] >= protocol.attempts_per_object:
+                scene.remove(current)
+            self._fill()
+        else:
+            ended = (not scene.active or result.outcome == NO_GRASP
+                     or counters.consecutive >= protocol.max_consecutive_failures)
+            if ended:
+                self._new_round()
+        counters.active = sorted(scene.active)
+        if counters.attempt >= protocol.max_attempts:
+            counters.done = True
+
+    def _row(self, result: TrialResult, credited: str | None, focus: str | None, consecutive: int, counted: bool,
+             replaced: list[str]) -> dict:
+        spec, candidate = self.spec, result.candidate
+        grasp = result.conversion.grasp if result.conversion and result.conversion.grasp else None
+        attempt = result.attempt
+        success = credited is not None
+        return {
+            "run_id": spec.run_id, "set_id": spec.set_id, "protocol": self.protocol.name, "policy": spec.policy,
+            "gripper": spec.gripper, "seed": spec.seed, "objects_per_scene": self.protocol.objects_per_scene,
+            "group": spec.group, "attempt": self.counters.attempt, "round": self.counters.round,
+            "object": focus or "", "consecutive_failures": consecutive,
+            "grasp_u": _num(candidate.u if candidate else None), "grasp_v": _num(candidate.v if candidate else None),
+            "grasp_theta": _num(candidate.theta if candidate else None),
+            "grasp_width_px": _num(candidate.width_px if candidate else None),
+            "confidence": _num(candidate.confidence if candidate else None),
+            "world_x": _num(grasp.point[0] if grasp else None), "world_y": _num(grasp.point[1] if grasp else None),
+            "world_z": _num(grasp.depth if grasp else None), "world_yaw": _num(grasp.yaw if grasp else None),
+            "opening_m": _num(grasp.opening if grasp else None), "depth_m": _num(grasp.depth if grasp else None),
+            "outcome": "success" if success else result.outcome,
+            "failure_type": "" if success else result.outcome,
+            "counted": counted, "credited": credited or "",
+            "transported": ";".join(attempt.transported) if attempt else "",
+            "replaced": ";".join(replaced),
+            "detail": (result.detail or ("" if success else "; ".join(result.rejections[:2])))[:300],
+            "sim_seconds": _num(attempt.sim_seconds if attempt else 0.0),
+            "planning_seconds": _num(result.planning_seconds),
+            "wall_seconds": _num(attempt.wall_seconds if attempt else 0.0),
+        }
+
+
+def _num(value: float | None) -> str:
+    return "" if value is None else f"{float(value):.6g}"
+
+
+def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None) -> Path:
+    """Run (or resume) one set; returns its rows file."""
+    from policies.registry import make_policy
+
+    runner = SetRunner(spec, out, lambda: make_policy(spec.policy), on_row)
+    runner.run()
+    return runner.rows_path
+
+
+def check_output_folder(out: Path, resume: bool) -> None:
+    """Refuse to overwrite results and fail early on a folder that cannot be written."""
+    if out.exists() and any(out.iterdir()) and not resume:
+        raise HarnessError(f"{out} already holds results; pass --resume to continue that run, or choose another --out")
+    try:
+        (out / "sets").mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"x" * 65536)
+        probe.unlink()
+    except OSError as exc:
+        raise HarnessError(f"cannot write results to {out}: {exc.strerror or exc}") from exc
