@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from harness.protocols import Protocol
@@ -143,7 +144,7 @@ def chart(summary: pd.DataFrame, path: Path) -> Path:
 
     labels = [f"{r.gripper}\nM={r.objects_per_scene} {r.group}" for r in summary.itertuples()]
     rates = summary["success_rate"].to_numpy() * 100
-    errors = [rates - summary["ci95_low"].to_numpy() * 100, summary["ci95_high"].to_numpy() * 100 - rates]
+    errors = np.clip([rates - summary["ci95_low"].to_numpy() * 100, summary["ci95_high"].to_numpy() * 100 - rates], 0, None)
     figure, axis = plt.subplots(figsize=(max(4, 1.2 * len(labels)), 3.6))
     axis.bar(range(len(labels)), rates, yerr=errors, capsize=4, color="#4c78a8")
     axis.set_xticks(range(len(labels)), labels, fontsize=7)

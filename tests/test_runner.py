@@ -1,0 +1,160 @@
+"""The protocol runner's rules, its tables, worker-count independence and crash safety."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harness import protocols, runner
+from harness.campaign import rebuild, run_campaign
+from harness.errors import HarnessError
+from harness.execution import AttemptRecord, Outcome
+from harness.results import wilson_interval
+from harness.runner import TIMING_COLUMNS, SetSpec
+from harness.trial import TrialResult
+from policies import registry
+from policies.base import Policy
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+class ProposesNothing(Policy):
+    name = "nothing"
+
+    def plan(self, observation, jaws, ground_truth=None):
+        return []
+
+
+@pytest.fixture
+def scripted(monkeypatch):
+    monkeypatch.setitem(registry.BUILTIN, ProposesNothing.name, ProposesNothing)
+
+
+def _specs(protocol: str, policy: str = "oracle", grippers=("three-finger",), overrides=None) -> list[SetSpec]:
+    loaded = protocols.load(protocol, overrides or {})
+    return [SetSpec(loaded, policy, g, loaded.groups[0], 0, run_id="test") for g in grippers]
+
+
+def _without_timing(path: Path) -> pd.DataFrame:
+    return pd.read_csv(path, dtype=str, keep_default_na=False).drop(columns=list(TIMING_COLUMNS))
+
+
+def test_smoke_with_the_oracle_and_a_summary_consistent_with_the_rows(tmp_path):
+    result = run_campaign(_specs("smoke"), tmp_path / "run", show_progress=False)
+    trials = pd.read_csv(tmp_path / "run" / "trials.csv", keep_default_na=False)
+    summary = pd.read_csv(tmp_path / "run" / "summary.csv")
+    counted = trials[trials["counted"]]
+    successes = int((counted["outcome"] == "success").sum())
+    assert summary.loc[0, "attempts"] == len(counted) and summary.loc[0, "successes"] == successes
+    low, high = wilson_interval(successes, len(counted))
+    assert summary.loc[0, "ci95_low"] == pytest.approx(low) and summary.loc[0, "ci95_high"] == pytest.approx(high)
+    # Quotas retire objects: each of the two objects is credited exactly twice, and then the set ends.
+    assert sorted(trials["credited"].value_counts().to_dict().values()) == [2, 2]
+    assert summary.loc[0, "objects_short_of_quota"] == 0
+    assert (tmp_path / "run" / "manifest.json").exists()
+    rebuilt = rebuild(tmp_path / "run")
+    pd.testing.assert_frame_equal(rebuilt.summary.reset_index(drop=True), result.summary.reset_index(drop=True),
+                                  check_dtype=False)
+    assert (tmp_path / "run" / "summary.png").exists()
+
+
+def test_five_failures_trigger_a_re_place_and_the_cap_ends_a_hopeless_set(tmp_path, scripted):
+    specs = _specs("smoke", policy="nothing", overrides={"max_attempts": "11"})
+    result = run_campaign(specs, tmp_path / "run", show_progress=False)
+    rows = result.trials
+    assert len(rows) == 11 and (rows["outcome"] == "no_grasp").all()
+    replaced = rows[rows["replaced"] != ""]["attempt"].astype(int).tolist()
+    assert replaced == [5, 10]
+    assert rows["consecutive_failures"].astype(int).tolist() == [0, 1, 2, 3, 4, 0, 1, 2, 3, 4, 0]
+    assert result.summary.loc[0, "objects_short_of_quota"] == 2  # reported, not dropped silently
+
+
+def test_a_double_grasp_sends_exactly_one_object_to_the_receptacle(tmp_path, monkeypatch):
+    real = runner.run_trial
+    calls = []
+
+    def double_grasp(executor, camera, policy, **kwargs):
+        scene = executor.scene
+        if calls:
+            return real(executor, camera, policy, **kwargs)
+        calls.append(1)
+        taken = sorted(scene.active)[:2]
+        for k, index in enumerate(taken):
+            x, y = scene.arena.receptacle_centre
+            scene.set_object_pose(index, [x - 0.05 + 0.1 * k, y, 0.06], [1, 0, 0, 0])
+        scene.settle()
+        names = [scene.objects[i].name for i in taken]
+        record = AttemptRecord(Outcome.MULTIPLE, target=names[0], transported=names)
+        return TrialResult(Outcome.MULTIPLE.value, attempt=record)
+
+    monkeypatch.setattr(runner, "run_trial", double_grasp)
+    specs = _specs("clutter5", overrides={"successes_per_object": "1", "objects_used": "5", "max_attempts": "1"})
+    spec = specs[0]
+    set_runner = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
+    set_runner.run()
+    row = pd.read_csv(set_runner.rows_path, keep_default_na=False).iloc[0]
+    taken = row["transported"].split(";")
+    assert row["outcome"] == "success" and row["credited"] in taken
+    other = next(name for name in taken if name != row["credited"])
+    assert row["replaced"] == other
+    scene = set_runner.scene
+    assert set_runner.counters.successes[row["credited"]] == 1 and set_runner.counters.successes[other] == 0
+    assert scene.in_bin(set_runner.names.index(other))
+    assert set_runner.names.index(row["credited"]) not in scene.active
+
+
+def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
+    specs = _specs("smoke", grippers=("three-finger", "parallel"))
+    run_campaign(specs, tmp_path / "one", workers=1, show_progress=False)
+    run_campaign(specs, tmp_path / "two", workers=2, show_progress=False)
+    pd.testing.assert_frame_equal(_without_timing(tmp_path / "one" / "trials.csv"),
+                                  _without_timing(tmp_path / "two" / "trials.csv"))
+
+
+def test_a_run_killed_mid_set_and_resumed_equals_an_uninterrupted_run(tmp_path):
+    command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", "oracle"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True, cwd=REPO, env=env)
+    interrupted = tmp_path / "killed"
+    process = subprocess.Popen([*command, "--out", str(interrupted)], cwd=REPO, env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rows = interrupted / "sets" / "smoke-oracle-three-finger-known-m1-s0.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not rows.exists() or len(rows.read_text().splitlines()) < 3):
+        time.sleep(0.05)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert len(rows.read_text().splitlines()) < 5, "the run finished before it could be killed"
+    done = subprocess.run([*command, "--out", str(interrupted), "--resume"], capture_output=True, cwd=REPO, env=env,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    pd.testing.assert_frame_equal(_without_timing(tmp_path / "whole" / "trials.csv"),
+                                  _without_timing(interrupted / "trials.csv"))
+
+
+def test_an_existing_run_is_never_overwritten_and_a_bad_folder_is_refused_at_start(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "trials.csv").write_text("precious\n")
+    with pytest.raises(HarnessError, match="already holds results; pass --resume"):
+        run_campaign(_specs("smoke"), out, show_progress=False)
+    assert (out / "trials.csv").read_text() == "precious\n"
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(HarnessError, match="cannot write results"):
+        run_campaign(_specs("smoke"), blocker / "run", show_progress=False)
+
+
+def test_unknown_policy_lists_the_available_ones(capsys):
+    from harness.cli import main
+
+    assert main(["run", "--protocol", "smoke", "--policy", "nope"]) == 2
+    assert "unknown policy 'nope'; available: oracle" in capsys.readouterr().err
