@@ -291,7 +291,13 @@ class KinovaKG3(Gripper):
         self.finger_dof = {f: model.jnt_dofadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
         self.finger_actuators = {f: model.actuator(f"{prefix}finger_{f}").id for f in self._active}
         self._pads = np.array([model.geom(f"{prefix}pad_{f}").id for f in (1, 2, 3)])
+        self._jaw_axis_yaw = 0.0
+        self._jaw_axis_yaw = self._measure_jaw_axis(model)
         self._measure_openings(model)
+
+    def _measure_jaw_axis(self, model: mujoco.MjModel) -> float:
+        """The KG-3's jaw axis is the hand's +x: finger 1 faces the middle of the pair."""
+        return 0.0
 
     def _pad_faces(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[int, np.ndarray]:
         faces = {}
@@ -346,7 +352,7 @@ class KinovaKG3(Gripper):
 
     @property
     def jaw_axis_yaw(self) -> float:
-        return 0.0
+        return self._jaw_axis_yaw
 
     @property
     def pad_geoms(self) -> np.ndarray:
@@ -388,18 +394,7 @@ class KinovaParallel(KinovaKG3):
     single_finger_torque = 1.5
     paired_finger_torque = 1.5
 
-    @property
-    def jaw_axis_yaw(self) -> float:
-        return self._jaw_axis_yaw
-
-    def bind(self, model: mujoco.MjModel) -> None:
-        self._jaw_axis_yaw = 0.0
-        Gripper.bind(self, model)
-        prefix = self._hand_prefix
-        self.finger_qpos = {f: model.jnt_qposadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
-        self.finger_dof = {f: model.jnt_dofadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
-        self.finger_actuators = {f: model.actuator(f"{prefix}finger_{f}").id for f in self._active}
-        self._pads = np.array([model.geom(f"{prefix}pad_{f}").id for f in (1, 2, 3)])
+    def _measure_jaw_axis(self, model: mujoco.MjModel) -> float:
         data = mujoco.MjData(model)
         for finger in (1, 2):
             data.qpos[self.finger_qpos[finger]] = self.reference_angle
@@ -407,8 +402,7 @@ class KinovaParallel(KinovaKG3):
         mujoco.mj_kinematics(model, data)
         faces = self._pad_faces(model, data)
         direction = faces[1] - faces[2]
-        self._jaw_axis_yaw = float(np.arctan2(direction[1], direction[0]))
-        self._measure_openings(model)
+        return float(np.arctan2(direction[1], direction[0]))
 
 
 GRIPPERS: dict[str, type[Gripper]] = {cls.name: cls for cls in (KinovaKG3, KinovaParallel)}

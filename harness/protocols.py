@@ -46,6 +46,9 @@ class Protocol:
     jaw_clearance_m: float = 0.005
     max_attempts: int = 600
     """Hard cap on attempts per set: a policy that never succeeds still terminates."""
+    max_attempts_per_object: int = 40
+    """Quota protocols: an object tried this often without reaching its quota is retired and reported
+    short of quota, so one ungraspable object cannot use up the set's attempts."""
     multiple_counts_as_success: bool = True
     """Paper A: several objects in one grasp -> one, at random, goes to the receptacle and is credited."""
     rounds: int = 20
@@ -73,7 +76,8 @@ def _check(protocol: Protocol, where: str) -> None:
         fail("kind", f"use one of {', '.join(KINDS)}")
     if protocol.placement not in PLACEMENTS:
         fail("placement", f"use one of {', '.join(PLACEMENTS)}")
-    for name in ("objects_per_scene", "successes_per_object", "attempts_per_object", "max_attempts", "rounds"):
+    for name in ("objects_per_scene", "successes_per_object", "attempts_per_object", "max_attempts", "rounds",
+                 "max_attempts_per_object"):
         if getattr(protocol, name) < 1:
             fail(name, "it must be a whole number of at least 1")
     if protocol.objects_used < 0:

@@ -49,6 +49,8 @@ def paper_layout(table: str, summary: pd.DataFrame) -> pd.DataFrame:
                     continue
                 c = cell.iloc[0]
                 ours = f"{100 * c.success_rate:.2f} [{100 * c.ci95_low:.1f}-{100 * c.ci95_high:.1f}] n={c.attempts}"
+                if c.steps > c.attempts:
+                    ours += f" +{c.steps - c.attempts} no-grasp"
                 row[label] = ours + (f" (paper {paper:.2f})" if paper is not None else "")
             rows.append(row)
     return pd.DataFrame(rows)

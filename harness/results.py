@@ -21,6 +21,9 @@ from harness.protocols import Protocol
 
 FAILURE_TYPES = ("blocked", "pushed", "dropped", "empty", "multiple", "no_grasp", "policy_error", "invalid")
 CELL = ["protocol", "policy", "gripper", "objects_per_scene", "group"]
+NOT_EXECUTED = ("no_grasp", "policy_error")
+"""Steps in which no grasp was executed. The papers' success rates are per executed grasp, so these are
+counted apart (``steps``, ``success_rate_incl_no_grasp``); they still count toward consecutive failures."""
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -58,12 +61,15 @@ def summarize(trials: pd.DataFrame, protocols: dict[str, Protocol]) -> pd.DataFr
     rows = []
     for key, cell in frame.groupby(CELL, sort=False):
         counted = cell[cell["counted"]]
-        successes = int((counted["outcome"] == "success").sum())
-        attempts = len(counted)
+        executed = counted[~counted["outcome"].isin(NOT_EXECUTED)]
+        successes = int((executed["outcome"] == "success").sum())
+        attempts = len(executed)
         low, high = wilson_interval(successes, attempts)
         row = dict(zip(CELL, key))
         row.update(attempts=attempts, successes=successes,
                    success_rate=successes / attempts if attempts else math.nan, ci95_low=low, ci95_high=high,
+                   steps=len(counted),
+                   success_rate_incl_no_grasp=successes / len(counted) if len(counted) else math.nan,
                    invalid=int((~cell["counted"]).sum()), sets=cell["set_id"].nunique())
         for failure in FAILURE_TYPES:
             row[f"failures_{failure}"] = int((cell["failure_type"] == failure).sum())

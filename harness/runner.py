@@ -35,7 +35,7 @@ COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
     "object", "consecutive_failures", "grasp_u", "grasp_v", "grasp_theta", "grasp_width_px", "confidence",
     "world_x", "world_y", "world_z", "world_yaw", "opening_m", "depth_m", "outcome", "failure_type", "counted",
-    "credited", "transported", "replaced", "detail", "sim_seconds", "planning_seconds", "wall_seconds",
+    "credited", "transported", "replaced", "retired", "detail", "sim_seconds", "planning_seconds", "wall_seconds",
 ]
 TIMING_COLUMNS = ("planning_seconds", "wall_seconds")
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -262,6 +262,7 @@ class SetRunner:
 
     def _one_attempt(self) -> dict:
         protocol, counters, scene = self.protocol, self.counters, self.scene
+        active_at_start = set(scene.active)
         if protocol.kind == "attempts":
             # Paper B: every trial of an object starts from a fresh random pose.
             self._drop(sorted(scene.active))
@@ -323,12 +324,18 @@ class SetRunner:
         if focus in counters.attempts_of and counted:
             counters.attempts_of[focus] += 1
         self._advance(result, focus)
-        return self._row(result, credited, focus, before, counted, replaced)
+        retired = sorted(self.names[i] for i in active_at_start - scene.active)
+        return self._row(result, credited, focus, before, counted, replaced, retired)
 
     def _advance(self, result: TrialResult, focus: str | None) -> None:
         """Retire objects at quota, bring in the next ones, end rounds and sets."""
         protocol, counters, scene = self.protocol, self.counters, self.scene
         if protocol.kind == "quota":
+            for index in sorted(scene.active):
+                name = self.names[index]
+                if (counters.attempts_of[name] >= protocol.max_attempts_per_object
+                        and counters.successes[name] < protocol.successes_per_object):
+                    scene.remove(index)
             self._fill()
         elif protocol.kind == "attempts":
             current = next(iter(scene.active), None)
@@ -345,7 +352,7 @@ class SetRunner:
             counters.done = True
 
     def _row(self, result: TrialResult, credited: str | None, focus: str | None, consecutive: int, counted: bool,
-             replaced: list[str]) -> dict:
+             replaced: list[str], retired: list[str]) -> dict:
         spec, candidate = self.spec, result.candidate
         grasp = result.conversion.grasp if result.conversion and result.conversion.grasp else None
         attempt = result.attempt
@@ -366,7 +373,7 @@ class SetRunner:
             "failure_type": "" if success else result.outcome,
             "counted": counted, "credited": credited or "",
             "transported": ";".join(attempt.transported) if attempt else "",
-            "replaced": ";".join(replaced),
+            "replaced": ";".join(replaced), "retired": ";".join(retired),
             "detail": (result.detail or ("" if success else "; ".join(result.rejections[:2])))[:300],
             "sim_seconds": _num(attempt.sim_seconds if attempt else 0.0),
             "planning_seconds": _num(result.planning_seconds),

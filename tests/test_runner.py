@@ -51,7 +51,7 @@ def test_smoke_with_the_oracle_and_a_summary_consistent_with_the_rows(tmp_path):
     result = run_campaign(_specs("smoke"), tmp_path / "run", show_progress=False)
     trials = pd.read_csv(tmp_path / "run" / "trials.csv", keep_default_na=False)
     summary = pd.read_csv(tmp_path / "run" / "summary.csv")
-    counted = trials[trials["counted"]]
+    counted = trials[trials["counted"] & ~trials["outcome"].isin(["no_grasp", "policy_error"])]
     successes = int((counted["outcome"] == "success").sum())
     assert summary.loc[0, "attempts"] == len(counted) and summary.loc[0, "successes"] == successes
     low, high = wilson_interval(successes, len(counted))
