@@ -68,7 +68,8 @@ def _check_resume(out: Path, manifest: dict) -> None:
 
 
 def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str = "local", resume: bool = False,
-                 weights: dict[str, str] | None = None, show_progress: bool = True) -> CampaignResult:
+                 weights: dict[str, str] | None = None, show_progress: bool = True,
+                 snapshots: str = "none") -> CampaignResult:
     from tqdm import tqdm
 
     if not specs:
@@ -97,13 +98,13 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     refresh()
     try:
         if backend == "ray":
-            _run_ray(specs, out, workers, refresh)
+            _run_ray(specs, out, workers, refresh, snapshots)
         elif backend == "local" and workers <= 1:
             for spec in specs:
-                run_set(spec, out, on_row=lambda _row: refresh())
+                run_set(spec, out, on_row=lambda _row: refresh(), snapshots=snapshots)
         elif backend == "local":
             with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = [pool.submit(run_set, spec, out) for spec in specs]
+                futures = [pool.submit(run_set, spec, out, None, snapshots) for spec in specs]
                 while not all(f.done() for f in futures):
                     time.sleep(0.5)
                     refresh()
@@ -120,7 +121,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     return CampaignResult(out, trials, summary)
 
 
-def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh) -> None:
+def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: str) -> None:
     try:
         import ray
     except ImportError as exc:
@@ -130,7 +131,7 @@ def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh) -> None:
         ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(run_set)
-        pending = [remote.remote(spec, out) for spec in specs]
+        pending = [remote.remote(spec, out, None, snapshots) for spec in specs]
         while pending:
             done, pending = ray.wait(pending, timeout=0.5)
             for ref in done:

@@ -171,7 +171,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     specs = [SetSpec(protocol, args.policy, g, group, seed, run_id=run_id) for g in grippers for group in groups
              for seed in seeds]
     out = Path(args.out or f"results/{protocol.name}-{args.policy}")
-    result = run_campaign(specs, out, workers=args.workers, backend=args.backend, resume=args.resume)
+    result = run_campaign(specs, out, workers=args.workers, backend=args.backend, resume=args.resume,
+                          snapshots=args.snapshots)
     _print_summary(result.summary)
     print(f"results in {out}: trials.csv ({len(result.trials)} attempts), summary.csv, manifest.json")
     return 0
@@ -269,6 +270,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="results folder (default results/PROTOCOL-POLICY)")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     run.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="change one protocol rule")
+    run.add_argument("--snapshots", default="none", choices=["none", "failures", "all"],
+                     help="save what the policy saw, with the chosen grasp drawn, per attempt")
     run.set_defaults(func=cmd_run)
 
     report = commands.add_parser("report", help="rebuild the tables and a PNG chart of a run folder")

@@ -222,7 +222,9 @@ class KinovaKG3(Gripper):
 
     @property
     def d2(self) -> float:  # type: ignore[override]
-        return 0.062 + self.pad_size[0] if 3 not in self.frozen_fingers else self.pad_size[0]
+        """The pair's footprint: both pads and the gap between them. With finger 3 frozen open it
+        still hangs beside finger 2, so the parallel jaw's d2 footprint is just as wide."""
+        return 0.062 + self.pad_size[0]
 
     max_opening = 0.105
     jaw_thickness = 0.02

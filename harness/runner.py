@@ -85,8 +85,9 @@ class SetRunner:
     """Runs one set to its end, or resumes it from its checkpoint."""
 
     def __init__(self, spec: SetSpec, out: Path, policy_factory: Callable[[], object],
-                 on_row: Callable[[dict], None] | None = None) -> None:
+                 on_row: Callable[[dict], None] | None = None, snapshots: str = "none") -> None:
         self.spec, self.protocol = spec, spec.protocol
+        self.snapshots = snapshots
         self.out = out
         self.rows_path = out / "sets" / f"{spec.set_id}.csv"
         self.state_path = out / "sets" / f"{spec.set_id}.state.npz"
@@ -325,7 +326,20 @@ class SetRunner:
             counters.attempts_of[focus] += 1
         self._advance(result, focus)
         retired = sorted(self.names[i] for i in active_at_start - scene.active)
+        self._snapshot(result, credited is not None)
         return self._row(result, credited, focus, before, counted, replaced, retired)
+
+    def _snapshot(self, result: TrialResult, success: bool) -> None:
+        """``--snapshots failures|all``: what the policy saw, with the chosen grasp drawn on it."""
+        if self.snapshots == "none" or (self.snapshots == "failures" and success) or result.observation is None:
+            return
+        from harness.trial import draw_grasp
+
+        folder = self.out / "snapshots" / self.spec.set_id
+        folder.mkdir(parents=True, exist_ok=True)
+        outcome = "success" if success else result.outcome
+        image = draw_grasp(result.observation.rgb, result.candidate, f"#{self.counters.attempt} {outcome}")
+        image.save(folder / f"{self.counters.attempt:04d}-{outcome}.png")
 
     def _advance(self, result: TrialResult, focus: str | None) -> None:
         """Retire objects at quota, bring in the next ones, end rounds and sets."""
@@ -374,7 +388,8 @@ class SetRunner:
             "counted": counted, "credited": credited or "",
             "transported": ";".join(attempt.transported) if attempt else "",
             "replaced": ";".join(replaced), "retired": ";".join(retired),
-            "detail": (result.detail or ("" if success else "; ".join(result.rejections[:2])))[:300],
+            "detail": (result.detail or ("" if success or not result.rejections
+                                         else "refused first: " + "; ".join(result.rejections[:2])))[:300],
             "sim_seconds": _num(attempt.sim_seconds if attempt else 0.0),
             "planning_seconds": _num(result.planning_seconds),
             "wall_seconds": _num(attempt.wall_seconds if attempt else 0.0),
@@ -385,11 +400,11 @@ def _num(value: float | None) -> str:
     return "" if value is None else f"{float(value):.6g}"
 
 
-def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None) -> Path:
+def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None, snapshots: str = "none") -> Path:
     """Run (or resume) one set; returns its rows file."""
     from policies.registry import make_policy
 
-    runner = SetRunner(spec, out, lambda: make_policy(spec.policy), on_row)
+    runner = SetRunner(spec, out, lambda: make_policy(spec.policy), on_row, snapshots)
     runner.run()
     return runner.rows_path
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from harness.camera import OverheadCamera
 from harness.execution import AttemptRecord, Executor
 from harness.grasps import Conversion, ConversionSettings, ImageGrasp, image_to_world, surface_heights
+from harness.observation import Observation
 from policies.base import Policy
 
 NO_GRASP = "no_grasp"
@@ -31,6 +32,8 @@ class TrialResult:
     rejections: list[str] = field(default_factory=list)
     planning_seconds: float = 0.0
     detail: str = ""
+    observation: Observation | None = field(default=None, repr=False)
+    """What the policy saw (kept for snapshots, never written to tables)."""
 
 
 def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_threshold: float) -> tuple[int | None, Conversion | None, list[str]]:
@@ -61,7 +64,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         candidates = list(policy.plan(observation, jaws, truth))
     except Exception as exc:  # a third-party policy's failure is recorded, never fatal
         return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
-                           planning_seconds=time.perf_counter() - start)
+                           planning_seconds=time.perf_counter() - start, observation=observation)
     planning = time.perf_counter() - start
     heights = surface_heights(observation)
     index, conversion, rejections = select_grasp(
@@ -71,10 +74,29 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     )
     if index is None or conversion is None or conversion.grasp is None:
         detail = "the policy proposed nothing" if not candidates else f"none of {len(candidates)} candidates was usable"
-        return TrialResult(NO_GRASP, candidates=len(candidates), rejections=rejections, planning_seconds=planning, detail=detail)
+        return TrialResult(NO_GRASP, candidates=len(candidates), rejections=rejections, planning_seconds=planning,
+                           detail=detail, observation=observation)
     record = executor.attempt(conversion.grasp, hold_seconds=hold_seconds)
     return TrialResult(record.outcome.value, candidates[index], conversion, record, len(candidates), rejections, planning,
-                       record.detail)
+                       record.detail, observation)
+
+
+def draw_grasp(rgb, grasp: ImageGrasp | None, label: str = ""):
+    """The image with the chosen grasp drawn as the papers draw an OAR: jaw line, arrow to the d1 jaw."""
+    import math
+
+    from PIL import Image, ImageDraw
+
+    image = Image.fromarray(rgb)
+    draw = ImageDraw.Draw(image)
+    if grasp is not None:
+        dx, dy = math.cos(grasp.theta) * grasp.width_px / 2, -math.sin(grasp.theta) * grasp.width_px / 2
+        draw.line([(grasp.u - dx, grasp.v - dy), (grasp.u + dx, grasp.v + dy)], fill=(255, 0, 0), width=3)
+        draw.ellipse([grasp.u + dx - 4, grasp.v + dy - 4, grasp.u + dx + 4, grasp.v + dy + 4], fill=(255, 255, 0))
+        draw.ellipse([grasp.u - 3, grasp.v - 3, grasp.u + 3, grasp.v + 3], fill=(0, 0, 255))
+    if label:
+        draw.text((8, 8), label, fill=(0, 0, 0))
+    return image
 
 
 def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: str, seed: int,

@@ -48,8 +48,9 @@ def _without_timing(path: Path) -> pd.DataFrame:
 
 
 def test_smoke_with_the_oracle_and_a_summary_consistent_with_the_rows(tmp_path):
-    result = run_campaign(_specs("smoke"), tmp_path / "run", show_progress=False)
+    result = run_campaign(_specs("smoke"), tmp_path / "run", show_progress=False, snapshots="all")
     trials = pd.read_csv(tmp_path / "run" / "trials.csv", keep_default_na=False)
+    assert len(list((tmp_path / "run" / "snapshots").rglob("*.png"))) == len(trials)
     summary = pd.read_csv(tmp_path / "run" / "summary.csv")
     counted = trials[trials["counted"] & ~trials["outcome"].isin(["no_grasp", "policy_error"])]
     successes = int((counted["outcome"] == "success").sum())
@@ -158,3 +159,12 @@ def test_unknown_policy_lists_the_available_ones(capsys):
 
     assert main(["run", "--protocol", "smoke", "--policy", "nope"]) == 2
     assert "unknown policy 'nope'; available: oracle" in capsys.readouterr().err
+
+
+def test_a_local_ray_cluster_gives_the_same_rows_as_local_workers(tmp_path):
+    pytest.importorskip("ray")
+    specs = _specs("smoke", grippers=("three-finger", "parallel"))
+    run_campaign(specs, tmp_path / "local", workers=2, show_progress=False)
+    run_campaign(specs, tmp_path / "ray", workers=2, backend="ray", show_progress=False)
+    pd.testing.assert_frame_equal(_without_timing(tmp_path / "local" / "trials.csv"),
+                                  _without_timing(tmp_path / "ray" / "trials.csv"))
