@@ -56,6 +56,16 @@ def scene_figures(set_name: str = "known", objects: int = 10, seeds: range = ran
     start = time.perf_counter()
     scene.step(steps)
     raw_rate = steps / (time.perf_counter() - start)
+    # The same settled scene with island sleeping off: what every object costs when awake.
+    import mujoco
+
+    flag = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    scene.model.opt.enableflags &= ~flag
+    start = time.perf_counter()
+    scene.step(steps)
+    awake_rate = steps / (time.perf_counter() - start)
+    awake_contacts = int(scene.data.ncon)
+    scene.options.configure(scene.model)
     total = np.add(builds, settles)
     return {
         "objects": objects,
@@ -69,9 +79,10 @@ def scene_figures(set_name: str = "known", objects: int = 10, seeds: range = ran
         "rgb_fps_640x480": rgb_fps,
         "depth_fps_640x480": depth_fps,
         "observation_fps_640x480": observe_fps,
-        "raw_mj_step_per_second_settled": raw_rate,
-        "realtime_factor_settled": raw_rate * scene.model.opt.timestep,
-        "contacts_settled": int(scene.data.ncon),
+        "raw_mj_step_per_second_settled_sleeping": raw_rate,
+        "raw_mj_step_per_second_settled_awake": awake_rate,
+        "realtime_factor_settled_awake": awake_rate * scene.model.opt.timestep,
+        "contacts_settled_awake": awake_contacts,
     }
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
+import shutil
 import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -147,7 +148,7 @@ def _print_summary(summary) -> None:
         table.add_row(row.protocol, row.gripper, str(row.objects_per_scene), row.group, str(row.attempts),
                       f"{100 * row.success_rate:.2f}", f"{100 * row.ci95_low:.1f}-{100 * row.ci95_high:.1f}",
                       failures or "-")
-    Console().print(table)
+    Console(width=max(140, shutil.get_terminal_size().columns)).print(table)
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -1,8 +1,8 @@
 """The oracle: grasps chosen from ground truth, to prove that execution works.
 
-For each object (the trial's target, else highest first) it looks at the horizontal slab
-of the mesh that the pads will squeeze (the grasp depth the harness will choose, plus and
-minus the pads' reach), and grasps across its narrowest direction, through the centre of
+For each object (the trial's target, else highest first) it looks at the part of the mesh
+that the descending fingers pass (everything above the pads' lowest point at the grasp depth
+the harness will choose), and grasps across its narrowest direction, through the centre of
 mass. The candidates go through the same image-plane conversion as any policy's.
 """
 
@@ -42,7 +42,8 @@ class OraclePolicy(Policy):
         vertices = truth.vertices[index]
         top = float(vertices[:, 2].max())
         tcp_z = max(top - self.max_descent, truth.floor_z + jaws.reach_below_tcp + 0.003)
-        slab = vertices[np.abs(vertices[:, 2] - tcp_z) <= jaws.reach_below_tcp][:, :2]
+        # Everything above the pads' lowest point: the fingers come down past all of it.
+        slab = vertices[vertices[:, 2] >= tcp_z - jaws.reach_below_tcp][:, :2]
         if len(slab) < 3:
             slab = vertices[:, :2]
         com = truth.centres_of_mass[index][:2]
