@@ -61,6 +61,8 @@ class JawGeometry:
     max_opening: float
     reach_below_tcp: float
     """How far the pads reach below the TCP."""
+    palm_clearance: float = math.inf
+    """Height of the palm's lowest point above the TCP."""
     opening_margin: float = 0.02
     """Pre-grasp gap beyond the grasp width."""
 
@@ -204,6 +206,12 @@ def image_to_world(
         if tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9 or not free(tcp_z - settings.depth_step_m):
             break
         tcp_z -= settings.depth_step_m
+    # The palm comes down over the whole opening: it must stay above what is under it.
+    if math.isfinite(jaws.palm_clearance):
+        opening_px = min(width + jaws.opening_margin, jaws.max_opening) / metres_per_px
+        under_hand = _footprint_top(observation, heights, np.array([grasp.u, grasp.v]), axis, opening_px, d2_px)
+        record["under_hand_top"] = under_hand - floor_z
+        tcp_z = max(tcp_z, under_hand + settings.floor_margin_m - jaws.palm_clearance)
     if tcp_z - jaws.reach_below_tcp > point[2] - settings.jaw_clearance_m:
         return Conversion(None, "the pads would not reach below the grasp point's surface", record)
     record["grasp_depth"] = tcp_z - floor_z

@@ -176,11 +176,15 @@ class Gripper(abc.ABC):
     def set_open(self, data: mujoco.MjData) -> None:
         """Put the fingers fully open at rest (with the wrist, only in free space)."""
 
+    palm_clearance: float = 0.04
+    """Height of the palm's lowest point above the TCP, metres."""
+
     def jaws(self) -> JawGeometry:
         """The jaw geometry that image-plane grasps are converted with (after :meth:`bind`)."""
         widths = np.linspace(0.01, self.max_opening, 20)
         return JawGeometry(d1=self.d1, d2=self.d2, jaw_thickness=self.jaw_thickness, max_opening=self.max_opening,
-                           reach_below_tcp=max(self.reach_below_tcp(w) for w in widths))
+                           reach_below_tcp=max(self.reach_below_tcp(w) for w in widths),
+                           palm_clearance=self.palm_clearance)
 
 
 def _pad_frame(inward: np.ndarray, along: np.ndarray) -> np.ndarray:
@@ -327,7 +331,7 @@ class KinovaKG3(Gripper):
         """Pad gap and TCP offset against finger angle, by forward kinematics of this very model."""
         data = mujoco.MjData(model)
         angles = np.linspace(0.15, 1.35, 49)
-        gaps, offsets, reach = [], [], []
+        gaps, offsets, reach, clearance = [], [], [], []
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.array(self.pad_size) / 2
         for angle in angles:
             for finger in (1, 2, 3):
@@ -338,9 +342,28 @@ class KinovaKG3(Gripper):
             offsets.append(tcp - data.xpos[self.wrist_body])
             lowest = min((data.geom_xpos[g] + corners @ data.geom_xmat[g].reshape(3, 3).T)[:, 2].min() for g in self._pads)
             reach.append(tcp[2] - lowest)
+            clearance.append(self._lowest_non_pad(model, data) - tcp[2])
         self._angles, self._gaps, self._offsets = angles, np.array(gaps), np.array(offsets)
         self._reach = np.array(reach)
+        self.palm_clearance = float(min(clearance))
         self.max_opening = float(self._gaps.max())
+
+    def _lowest_non_pad(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
+        """Lowest point of the palm (the colliding geoms of the hand body itself), world z.
+
+        The knuckles hang beside the jaws, over the jaw footprints, which are checked for the pads.
+        """
+        lowest = np.inf
+        palm = model.body(self._hand_prefix + "hand").id
+        for geom in self.geom_ids:
+            if model.geom_bodyid[geom] != palm or (model.geom_contype[geom] == 0 and model.geom_conaffinity[geom] == 0):
+                continue
+            if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH:
+                continue
+            mesh = model.geom_dataid[geom]
+            local = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+            lowest = min(lowest, float((data.geom_xpos[geom] + local @ data.geom_xmat[geom].reshape(3, 3).T)[:, 2].min()))
+        return lowest
 
     def angle_for_opening(self, width: float) -> float:
         return float(np.interp(width, self._gaps[::-1], self._angles[::-1]))

@@ -75,6 +75,8 @@ class GroundTruth:
     names: tuple[str, ...]
     vertices: tuple[np.ndarray, ...]
     """Each object's visual mesh vertices in the world frame."""
+    collision_vertices: tuple[np.ndarray, ...]
+    """Each object's collision-hull vertices in the world frame: the shape physics uses."""
     centres_of_mass: np.ndarray
     floor_z: float
     target: int | None = None

@@ -239,11 +239,13 @@ class Scene:
         ``target`` is an object index of this scene; in the result it indexes the listed objects.
         """
         indices = sorted(self.active)
-        vertices = []
+        vertices, hulls = [], []
         for index in indices:
             rotation = self.data.xmat[self.body_ids[index]].reshape(3, 3)
-            vertices.append(self.objects[index].visual_vertices @ rotation.T + self.data.xpos[self.body_ids[index]])
-        return GroundTruth(tuple(self.objects[i].name for i in indices), tuple(vertices),
+            position = self.data.xpos[self.body_ids[index]]
+            vertices.append(self.objects[index].visual_vertices @ rotation.T + position)
+            hulls.append(np.concatenate(self.objects[index].hulls) @ rotation.T + position)
+        return GroundTruth(tuple(self.objects[i].name for i in indices), tuple(vertices), tuple(hulls),
                            self.data.xipos[self.body_ids[indices]].copy(), self.arena.floor_z,
                            indices.index(target) if target in indices else None)
 

@@ -30,7 +30,7 @@ class OraclePolicy(Policy):
         if ground_truth is None:
             raise ValueError("the oracle needs ground truth")
         order = ([ground_truth.target] if ground_truth.target is not None
-                 else list(np.argsort([-v[:, 2].max() for v in ground_truth.vertices])))
+                 else list(np.argsort([-v[:, 2].max() for v in ground_truth.collision_vertices])))
         candidates: list[ImageGrasp] = []
         for rank, index in enumerate(order):
             for grasp in self._object_grasps(observation, jaws, ground_truth, int(index)):
@@ -39,7 +39,7 @@ class OraclePolicy(Policy):
         return candidates
 
     def _object_grasps(self, observation: Observation, jaws: JawGeometry, truth: GroundTruth, index: int) -> list[ImageGrasp]:
-        vertices = truth.vertices[index]
+        vertices = truth.collision_vertices[index]  # the shape the fingers will actually meet
         top = float(vertices[:, 2].max())
         tcp_z = max(top - self.max_descent, truth.floor_z + jaws.reach_below_tcp + 0.003)
         # Everything above the pads' lowest point: the fingers come down past all of it.
@@ -47,7 +47,8 @@ class OraclePolicy(Policy):
         if len(slab) < 3:
             slab = vertices[:, :2]
         com = truth.centres_of_mass[index][:2]
-        others = np.concatenate([v[:, :2] for i, v in enumerate(truth.vertices) if i != index] or [np.zeros((0, 2))])
+        others = np.concatenate([v[:, :2] for i, v in enumerate(truth.collision_vertices) if i != index]
+                                or [np.zeros((0, 2))])
         options = []
         for angle in self.angles:
             direction = np.array([math.cos(angle), math.sin(angle)])

@@ -58,7 +58,7 @@ def test_smoke_with_the_oracle_and_a_summary_consistent_with_the_rows(tmp_path):
     low, high = wilson_interval(successes, len(counted))
     assert summary.loc[0, "ci95_low"] == pytest.approx(low) and summary.loc[0, "ci95_high"] == pytest.approx(high)
     # Quotas retire objects: each of the two objects is credited exactly twice, and then the set ends.
-    assert sorted(trials["credited"].value_counts().to_dict().values()) == [2, 2]
+    assert sorted(trials.loc[trials["credited"] != "", "credited"].value_counts().to_list()) == [2, 2]
     assert summary.loc[0, "objects_short_of_quota"] == 0
     assert (tmp_path / "run" / "manifest.json").exists()
     rebuilt = rebuild(tmp_path / "run")
