@@ -201,6 +201,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_policies(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from policies.registry import available
+
+    table = Table("policy", "representation", "input", "weights", "from", title="policies")
+    for name, cls in sorted(available().items()):
+        table.add_row(name, cls.representation, cls.inputs, cls.weights or "-", cls.__module__)
+    Console(width=max(120, shutil.get_terminal_size().columns)).print(table)
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
@@ -289,6 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--resume", action="store_true")
     reproduce.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE")
     reproduce.set_defaults(func=cmd_reproduce)
+
+    commands.add_parser("policies", help="list the registered policies").set_defaults(func=cmd_policies)
 
     grasp = commands.add_parser("grasp", help="one grasp attempt at one object, with an optional video")
     grasp.add_argument("--set", default="known")

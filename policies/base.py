@@ -18,6 +18,12 @@ class Policy(abc.ABC):
 
     name: ClassVar[str]
     needs_ground_truth: ClassVar[bool] = False
+    representation: ClassVar[str] = "image grasp"
+    """The grasp representation the policy predicts in, for listings."""
+    inputs: ClassVar[str] = "rgb-d"
+    """What of the observation it uses, for listings."""
+    weights: str | None = None
+    """Path of the weights in use (learned policies), recorded in a run's manifest."""
 
     @abc.abstractmethod
     def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:

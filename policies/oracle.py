@@ -20,6 +20,7 @@ from policies.base import Policy
 class OraclePolicy(Policy):
     name = "oracle"
     needs_ground_truth = True
+    inputs = "ground truth (meshes and poses)"
 
     def __init__(self, angle_step_deg: float = 5.0, max_descent: float = 0.03, per_object: int = 36) -> None:
         self.angles = np.deg2rad(np.arange(0.0, 180.0, angle_step_deg))

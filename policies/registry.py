@@ -7,9 +7,10 @@ from importlib.metadata import entry_points
 
 from harness.errors import HarnessError
 from policies.base import Policy
+from policies.baselines import HeuristicPolicy, RandomPolicy
 from policies.oracle import OraclePolicy
 
-BUILTIN: dict[str, type[Policy]] = {OraclePolicy.name: OraclePolicy}
+BUILTIN: dict[str, type[Policy]] = {cls.name: cls for cls in (OraclePolicy, RandomPolicy, HeuristicPolicy)}
 ENTRY_POINT_GROUP = "harness.policies"
 
 
