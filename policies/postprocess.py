@@ -1,0 +1,78 @@
+"""Network output maps -> grasp candidates, for each representation (pure numpy and scipy)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from policies.representations import OAR, Rectangle, Triangle
+
+
+def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int) -> list[tuple[int, int]]:
+    """Pixels (row, col) to read grasps at, best first: local maxima, every pixel, or the global max."""
+    if mode == "max":
+        row, col = np.unravel_index(int(np.argmax(quality)), quality.shape)
+        return [(int(row), int(col))] if quality[row, col] > threshold else []
+    if mode == "all":
+        rows, cols = np.nonzero(quality > threshold)
+    elif mode == "peaks":
+        size = 2 * min_distance + 1
+        is_peak = (quality == ndimage.maximum_filter(quality, size=size, mode="constant", cval=-np.inf))
+        rows, cols = np.nonzero(is_peak & (quality > threshold))
+    else:
+        raise ValueError(f"mode must be peaks, all or max, got {mode!r}")
+    order = np.argsort(-quality[rows, cols], kind="stable")
+    return [(int(rows[i]), int(cols[i])) for i in order]
+
+
+def bin_to_angle(index: int, bins: int) -> float:
+    """Angle bin -> radians in [0, 2 pi): bin k covers [k, k + 1) x 2 pi / bins and reads as its start."""
+    return (index % bins) * 2 * math.pi / bins
+
+
+def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
+                   d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "peaks", sigma: float = 1.0,
+                   min_distance: int = 2, limit: int = 50) -> list[OAR]:
+    """AFFGA-Net maps (sigmoid outputs: confidence HxW, angles KxHxW, width HxW in [0, 1]) -> OARs."""
+    if sigma > 0:
+        confidence = ndimage.gaussian_filter(confidence, sigma)
+        width = ndimage.gaussian_filter(width, sigma)
+    bins = angles.shape[0]
+    result = []
+    for row, col in _peaks(confidence, threshold, mode, min_distance)[:limit]:
+        theta = bin_to_angle(int(np.argmax(angles[:, row, col])), bins)
+        result.append(OAR(float(col), float(row), float(width[row, col] * width_scale), d1_px, d2_px, theta,
+                          float(confidence[row, col])))
+    return result
+
+
+def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
+                        base_px: float, threshold: float = 0.5, mode: str = "peaks", sigma: float = 1.0,
+                        min_distance: int = 2, limit: int = 50) -> list[Triangle]:
+    """Triangle-network maps (grasp-class probability, angle sigmoids, width) -> triangles.
+
+    The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
+    half the width behind it, away from the apex.
+    """
+    result = []
+    for oar in oar_candidates(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma,
+                              min_distance, limit):
+        base = np.array([oar.x, oar.y]) - oar.w / 2 * np.array([math.cos(oar.theta), -math.sin(oar.theta)])
+        result.append(Triangle(float(base[0]), float(base[1]), oar.w, oar.theta, base_px, oar.confidence))
+    return result
+
+
+def rectangle_candidates(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
+                         width_scale: float = 150.0, jaw_px: float = 20.0, threshold: float = 0.2, sigma: float = 2.0,
+                         min_distance: int = 20, limit: int = 20) -> list[Rectangle]:
+    """GG-CNN maps -> rectangles: blurred quality peaks, theta = atan2(sin, cos) / 2, width x 150 px."""
+    if sigma > 0:
+        quality = ndimage.gaussian_filter(quality, sigma)
+    result = []
+    for row, col in _peaks(quality, threshold, "peaks", min_distance)[:limit]:
+        theta = math.atan2(float(sin2[row, col]), float(cos2[row, col])) / 2
+        result.append(Rectangle(float(col), float(row), float(width[row, col] * width_scale), jaw_px, theta,
+                                float(min(1.0, quality[row, col]))))
+    return result

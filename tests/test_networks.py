@@ -1,0 +1,84 @@
+"""Network shapes and sizes, and post-processing on synthetic output maps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
+from policies.postprocess import bin_to_angle, oar_candidates, rectangle_candidates, triangle_candidates
+
+
+def test_full_size_affga_net_has_the_released_parameter_count():
+    assert parameter_count(AFFGANet("resnet101")) == pytest.approx(69.7e6, rel=0.002)
+
+
+def test_ggcnn_has_62420_parameters():
+    assert parameter_count(GGCNN()) == 62_420
+
+
+@pytest.mark.parametrize("network", [lambda: AFFGANet("resnet18"), lambda: TriangleNet("resnet18")])
+def test_compact_networks_give_maps_at_input_resolution(network):
+    net = network().eval()
+    with torch.no_grad():
+        confidence, angles, width = net(torch.zeros(1, 3, 160, 160))
+    assert angles.shape == (1, 120, 160, 160) and width.shape == (1, 1, 160, 160)
+    assert confidence.shape[-2:] == (160, 160)
+
+
+def test_triangle_spp_dilations_are_configurable():
+    net = TriangleNet("resnet18", dilations=(1, 6, 12, 18))
+    assert [branch[0].dilation[0] for branch in net.spp] == [1, 6, 12, 18]
+    assert [branch[0].dilation[0] for branch in TriangleNet("resnet18").spp] == [1, 2, 4, 6]
+
+
+def _maps(row: int, col: int, angle_bin: int, width: float, size: int = 64):
+    confidence = np.zeros((size, size))
+    confidence[row, col] = 1.0
+    angles = np.zeros((120, size, size))
+    angles[angle_bin, row, col] = 1.0
+    widths = np.full((size, size), width)
+    return confidence, angles, widths
+
+
+def test_a_single_peak_gives_exactly_the_expected_oar():
+    confidence, angles, widths = _maps(20, 33, 30, 0.25)
+    candidates = oar_candidates(confidence, angles, widths, width_scale=200.0, d1_px=8, d2_px=20, threshold=0.1)
+    assert len(candidates) == 1
+    oar = candidates[0]
+    assert (oar.x, oar.y) == (33.0, 20.0)
+    assert oar.theta == pytest.approx(math.pi / 2)  # bin 30 of 120
+    assert oar.w == pytest.approx(50.0) and (oar.d1, oar.d2) == (8, 20)
+
+
+def test_angle_bins_wrap_at_0_and_2pi():
+    assert bin_to_angle(0, 120) == 0.0
+    assert bin_to_angle(119, 120) == pytest.approx(2 * math.pi * 119 / 120)
+    assert bin_to_angle(120, 120) == 0.0
+    confidence, angles, widths = _maps(10, 10, 119, 0.2)
+    assert oar_candidates(confidence, angles, widths, 200.0, 8, 20, threshold=0.1)[0].theta < 2 * math.pi
+
+
+def test_a_single_peak_gives_the_expected_triangle():
+    confidence, angles, widths = _maps(30, 30, 0, 0.2)  # arrow to image right, 40 px
+    triangle = triangle_candidates(confidence, angles, widths, 200.0, base_px=25, threshold=0.1)[0]
+    assert (triangle.x, triangle.y) == pytest.approx((10.0, 30.0))
+    np.testing.assert_allclose(triangle.apex, [50.0, 30.0])
+
+
+def test_a_single_peak_gives_the_expected_rectangle():
+    quality = np.zeros((100, 100))
+    quality[40, 60] = 20.0
+    angle = 0.3
+    cos2, sin2 = np.full_like(quality, math.cos(2 * angle)), np.full_like(quality, math.sin(2 * angle))
+    rectangle = rectangle_candidates(quality, cos2, sin2, np.full_like(quality, 0.2))[0]
+    assert (rectangle.x, rectangle.y) == (60.0, 40.0)
+    assert rectangle.theta == pytest.approx(angle) and rectangle.w == pytest.approx(30.0)
+
+
+def test_below_threshold_gives_nothing():
+    confidence, angles, widths = _maps(20, 20, 5, 0.2)
+    assert oar_candidates(confidence * 0.4, angles, widths, 200.0, 8, 20, sigma=0) == []
