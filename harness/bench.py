@@ -136,9 +136,36 @@ def oracle_table(set_name: str, repeats: int, grippers: tuple[str, ...] = ("thre
     return rows
 
 
+def network_figures(repeats: int = 10) -> dict:
+    """Parameters and CPU milliseconds per inference (batch 1, no_grad) at each network's input size."""
+    import torch
+
+    from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
+
+    cases = {"affga_resnet18": (lambda: AFFGANet("resnet18"), (1, 3, 320, 320)),
+             "triangle_resnet18": (lambda: TriangleNet("resnet18"), (1, 3, 320, 320)),
+             "rectangle_ggcnn": (GGCNN, (1, 1, 300, 300)),
+             "affga_resnet101_full": (lambda: AFFGANet("resnet101"), (1, 3, 320, 320))}
+    figures = {"torch_threads": torch.get_num_threads()}
+    for name, (make, shape) in cases.items():
+        network = make().eval()
+        x = torch.zeros(shape)
+        with torch.no_grad():
+            network(x)
+            start = time.perf_counter()
+            for _ in range(repeats):
+                network(x)
+        figures[name] = {"parameters": parameter_count(network),
+                         "cpu_ms_per_inference": 1000 * (time.perf_counter() - start) / repeats}
+    return figures
+
+
 def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
+    figures: dict = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()}}
+    if "networks" in parts:  # torch uses both cores, as a policy worker would
+        figures["networks"] = network_figures()
     _pin_to_one_core()
-    figures: dict = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cores_used": 1}}
+    figures["machine"]["cores_used_for_simulation"] = 1
     if "scene" in parts:
         figures["scene"] = scene_figures()
     if "grasp" in parts:

@@ -159,7 +159,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     from policies.registry import make_policy
 
     protocol = protocols.load(args.protocol, protocols.parse_overrides(args.override))
-    make_policy(args.policy)  # an unknown name fails here, listing the available ones
+    options = (("weights", str(Path(args.weights).resolve())),) if args.weights else ()
+    policy = make_policy(args.policy, **dict(options))  # bad names or weights fail here, before any work
+    weights = {policy.weights: getattr(policy, "weights_sha256", "")} if policy.weights else {}
     grippers = sorted(GRIPPERS) if args.gripper == "all" else [args.gripper]
     for gripper in grippers:
         if gripper not in GRIPPERS:
@@ -169,11 +171,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         assets.load_object_set(group)
     seeds = list(range(args.seed, args.seed + args.seeds))
     run_id = f"{protocol.name}-{args.policy}"
-    specs = [SetSpec(protocol, args.policy, g, group, seed, run_id=run_id) for g in grippers for group in groups
-             for seed in seeds]
+    specs = [SetSpec(protocol, args.policy, g, group, seed, run_id=run_id, policy_options=options)
+             for g in grippers for group in groups for seed in seeds]
     out = Path(args.out or f"results/{protocol.name}-{args.policy}")
     result = run_campaign(specs, out, workers=args.workers, backend=args.backend, resume=args.resume,
-                          snapshots=args.snapshots)
+                          snapshots=args.snapshots, weights=weights)
     _print_summary(result.summary)
     print(f"results in {out}: trials.csv ({len(result.trials)} attempts), summary.csv, manifest.json")
     return 0
@@ -207,9 +209,15 @@ def cmd_policies(args: argparse.Namespace) -> int:
 
     from policies.registry import available
 
+    from policies.learned import WEIGHTS_DIR
+
     table = Table("policy", "representation", "input", "weights", "from", title="policies")
     for name, cls in sorted(available().items()):
-        table.add_row(name, cls.representation, cls.inputs, cls.weights or "-", cls.__module__)
+        weights = "-"
+        if getattr(cls, "kind", None):
+            default = WEIGHTS_DIR / f"{cls.kind}.pt"
+            weights = str(default) if default.exists() else f"none shipped yet ({default.name}); use --weights"
+        table.add_row(name, cls.representation, cls.inputs, weights, cls.__module__)
     Console(width=max(120, shutil.get_terminal_size().columns)).print(table)
     return 0
 
@@ -237,7 +245,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     for part, values in figures.items():
         if part == "machine":
             continue
-        table = Table("figure", "value", title=f"{part} (one core)")
+        table = Table("figure", "value", title=part)
         for key, value in values.items():
             table.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
         Console().print(table)
@@ -284,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="results folder (default results/PROTOCOL-POLICY)")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     run.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="change one protocol rule")
+    run.add_argument("--weights", help="weights of a learned policy (default: its shipped weights)")
     run.add_argument("--snapshots", default="none", choices=["none", "failures", "all"],
                      help="save what the policy saw, with the chosen grasp drawn, per attempt")
     run.set_defaults(func=cmd_run)
@@ -317,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")
-    bench.add_argument("--parts", nargs="+", default=["scene", "grasp"], choices=["scene", "grasp"])
+    bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"], choices=["scene", "grasp", "networks"])
     bench.add_argument("--oracle-table", action="store_true",
                        help="instead: every object of --set, --repeats times, with both grippers and the oracle")
     bench.add_argument("--set", default="known")

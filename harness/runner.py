@@ -49,6 +49,8 @@ class SetSpec:
     group: str
     seed: int
     run_id: str = ""
+    policy_options: tuple[tuple[str, str], ...] = ()
+    """Constructor options of the policy, e.g. (("weights", "path.pt"),)."""
 
     @property
     def set_id(self) -> str:
@@ -404,7 +406,7 @@ def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = No
     """Run (or resume) one set; returns its rows file."""
     from policies.registry import make_policy
 
-    runner = SetRunner(spec, out, lambda: make_policy(spec.policy), on_row, snapshots)
+    runner = SetRunner(spec, out, lambda: make_policy(spec.policy, **dict(spec.policy_options)), on_row, snapshots)
     runner.run()
     return runner.rows_path
 

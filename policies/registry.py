@@ -8,9 +8,12 @@ from importlib.metadata import entry_points
 from harness.errors import HarnessError
 from policies.base import Policy
 from policies.baselines import HeuristicPolicy, RandomPolicy
+from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 from policies.oracle import OraclePolicy
 
-BUILTIN: dict[str, type[Policy]] = {cls.name: cls for cls in (OraclePolicy, RandomPolicy, HeuristicPolicy)}
+BUILTIN: dict[str, type[Policy]] = {
+    cls.name: cls for cls in (OraclePolicy, RandomPolicy, HeuristicPolicy, AFFGAPolicy, TrianglePolicy, RectanglePolicy)
+}
 ENTRY_POINT_GROUP = "harness.policies"
 
 
@@ -21,8 +24,12 @@ def available() -> dict[str, type[Policy]]:
     return policies
 
 
-def make_policy(name: str) -> Policy:
+def make_policy(name: str, **options) -> Policy:
+    """A policy by name; ``options`` (e.g. ``weights``) go to its constructor."""
     policies = available()
     if name not in policies:
         raise HarnessError(f"unknown policy {name!r}; available: {', '.join(sorted(policies))}")
-    return policies[name]()
+    try:
+        return policies[name](**options)
+    except TypeError as exc:
+        raise HarnessError(f"policy {name!r} does not take {sorted(options)}: {exc}") from exc

@@ -1,0 +1,178 @@
+"""The learned policies: a network, its weights, pre-processing and post-processing.
+
+Weights are checkpoints written by the project's training command (``torch.save`` of a dict
+with ``network``, ``backbone``, ``state_dict`` and a ``card``); by default each policy loads
+``policies/weights/<name>.pt``. The model is built and loaded once per policy instance (one
+per worker), then runs batched under ``no_grad`` on CUDA when there is one, else the CPU.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from harness.errors import HarnessError
+from harness.grasps import ImageGrasp, JawGeometry
+from harness.observation import GroundTruth, Observation
+from policies.base import Policy
+
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def build_network(kind: str, backbone: str = "resnet18", **options):
+    from policies.networks import GGCNN, AFFGANet, TriangleNet
+
+    if kind == "affga":
+        return AFFGANet(backbone)
+    if kind == "triangle":
+        return TriangleNet(backbone, **options)
+    if kind == "rectangle":
+        return GGCNN()
+    raise HarnessError(f"unknown network {kind!r}; available: affga, triangle, rectangle")
+
+
+def load_checkpoint(path: Path, kind: str):
+    """The network stored in a checkpoint; errors say what is wrong with the file."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise HarnessError(f"no weights at {path}: pass --weights PATH to a {kind} checkpoint of this project "
+                           "(no weights ship yet: the training command is still to be written)")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:
+        raise HarnessError(f"{path} is not a readable checkpoint: {exc}") from exc
+    if not isinstance(checkpoint, dict) or "state_dict" not in checkpoint:
+        raise HarnessError(f"{path} holds no 'state_dict': not a checkpoint of this project")
+    if checkpoint.get("network", kind) != kind:
+        raise HarnessError(f"{path} holds a {checkpoint['network']!r} network, not {kind!r}")
+    network = build_network(kind, checkpoint.get("backbone", "resnet18"), **checkpoint.get("options", {}))
+    try:
+        network.load_state_dict(checkpoint["state_dict"])
+    except RuntimeError as exc:
+        raise HarnessError(f"weights in {path} do not match the {kind} network "
+                           f"(backbone {checkpoint.get('backbone')}): {str(exc)[:300]}") from exc
+    return network.eval()
+
+
+class _NetworkPolicy(Policy):
+    kind: ClassVar[str]
+    input_size: ClassVar[int]
+
+    def __init__(self, weights: str | Path | None = None, device: str | None = None) -> None:
+        import torch
+
+        path = Path(weights) if weights else WEIGHTS_DIR / f"{self.kind}.pt"
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.network = load_checkpoint(path, self.kind).to(self.device)
+        self.weights = str(path)
+        self.weights_sha256 = file_sha256(path)
+
+    def _crop(self, observation: Observation) -> tuple[int, int]:
+        """Top-left corner of the centred square crop the network sees."""
+        height, width = observation.depth.shape
+        size = self.input_size
+        if height < size or width < size:
+            raise HarnessError(f"{self.name} needs at least {size} x {size} images, got {width} x {height}")
+        return (height - size) // 2, (width - size) // 2
+
+    def _run(self, tensor):
+        import torch
+
+        with torch.no_grad():
+            return [t.float().cpu().numpy()[0] for t in self.network(tensor.to(self.device))]
+
+    @staticmethod
+    def _shift(grasps: list[ImageGrasp], top: int, left: int) -> list[ImageGrasp]:
+        return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px, g.jaw_sizes_px, g.confidence) for g in grasps]
+
+
+class AFFGAPolicy(_NetworkPolicy):
+    """AFFGA-Net on a 320 x 320 RGB crop: pixel-level OAR-models."""
+
+    name = "affga"
+    kind = "affga"
+    representation = "OAR"
+    inputs = "rgb"
+    input_size = 320
+    width_scale = 200.0
+    """Predicted width = sigmoid x 200 px (the released code's normalisation; the paper says 400)."""
+
+    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        import torch
+
+        from policies.postprocess import oar_candidates
+
+        top, left = self._crop(observation)
+        crop = observation.rgb[top:top + self.input_size, left:left + self.input_size].astype(np.float32) / 255.0
+        crop -= crop.mean()
+        confidence, angles, width = self._run(torch.from_numpy(crop.transpose(2, 0, 1)).unsqueeze(0))
+        sigmoid = lambda x: 1.0 / (1.0 + np.exp(-x))  # noqa: E731
+        metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
+        oars = oar_candidates(sigmoid(confidence[0]), sigmoid(angles), sigmoid(width[0]), self.width_scale,
+                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px)
+        return self._shift([o.to_image_grasp() for o in oars], top, left)
+
+
+class TrianglePolicy(_NetworkPolicy):
+    """Paper B's improved DeeplabV3+ on a 320 x 320 RGB crop: triangles."""
+
+    name = "triangle"
+    kind = "triangle"
+    representation = "triangle"
+    inputs = "rgb"
+    input_size = 320
+    width_scale = 200.0
+
+    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        import torch
+
+        from policies.postprocess import triangle_candidates
+
+        top, left = self._crop(observation)
+        crop = observation.rgb[top:top + self.input_size, left:left + self.input_size].astype(np.float32) / 255.0
+        crop -= crop.mean()
+        confidence, angles, width = self._run(torch.from_numpy(crop.transpose(2, 0, 1)).unsqueeze(0))
+        grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
+        metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
+        triangles = triangle_candidates(grasp_probability, 1.0 / (1.0 + np.exp(-angles)), width[0], self.width_scale,
+                                        jaws.d2 / metres_per_px)
+        return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)
+
+
+class RectanglePolicy(_NetworkPolicy):
+    """GG-CNN on a 300 x 300 depth crop: rectangles for a parallel jaw (the KG-3 uses it as one)."""
+
+    name = "rectangle"
+    kind = "rectangle"
+    representation = "rectangle"
+    inputs = "depth"
+    input_size = 300
+    plans_for = "parallel"
+    """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
+
+    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        import torch
+
+        from policies.postprocess import rectangle_candidates
+
+        top, left = self._crop(observation)
+        depth = observation.depth[top:top + self.input_size, left:left + self.input_size].astype(np.float32)
+        depth = np.clip(depth - depth.mean(), -1.0, 1.0)
+        quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None, None])
+        rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0])
+        return self._shift([r.to_image_grasp() for r in rectangles], top, left)
+
+
+def angle_to_bin(theta: float, bins: int = 120) -> int:
+    """Radians -> the angle bin that holds them (the inverse of ``postprocess.bin_to_angle``)."""
+    return int(math.floor((theta % (2 * math.pi)) / (2 * math.pi) * bins)) % bins

@@ -1,0 +1,53 @@
+"""Learned policies: checkpoints load or fail clearly, and each network runs end to end.
+
+The checkpoints here are untrained (made by the test): they prove the plumbing from weights to
+executed grasps, not any success rate.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from harness import protocols
+from harness.campaign import run_campaign
+from harness.errors import HarnessError
+from harness.runner import SetSpec
+from policies.learned import build_network, load_checkpoint
+from policies.registry import make_policy
+
+
+def _checkpoint(path, kind: str, backbone: str = "resnet18"):
+    torch.manual_seed(0)
+    network = build_network(kind, backbone)
+    torch.save({"network": kind, "backbone": backbone, "state_dict": network.state_dict(), "card": {"note": "untrained"}},
+               path)
+    return path
+
+
+def test_missing_wrong_or_mismatched_weights_are_explained(tmp_path):
+    with pytest.raises(HarnessError, match="no weights at .*nowhere.pt: pass --weights"):
+        make_policy("affga", weights=str(tmp_path / "nowhere.pt"))
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(HarnessError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt", "affga")
+    gg = _checkpoint(tmp_path / "gg.pt", "rectangle")
+    with pytest.raises(HarnessError, match="holds a 'rectangle' network, not 'affga'"):
+        load_checkpoint(gg, "affga")
+    state = build_network("affga", "resnet18").state_dict()
+    torch.save({"network": "affga", "backbone": "resnet34", "state_dict": state}, tmp_path / "mismatch.pt")
+    with pytest.raises(HarnessError, match="do not match the affga network"):
+        load_checkpoint(tmp_path / "mismatch.pt", "affga")
+
+
+@pytest.mark.parametrize("gripper", ["three-finger", "parallel"])
+@pytest.mark.parametrize("policy", ["affga", "triangle", "rectangle"])
+def test_each_network_policy_runs_end_to_end_in_smoke(tmp_path, policy, gripper):
+    weights = _checkpoint(tmp_path / f"{policy}.pt", policy)
+    loaded = make_policy(policy, weights=str(weights))
+    assert loaded.weights == str(weights) and len(loaded.weights_sha256) == 64
+    spec = SetSpec(protocols.load("smoke", {"max_attempts": "2"}), policy, gripper, "known", 0,
+                   policy_options=(("weights", str(weights)),))
+    result = run_campaign([spec], tmp_path / "run", show_progress=False)
+    assert len(result.trials) == 2
+    assert set(result.trials["outcome"]) <= {"success", "blocked", "pushed", "dropped", "empty", "multiple", "no_grasp"}
