@@ -42,6 +42,20 @@ def expected_attempts(spec: SetSpec) -> int:
     return min(protocol.max_attempts, protocol.rounds)
 
 
+def _policy_notes(specs: list[SetSpec]) -> list[str]:
+    """What a reader of the tables must know about how the policy met the gripper."""
+    from policies.registry import available
+
+    notes = []
+    policy = available().get(specs[0].policy)
+    plans_for = getattr(policy, "plans_for", None)
+    for gripper in sorted({s.gripper for s in specs}):
+        if plans_for and gripper != plans_for:
+            notes.append(f"{specs[0].policy} plans {plans_for}-jaw grasps; with the {gripper} gripper they are "
+                         "executed as such (the single finger on one side, the finger pair on the other)")
+    return notes
+
+
 def _count_rows(out: Path, set_ids: list[str]) -> tuple[int, int]:
     """Rows and successes written so far (the files are flushed per attempt)."""
     rows = successes = 0
@@ -80,7 +94,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     if len(set(set_ids)) != len(set_ids):
         raise HarnessError("two sets have the same id; give each a different seed, gripper or group")
     manifest = results.manifest(protocols, set_ids, sorted({s.seed for s in specs}), specs[0].policy, weights or {},
-                                sys.argv)
+                                sys.argv, _policy_notes(specs))
     if resume:
         _check_resume(out, manifest)
     results.write_manifest(out, manifest)

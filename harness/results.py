@@ -115,10 +115,11 @@ def git_commit() -> str:
 
 
 def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int], policy: str,
-             weights: dict[str, str], command: list[str]) -> dict:
+             weights: dict[str, str], command: list[str], notes: list[str] | None = None) -> dict:
     from harness import __version__
 
     return {
+        "notes": notes or [],
         "harness_version": __version__,
         "git_commit": git_commit(),
         "command": command,

@@ -91,6 +91,17 @@ class _NetworkPolicy(Policy):
         with torch.no_grad():
             return [t.float().cpu().numpy()[0] for t in self.network(tensor.to(self.device))]
 
+    def _rgb_input(self, observation: Observation):
+        """The centred RGB crop as the released code feeds it (pixels / 255 minus the crop's mean), its
+        corner, and metres per pixel at the median depth (to map the gripper's jaws into the image)."""
+        import torch
+
+        top, left = self._crop(observation)
+        crop = observation.rgb[top:top + self.input_size, left:left + self.input_size].astype(np.float32) / 255.0
+        crop -= crop.mean()
+        metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
+        return torch.from_numpy(crop.transpose(2, 0, 1)).unsqueeze(0), top, left, metres_per_px
+
     @staticmethod
     def _shift(grasps: list[ImageGrasp], top: int, left: int) -> list[ImageGrasp]:
         return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px, g.jaw_sizes_px, g.confidence) for g in grasps]
@@ -108,16 +119,11 @@ class AFFGAPolicy(_NetworkPolicy):
     """Predicted width = sigmoid x 200 px (the released code's normalisation; the paper says 400)."""
 
     def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
-        import torch
-
         from policies.postprocess import oar_candidates
 
-        top, left = self._crop(observation)
-        crop = observation.rgb[top:top + self.input_size, left:left + self.input_size].astype(np.float32) / 255.0
-        crop -= crop.mean()
-        confidence, angles, width = self._run(torch.from_numpy(crop.transpose(2, 0, 1)).unsqueeze(0))
+        tensor, top, left, metres_per_px = self._rgb_input(observation)
+        confidence, angles, width = self._run(tensor)
         sigmoid = lambda x: 1.0 / (1.0 + np.exp(-x))  # noqa: E731
-        metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
         oars = oar_candidates(sigmoid(confidence[0]), sigmoid(angles), sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px)
         return self._shift([o.to_image_grasp() for o in oars], top, left)
@@ -134,16 +140,11 @@ class TrianglePolicy(_NetworkPolicy):
     width_scale = 200.0
 
     def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
-        import torch
-
         from policies.postprocess import triangle_candidates
 
-        top, left = self._crop(observation)
-        crop = observation.rgb[top:top + self.input_size, left:left + self.input_size].astype(np.float32) / 255.0
-        crop -= crop.mean()
-        confidence, angles, width = self._run(torch.from_numpy(crop.transpose(2, 0, 1)).unsqueeze(0))
+        tensor, top, left, metres_per_px = self._rgb_input(observation)
+        confidence, angles, width = self._run(tensor)
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
-        metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
         triangles = triangle_candidates(grasp_probability, 1.0 / (1.0 + np.exp(-angles)), width[0], self.width_scale,
                                         jaws.d2 / metres_per_px)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)

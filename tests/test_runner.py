@@ -158,7 +158,7 @@ def test_unknown_policy_lists_the_available_ones(capsys):
     from harness.cli import main
 
     assert main(["run", "--protocol", "smoke", "--policy", "nope"]) == 2
-    assert "unknown policy 'nope'; available: heuristic, oracle, random" in capsys.readouterr().err
+    assert "unknown policy 'nope'; available: affga, heuristic, oracle, random, rectangle, triangle" in capsys.readouterr().err
 
 
 def test_a_local_ray_cluster_gives_the_same_rows_as_local_workers(tmp_path):
