@@ -142,14 +142,18 @@ def network_figures(repeats: int = 10) -> dict:
 
     from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
 
-    cases = {"affga_resnet18": (lambda: AFFGANet("resnet18"), (1, 3, 320, 320)),
-             "triangle_resnet18": (lambda: TriangleNet("resnet18"), (1, 3, 320, 320)),
+    from policies.learned import COMPACT
+
+    compact = dict(COMPACT)
+    backbone = compact.pop("backbone")
+    cases = {"affga_compact": (lambda: AFFGANet(backbone, **compact), (1, 3, 320, 320)),
+             "triangle_compact": (lambda: TriangleNet(backbone, **compact), (1, 3, 320, 320)),
              "rectangle_ggcnn": (GGCNN, (1, 1, 300, 300)),
              "affga_resnet101_full": (lambda: AFFGANet("resnet101"), (1, 3, 320, 320))}
-    figures = {"torch_threads": torch.get_num_threads()}
+    figures = {"torch_threads": torch.get_num_threads(), "compact": COMPACT, "memory_format": "channels_last"}
     for name, (make, shape) in cases.items():
-        network = make().eval()
-        x = torch.zeros(shape)
+        network = make().eval().to(memory_format=torch.channels_last)
+        x = torch.zeros(shape).to(memory_format=torch.channels_last)
         with torch.no_grad():
             network(x)
             start = time.perf_counter()

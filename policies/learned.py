@@ -27,11 +27,15 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def build_network(kind: str, backbone: str = "resnet18", **options):
+COMPACT = {"backbone": "resnet18", "channels": 64}
+"""The compact size that trains and runs on a CPU (ResNet-18, decoders and heads at 64 channels)."""
+
+
+def build_network(kind: str, backbone: str = COMPACT["backbone"], **options):
     from policies.networks import GGCNN, AFFGANet, TriangleNet
 
     if kind == "affga":
-        return AFFGANet(backbone)
+        return AFFGANet(backbone, **options)
     if kind == "triangle":
         return TriangleNet(backbone, **options)
     if kind == "rectangle":
@@ -73,7 +77,8 @@ class _NetworkPolicy(Policy):
 
         path = Path(weights) if weights else WEIGHTS_DIR / f"{self.kind}.pt"
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-        self.network = load_checkpoint(path, self.kind).to(self.device)
+        # channels_last: oneDNN's faster convolution layout on CPUs (measured 1.5-4x here).
+        self.network = load_checkpoint(path, self.kind).to(self.device, memory_format=torch.channels_last)
         self.weights = str(path)
         self.weights_sha256 = file_sha256(path)
 
@@ -89,7 +94,8 @@ class _NetworkPolicy(Policy):
         import torch
 
         with torch.no_grad():
-            return [t.float().cpu().numpy()[0] for t in self.network(tensor.to(self.device))]
+            outputs = self.network(tensor.to(self.device, memory_format=torch.channels_last))
+            return [t.float().cpu().numpy()[0] for t in outputs]
 
     def _rgb_input(self, observation: Observation):
         """The centred RGB crop as the released code feeds it (pixels / 255 minus the crop's mean), its

@@ -91,9 +91,9 @@ class ResNet(nn.Module):
         return low, self.layer4(self.layer3(self.layer2(low)))
 
 
-def _head(cin: int, mid: int, cout: int) -> nn.Sequential:
+def _head(cin: int, first: int, mid: int, cout: int) -> nn.Sequential:
     """conv3x3-BN-ReLU-dropout(0.5), conv3x3-BN-ReLU-dropout(0.1), transposed conv x2, ReLU, 1x1 conv."""
-    return nn.Sequential(_conv_bn_relu(cin, 256), nn.Dropout(0.5), _conv_bn_relu(256, mid), nn.Dropout(0.1),
+    return nn.Sequential(_conv_bn_relu(cin, first), nn.Dropout(0.5), _conv_bn_relu(first, mid), nn.Dropout(0.1),
                          nn.ConvTranspose2d(mid, mid, 2, stride=2), nn.ReLU(inplace=True), nn.Conv2d(mid, cout, 1))
 
 
@@ -101,27 +101,31 @@ class AFFGANet(nn.Module):
     """AFFGA-Net as released: ResNet, HASP, two decoder paths, three heads, mixed upsampling.
 
     Outputs (logits; sigmoid at inference): confidence (1), angle bins (120), width (1), each at
-    the input resolution.
+    the input resolution. ``channels`` = 256 is the released width of HASP, decoders and heads;
+    a compact network scales all of them down with it (the decoders and heads at 80 x 80 are
+    most of the released network's arithmetic).
     """
 
-    def __init__(self, backbone: str = "resnet101", angle_bins: int = ANGLE_BINS) -> None:
+    def __init__(self, backbone: str = "resnet101", angle_bins: int = ANGLE_BINS, channels: int = 256) -> None:
         super().__init__()
         self.backbone = ResNet(backbone)
         high = self.backbone.high_channels
-        self.r1 = nn.Sequential(_conv_bn_relu(high, 512, 1))
-        self.r6 = _conv_bn_relu(high, 256, 3, 6)
-        self.r12 = _conv_bn_relu(high, 512, 3, 12)
-        self.r18 = _conv_bn_relu(high, 256, 3, 18)
+        c = channels
+        low = max(12, 48 * c // 256)
+        self.r1 = nn.Sequential(_conv_bn_relu(high, 2 * c, 1))
+        self.r6 = _conv_bn_relu(high, c, 3, 6)
+        self.r12 = _conv_bn_relu(high, 2 * c, 3, 12)
+        self.r18 = _conv_bn_relu(high, c, 3, 18)
         # "small" fuses with a 3x3 kernel: of the layouts the spec allows, the one that gives the
         # released network's 69.7 M parameters.
-        self.small = nn.Sequential(_conv_bn_relu(512 + 256, 256, 3), nn.Dropout(0.5))
-        self.big = nn.Sequential(_conv_bn_relu(512 + 256, 256, 1), nn.Dropout(0.5))
-        self.all = nn.Sequential(_conv_bn_relu(512 + 256 + 512 + 256, 256, 1), nn.Dropout(0.5))
-        self.low = _conv_bn_relu(self.backbone.low_channels, 48, 1)
-        self.confidence_fuse = _conv_bn_relu(304, 256)
-        self.confidence_head = _head(512, 128, 1)
-        self.angle_head = _head(304, 256, angle_bins)
-        self.width_head = _head(304, 128, 1)
+        self.small = nn.Sequential(_conv_bn_relu(3 * c, c, 3), nn.Dropout(0.5))
+        self.big = nn.Sequential(_conv_bn_relu(3 * c, c, 1), nn.Dropout(0.5))
+        self.all = nn.Sequential(_conv_bn_relu(6 * c, c, 1), nn.Dropout(0.5))
+        self.low = _conv_bn_relu(self.backbone.low_channels, low, 1)
+        self.confidence_fuse = _conv_bn_relu(c + low, c)
+        self.confidence_head = _head(2 * c, c, c // 2, 1)
+        self.angle_head = _head(c + low, c, c, angle_bins)
+        self.width_head = _head(c + low, c, c // 2, 1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         size = x.shape[-2:]
@@ -152,19 +156,21 @@ class TriangleNet(nn.Module):
     """
 
     def __init__(self, backbone: str = "resnet101", dilations: tuple[int, ...] = (1, 2, 4, 6),
-                 angle_bins: int = ANGLE_BINS) -> None:
+                 angle_bins: int = ANGLE_BINS, channels: int = 256) -> None:
         super().__init__()
         self.backbone = ResNet(backbone)
         high = self.backbone.high_channels
-        self.spp = nn.ModuleList([_conv_bn_relu(high, 256, 1 if d == 1 else 3, d) for d in dilations])
-        self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Conv2d(high, 256, 1, bias=False), nn.ReLU(inplace=True))
-        self.project = nn.Sequential(_conv_bn_relu(256 * (len(dilations) + 1), 256, 1), nn.Dropout(0.5))
-        self.low = _conv_bn_relu(self.backbone.low_channels, 48, 1)
-        self.decoder = nn.Sequential(_conv_bn_relu(304, 256), _conv_bn_relu(256, 256))
-        self.predictor = nn.Sequential(_conv_bn_relu(256, 128), _conv_bn_relu(128, 128))
-        self.confidence = nn.Conv2d(128, 2, 1)
-        self.angle = nn.Conv2d(128, angle_bins, 1)
-        self.width = nn.Conv2d(128, 1, 1)
+        c = channels
+        low = max(12, 48 * c // 256)
+        self.spp = nn.ModuleList([_conv_bn_relu(high, c, 1 if d == 1 else 3, d) for d in dilations])
+        self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Conv2d(high, c, 1, bias=False), nn.ReLU(inplace=True))
+        self.project = nn.Sequential(_conv_bn_relu(c * (len(dilations) + 1), c, 1), nn.Dropout(0.5))
+        self.low = _conv_bn_relu(self.backbone.low_channels, low, 1)
+        self.decoder = nn.Sequential(_conv_bn_relu(c + low, c), _conv_bn_relu(c, c))
+        self.predictor = nn.Sequential(_conv_bn_relu(c, c // 2), _conv_bn_relu(c // 2, c // 2))
+        self.confidence = nn.Conv2d(c // 2, 2, 1)
+        self.angle = nn.Conv2d(c // 2, angle_bins, 1)
+        self.width = nn.Conv2d(c // 2, 1, 1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         size = x.shape[-2:]

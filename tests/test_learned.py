@@ -19,9 +19,10 @@ from policies.registry import make_policy
 
 def _checkpoint(path, kind: str, backbone: str = "resnet18"):
     torch.manual_seed(0)
-    network = build_network(kind, backbone)
-    torch.save({"network": kind, "backbone": backbone, "state_dict": network.state_dict(), "card": {"note": "untrained"}},
-               path)
+    options = {} if kind == "rectangle" else {"channels": 64}
+    network = build_network(kind, backbone, **options)
+    torch.save({"network": kind, "backbone": backbone, "options": options, "state_dict": network.state_dict(),
+                "card": {"note": "untrained"}}, path)
     return path
 
 
