@@ -82,3 +82,18 @@ def test_a_single_peak_gives_the_expected_rectangle():
 def test_below_threshold_gives_nothing():
     confidence, angles, widths = _maps(20, 20, 5, 0.2)
     assert oar_candidates(confidence * 0.4, angles, widths, 200.0, 8, 20, sigma=0) == []
+
+
+def test_sub_pixel_convolution_equals_the_transposed_convolution():
+    from policies.networks import SubPixelTransposedConv
+
+    torch.manual_seed(0)
+    fast = SubPixelTransposedConv(4, 6, 3)
+    slow = torch.nn.ConvTranspose2d(4, 6, 9, 3, 3, 1)
+    with torch.no_grad():
+        slow.weight.copy_(fast.weight)
+        slow.bias.copy_(fast.bias)
+        x = torch.randn(2, 4, 11, 13)
+        expected = slow(x)[:, :, :33, :39]
+        torch.testing.assert_close(fast(x), expected, atol=1e-5, rtol=1e-5)
+    assert parameter_count(fast) == parameter_count(slow)
