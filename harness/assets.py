@@ -322,9 +322,10 @@ def _matching(path: Path, key: str) -> ObjectAsset | None:
     return None
 
 
-def find_cached(spec: ObjectSpec, params: DecompositionParams = DEFAULT_PARAMS) -> ObjectAsset | None:
+def find_cached(spec: ObjectSpec, params: DecompositionParams = DEFAULT_PARAMS,
+                key: str | None = None) -> ObjectAsset | None:
     """The shipped or user-cached asset whose key matches the spec and parameters, if any."""
-    key = cache_key(spec, params)
+    key = key or cache_key(spec, params)
     return _matching(SHIPPED_OBJECTS_DIR / f"{spec.name}.npz", key) or _matching(_user_cache_path(spec, key), key)
 
 
@@ -360,7 +361,7 @@ def build_object(
     only when that file does not already hold the same key.
     """
     key = cache_key(spec, params)
-    asset = find_cached(spec, params)
+    asset = find_cached(spec, params, key)
     if asset is None:
         asset = _process(spec, params, key)
         save_asset(asset, destination or _user_cache_path(spec, key))

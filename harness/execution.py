@@ -192,12 +192,6 @@ class Executor:
                     touches.setdefault(int(self.scene.geom_object[other]), set()).add(pad)
         return {index for index, pads in touches.items() if len(pads) >= 2}
 
-    def _in_receptacle(self, index: int) -> bool:
-        arena = self.scene.arena
-        x, y, z = self.scene.object_position(index) - np.array([*arena.receptacle_centre, 0.0])
-        half = arena.receptacle_inner / 2
-        return bool(abs(x) < half and abs(y) < half and z < arena.receptacle_wall_height)
-
     def target_under(self, point: np.ndarray) -> int | None:
         """The object first hit by a ray cast straight down onto the grasp point."""
         geom = np.zeros(1, dtype=np.int32)
@@ -308,7 +302,7 @@ class Executor:
         gripper.park(data)
         self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
 
-        arrived = [i for i in range(len(names)) if self._in_receptacle(i)]
+        arrived = [i for i in range(len(names)) if scene.in_receptacle(i)]
         self.record.transported = [names[i] for i in arrived]
         moved_target = (target is not None
                         and np.linalg.norm(scene.object_position(target)[:2] - start_positions[target][:2]) > config.moved_threshold)

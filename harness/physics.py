@@ -10,8 +10,12 @@ Scenes and grippers read these values; nothing else sets physics options.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from dm_control import mjcf
+
+if TYPE_CHECKING:
+    import mujoco
 
 
 @dataclass(frozen=True)

@@ -66,7 +66,6 @@ class _Counters:
     attempts_of: dict[str, int] = field(default_factory=dict)
     queue: list[int] = field(default_factory=list)
     """Objects waiting to enter the workspace (quota) or to be tried (attempts)."""
-    active: list[int] = field(default_factory=list)
     done: bool = False
 
 
@@ -97,7 +96,6 @@ class SetRunner:
         self.on_row = on_row
         object_set = assets.load_object_set(spec.group)
         self.rng = np.random.default_rng(spec.seed)
-        self.object_group = spec.group
         self.settings = ConversionSettings(jaw_clearance_m=self.protocol.jaw_clearance_m)
         used = self.protocol.objects_used or len(object_set.objects)
         if used > len(object_set.objects):
@@ -212,7 +210,6 @@ class SetRunner:
             entering.append(counters.queue.pop(0))
         if entering:
             self._drop(entering)
-        counters.active = sorted(self.scene.active)
         if not self.scene.active:
             counters.done = True
 
@@ -231,7 +228,6 @@ class SetRunner:
             self._place_upright(chosen)
         else:
             self._drop(chosen)
-        counters.active = sorted(self.scene.active)
 
     def _place_upright(self, indices: list[int]) -> None:
         """Packed scenes: objects set down upright at random non-overlapping spots, then settled."""
@@ -277,7 +273,7 @@ class SetRunner:
         replaced: list[str] = []
         counted = result.outcome != Outcome.INVALID.value
         before = counters.consecutive
-        in_receptacle = [i for i in sorted(scene.active) if self.executor._in_receptacle(i)]
+        in_receptacle = [i for i in sorted(scene.active) if scene.in_receptacle(i)]
 
         if result.outcome == Outcome.INVALID.value:
             # The attempt does not count; the scene is rebuilt from scratch.
@@ -363,7 +359,6 @@ class SetRunner:
                      or counters.consecutive >= protocol.max_consecutive_failures)
             if ended:
                 self._new_round()
-        counters.active = sorted(scene.active)
         if counters.attempt >= protocol.max_attempts:
             counters.done = True
 

@@ -223,6 +223,12 @@ class Scene:
         half = self.arena.bin_inner / 2
         return bool(abs(x) < half and abs(y) < half and z > self.arena.floor_z - 0.01)
 
+    def in_receptacle(self, index: int) -> bool:
+        """Inside the receptacle's walls and below their tops."""
+        x, y, z = self.object_position(index) - np.array([*self.arena.receptacle_centre, 0.0])
+        half = self.arena.receptacle_inner / 2
+        return bool(abs(x) < half and abs(y) < half and z < self.arena.receptacle_wall_height)
+
     def wall_gap(self, index: int) -> float:
         """Horizontal distance from the object's mesh to the nearest bin wall (negative if through it)."""
         rotation = self.data.xmat[self.body_ids[index]].reshape(3, 3)

@@ -9,7 +9,6 @@ per worker), then runs batched under ``no_grad`` on CUDA when there is one, else
 from __future__ import annotations
 
 import hashlib
-import math
 from pathlib import Path
 from typing import ClassVar
 
@@ -21,6 +20,10 @@ from harness.observation import GroundTruth, Observation
 from policies.base import Policy
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
 
 
 def file_sha256(path: Path) -> str:
@@ -129,8 +132,7 @@ class AFFGAPolicy(_NetworkPolicy):
 
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor)
-        sigmoid = lambda x: 1.0 / (1.0 + np.exp(-x))  # noqa: E731
-        oars = oar_candidates(sigmoid(confidence[0]), sigmoid(angles), sigmoid(width[0]), self.width_scale,
+        oars = oar_candidates(_sigmoid(confidence[0]), _sigmoid(angles), _sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px)
         return self._shift([o.to_image_grasp() for o in oars], top, left)
 
@@ -151,7 +153,7 @@ class TrianglePolicy(_NetworkPolicy):
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor)
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
-        triangles = triangle_candidates(grasp_probability, 1.0 / (1.0 + np.exp(-angles)), width[0], self.width_scale,
+        triangles = triangle_candidates(grasp_probability, _sigmoid(angles), width[0], self.width_scale,
                                         jaws.d2 / metres_per_px)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)
 
@@ -178,8 +180,3 @@ class RectanglePolicy(_NetworkPolicy):
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None, None])
         rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0])
         return self._shift([r.to_image_grasp() for r in rectangles], top, left)
-
-
-def angle_to_bin(theta: float, bins: int = 120) -> int:
-    """Radians -> the angle bin that holds them (the inverse of ``postprocess.bin_to_angle``)."""
-    return int(math.floor((theta % (2 * math.pi)) / (2 * math.pi) * bins)) % bins
