@@ -216,9 +216,82 @@ def cmd_policies(args: argparse.Namespace) -> int:
         weights = "-"
         if getattr(cls, "kind", None):
             default = WEIGHTS_DIR / f"{cls.kind}.pt"
-            weights = str(default) if default.exists() else f"none shipped yet ({default.name}); use --weights"
+            weights = str(default) if default.exists() else f"missing ({default.name}); use --weights"
         table.add_row(name, cls.representation, cls.inputs, weights, cls.__module__)
     Console(width=max(120, shutil.get_terminal_size().columns)).print(table)
+    return 0
+
+
+def cmd_dataset_generate(args: argparse.Namespace) -> int:
+    from harness import dataset
+
+    spec = dataset.DatasetSpec(args.set, args.scenes, args.seed, args.min_objects, args.max_objects, args.gripper,
+                               args.evaluation_only)
+    command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["dataset"] else ""
+    manifest = dataset.generate(spec, Path(args.out), args.workers, command)
+    if args.text:
+        for path in dataset.scene_files(Path(args.out)):
+            lines = dataset.load_sample(path).labels.text_lines()
+            path.with_suffix(".txt").write_text("\n".join(lines) + "\n")
+    failed = manifest["failed_scenes"]
+    print(f"{manifest['stored_scenes']} scenes in {args.out}/scenes ({len(failed)} failed to settle, listed in "
+          f"{args.out}/dataset.json); held out for validation: {manifest['held_out']}")
+    return 0
+
+
+def cmd_dataset_show(args: argparse.Namespace) -> int:
+    from harness import dataset
+
+    dataset.read_manifest(Path(args.dir))
+    path = dataset.scene_path(Path(args.dir), args.index)
+    if not path.is_file():
+        raise HarnessError(f"{args.dir} has no scene {args.index} ({path.name})")
+    out = Path(args.out or Path(args.dir) / f"show_{args.index:06d}.png")
+    dataset.show(dataset.load_sample(path), args.every).save(out)
+    print(f"labels of scene {args.index} drawn in {out}")
+    return 0
+
+
+def cmd_dataset_precision(args: argparse.Namespace) -> int:
+    from harness.label_precision import measure, summarize
+
+    rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows.to_csv(out, index=False)
+    print(summarize(rows).to_string())
+    print(f"{len(rows)} executed labels written to {out}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from policies.training import Recipe, train
+
+    recipe = Recipe(args.policy, **{k: v for k, v in {
+        "backbone": args.backbone, "channels": args.channels, "epochs": args.epochs, "batch_size": args.batch_size,
+        "learning_rate": args.lr, "crop": args.crop, "seed": args.seed, "max_scenes": args.max_scenes,
+        "threads": args.threads, "confidence_pos_weight": args.pos_weight}.items() if v is not None})
+    out = Path(args.out or f"results/train-{args.policy}")
+    command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else ""
+    card = train(recipe, Path(args.data), out, resume=args.resume, command=command)
+    print(f"best epoch {card['epoch']}: held-out top-1 correct {100 * card['val_metric']:.1f} %; weights "
+          f"{out}/{args.policy}.pt with its card {out}/{args.policy}.card.json, curve {out}/training_curve.png")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from harness import dataset
+    from policies.metrics import detection_metric
+    from policies.registry import make_policy
+
+    policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
+    manifest = dataset.read_manifest(Path(args.data))
+    files = dataset.scene_files(Path(args.data), args.split)
+    jaws = dataset._jaws(manifest["spec"].get("gripper", "three-finger"))
+    result = detection_metric(policy, files, jaws, symmetric=policy.representation == "rectangle")
+    print(f"{args.policy} on {args.data} ({args.split}, set {manifest['spec']['set_name']}): "
+          f"top-1 correct {100 * result['top1_correct']:.1f} % of {result['scenes']} scenes, "
+          f"{result['no_candidate']} with no candidate above 0.5")
     return 0
 
 
@@ -323,6 +396,60 @@ def build_parser() -> argparse.ArgumentParser:
     grasp.add_argument("--hold", type=float, default=0.0, help="seconds to hold the object still after the lift")
     grasp.add_argument("--video", help="write an MP4 of the attempt here (and a PNG strip beside it)")
     grasp.set_defaults(func=cmd_grasp)
+
+    data_parser = commands.add_parser("dataset", help="simulation-labelled training data")
+    data_commands = data_parser.add_subparsers(dest="dataset_command", required=True)
+    generate = data_commands.add_parser("generate", help="scenes of 1 to 10 objects, RGB-D and AGA labels")
+    generate.add_argument("--set", default="train")
+    generate.add_argument("--scenes", type=int, required=True)
+    generate.add_argument("--out", required=True)
+    generate.add_argument("--seed", type=int, default=0)
+    generate.add_argument("--workers", type=int, default=1)
+    generate.add_argument("--min-objects", type=int, default=1)
+    generate.add_argument("--max-objects", type=int, default=10)
+    generate.add_argument("--gripper", default="three-finger", help="the hand the labels are checked against")
+    generate.add_argument("--evaluation-only", action="store_true",
+                          help="allow a set with unknown objects; the training command refuses the result")
+    generate.add_argument("--text", action="store_true", help="also write each scene's labels in the released text format")
+    generate.set_defaults(func=cmd_dataset_generate)
+    show = data_commands.add_parser("show", help="draw a scene's labels over its image")
+    show.add_argument("dir")
+    show.add_argument("--index", type=int, default=0)
+    show.add_argument("--every", type=int, default=7, help="draw every n-th labelled pixel's grasp")
+    show.add_argument("--out", help="PNG path (default DIR/show_INDEX.png)")
+    show.set_defaults(func=cmd_dataset_show)
+    precision = data_commands.add_parser("precision", help="execute sampled labels in physics: the labeller's precision")
+    precision.add_argument("--set", default="train")
+    precision.add_argument("--scenes", type=int, default=20)
+    precision.add_argument("--per-scene", type=int, default=4)
+    precision.add_argument("--gripper", default="three-finger")
+    precision.add_argument("--seed", type=int, default=0)
+    precision.add_argument("--out", default="results/label_precision.csv")
+    precision.set_defaults(func=cmd_dataset_precision)
+
+    training = commands.add_parser("train", help="train a network on a generated dataset")
+    training.add_argument("--policy", required=True, choices=["affga", "triangle", "rectangle"])
+    training.add_argument("--data", required=True)
+    training.add_argument("--out", help="run folder (default results/train-POLICY)")
+    training.add_argument("--backbone", choices=["resnet18", "resnet34", "resnet50", "resnet101"])
+    training.add_argument("--channels", type=int, help="decoder and head width (256 = as released, 64 = compact)")
+    training.add_argument("--epochs", type=int)
+    training.add_argument("--batch-size", type=int)
+    training.add_argument("--lr", type=float)
+    training.add_argument("--crop", type=int, help="training crop side in pixels")
+    training.add_argument("--pos-weight", type=float, help="weight of labelled pixels in the confidence loss")
+    training.add_argument("--max-scenes", type=int, help="use only this many training scenes")
+    training.add_argument("--threads", type=int)
+    training.add_argument("--seed", type=int)
+    training.add_argument("--resume", action="store_true")
+    training.set_defaults(func=cmd_train)
+
+    evaluate = commands.add_parser("evaluate", help="the detection metric of a policy on a dataset's scenes")
+    evaluate.add_argument("--policy", required=True)
+    evaluate.add_argument("--data", required=True)
+    evaluate.add_argument("--split", default="all", choices=["all", "train", "val"])
+    evaluate.add_argument("--weights")
+    evaluate.set_defaults(func=cmd_evaluate)
 
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")

@@ -30,6 +30,19 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def rgb_input(crop: np.ndarray) -> np.ndarray:
+    """(3, H, W) float32 from an (H, W, 3) uint8 crop, as the released code feeds it: pixels / 255
+    minus the crop's scalar mean. Training uses the same function."""
+    image = crop.astype(np.float32) / 255.0
+    return (image - image.mean()).transpose(2, 0, 1)
+
+
+def depth_input(crop: np.ndarray) -> np.ndarray:
+    """(1, H, W) float32 for GG-CNN: depth minus its mean, clipped to [-1, 1]."""
+    depth = crop.astype(np.float32)
+    return np.clip(depth - depth.mean(), -1.0, 1.0)[None]
+
+
 COMPACT = {"backbone": "resnet18", "channels": 64}
 """The compact size that trains and runs on a CPU (ResNet-18, decoders and heads at 64 channels)."""
 
@@ -46,6 +59,37 @@ def build_network(kind: str, backbone: str = COMPACT["backbone"], **options):
     raise HarnessError(f"unknown network {kind!r}; available: affga, triangle, rectangle")
 
 
+def pack_state_dict(state: dict) -> dict:
+    """Weights to ship small: convolution and linear weights as int8 with one float scale per output
+    channel (symmetric), everything else in half precision; :func:`unpack_state_dict` inverts it."""
+    import torch
+
+    packed = {}
+    for name, tensor in state.items():
+        tensor = tensor.detach().cpu()
+        if tensor.is_floating_point() and tensor.ndim >= 2:
+            flat = tensor.float().reshape(tensor.shape[0], -1)
+            scale = flat.abs().amax(dim=1).clamp_min(1e-12) / 127.0
+            packed[name] = {"int8": (flat / scale[:, None]).round().clamp(-127, 127).to(torch.int8)
+                            .reshape(tensor.shape), "scale": scale}
+        elif tensor.is_floating_point():
+            packed[name] = tensor.half()
+        else:
+            packed[name] = tensor
+    return packed
+
+
+def unpack_state_dict(state: dict) -> dict:
+    out = {}
+    for name, value in state.items():
+        if isinstance(value, dict) and "int8" in value:
+            q = value["int8"].float()
+            out[name] = q * value["scale"].reshape(-1, *([1] * (q.ndim - 1)))
+        else:
+            out[name] = value.float() if value.is_floating_point() else value
+    return out
+
+
 def load_checkpoint(path: Path, kind: str):
     """The network stored in a checkpoint; errors say what is wrong with the file."""
     import torch
@@ -53,7 +97,7 @@ def load_checkpoint(path: Path, kind: str):
     path = Path(path)
     if not path.is_file():
         raise HarnessError(f"no weights at {path}: pass --weights PATH to a {kind} checkpoint of this project "
-                           "(no weights ship yet: the training command is still to be written)")
+                           "(make one with `python -m harness train`; the shipped ones live in policies/weights)")
     try:
         checkpoint = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:
@@ -64,8 +108,8 @@ def load_checkpoint(path: Path, kind: str):
         raise HarnessError(f"{path} holds a {checkpoint['network']!r} network, not {kind!r}")
     network = build_network(kind, checkpoint.get("backbone", "resnet18"), **checkpoint.get("options", {}))
     try:
-        network.load_state_dict(checkpoint["state_dict"])
-    except RuntimeError as exc:
+        network.load_state_dict(unpack_state_dict(checkpoint["state_dict"]))
+    except (RuntimeError, AttributeError, KeyError) as exc:
         raise HarnessError(f"weights in {path} do not match the {kind} network "
                            f"(backbone {checkpoint.get('backbone')}): {str(exc)[:300]}") from exc
     return network.eval()
@@ -106,14 +150,21 @@ class _NetworkPolicy(Policy):
         import torch
 
         top, left = self._crop(observation)
-        crop = observation.rgb[top:top + self.input_size, left:left + self.input_size].astype(np.float32) / 255.0
-        crop -= crop.mean()
+        crop = rgb_input(observation.rgb[top:top + self.input_size, left:left + self.input_size])
         metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
-        return torch.from_numpy(crop.transpose(2, 0, 1)).unsqueeze(0), top, left, metres_per_px
+        return torch.from_numpy(np.ascontiguousarray(crop)).unsqueeze(0), top, left, metres_per_px
 
     @staticmethod
     def _shift(grasps: list[ImageGrasp], top: int, left: int) -> list[ImageGrasp]:
         return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px, g.jaw_sizes_px, g.confidence) for g in grasps]
+
+
+def policy_for_network(kind: str, network, device) -> _NetworkPolicy:
+    """A policy around a network in memory (training validates through the same plan code)."""
+    cls = {c.kind: c for c in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}[kind]
+    policy = cls.__new__(cls)
+    policy.device, policy.network, policy.weights, policy.weights_sha256 = device, network, "(in memory)", ""
+    return policy
 
 
 class AFFGAPolicy(_NetworkPolicy):
@@ -175,8 +226,7 @@ class RectanglePolicy(_NetworkPolicy):
         from policies.postprocess import rectangle_candidates
 
         top, left = self._crop(observation)
-        depth = observation.depth[top:top + self.input_size, left:left + self.input_size].astype(np.float32)
-        depth = np.clip(depth - depth.mean(), -1.0, 1.0)
-        quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None, None])
+        depth = depth_input(observation.depth[top:top + self.input_size, left:left + self.input_size])
+        quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
         rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0])
         return self._shift([r.to_image_grasp() for r in rectangles], top, left)

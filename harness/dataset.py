@@ -1,0 +1,262 @@
+"""Simulation-labelled grasp datasets: scenes of 1 to 10 objects, RGB-D, and AGA labels.
+
+A dataset is a folder: ``dataset.json`` (what made it, with the exact command) and one
+compressed ``scenes/scene_NNNNNN.npz`` per scene (RGB, depth in 0.1 mm steps, segmentation,
+sparse labels, camera). Scene ``k`` depends only on ``(seed, k)``, so generation can be split
+over workers, interrupted and resumed, and every tenth scene (``k % 10 == 9``) is held out for
+validation. Training data comes from the ``train`` set only; a set holding any ``unknown`` object
+can be generated for evaluation only, and the training command refuses it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harness import assets
+from harness.errors import HarnessError
+from harness.labelling import KIND_NAMES, GraspLabels, LabelSettings, label_observation
+from harness.observation import CameraIntrinsics, Observation
+
+DEPTH_SCALE = 10000.0
+"""Depth is stored as uint16 in units of 0.1 mm."""
+HELD_OUT_EVERY = 10
+MANIFEST = "dataset.json"
+
+
+def is_held_out(index: int) -> bool:
+    return index % HELD_OUT_EVERY == HELD_OUT_EVERY - 1
+
+
+def unknown_objects() -> set[str]:
+    return {spec.name for spec in assets.load_object_set("unknown").objects}
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    set_name: str
+    scenes: int
+    seed: int = 0
+    min_objects: int = 1
+    max_objects: int = 10
+    gripper: str = "three-finger"
+    """The hand whose jaws the labels are checked against."""
+    evaluation_only: bool = False
+
+
+@dataclass
+class Sample:
+    """One stored scene."""
+
+    observation: Observation
+    segmentation: np.ndarray
+    labels: GraspLabels
+    objects: list[str]
+    index: int
+
+
+def scene_path(root: Path, index: int) -> Path:
+    return Path(root) / "scenes" / f"scene_{index:06d}.npz"
+
+
+def _check_spec(spec: DatasetSpec) -> None:
+    object_set = assets.load_object_set(spec.set_name)
+    names = {s.name for s in object_set.objects}
+    leaked = sorted(names & unknown_objects())
+    if leaked and not spec.evaluation_only:
+        raise HarnessError(f"object set {spec.set_name!r} holds unknown objects ({', '.join(leaked[:5])}...); "
+                           "training data must come from the train set. Pass --evaluation-only to make a test set.")
+    if not 1 <= spec.min_objects <= spec.max_objects:
+        raise HarnessError(f"objects per scene must satisfy 1 <= min <= max, got {spec.min_objects}..{spec.max_objects}")
+    if spec.max_objects > len(names):
+        raise HarnessError(f"object set {spec.set_name!r} has {len(names)} objects, fewer than --max-objects {spec.max_objects}")
+    if spec.scenes < 1:
+        raise HarnessError(f"--scenes must be at least 1, got {spec.scenes}")
+
+
+_JAWS = {}
+
+
+def _jaws(gripper_name: str):
+    """The gripper's jaw geometry, measured once per process from a compiled hand."""
+    if gripper_name not in _JAWS:
+        from harness.grippers import make_gripper
+        from harness.scene import Scene
+
+        gripper = make_gripper(gripper_name)
+        Scene([], gripper=gripper)
+        _JAWS[gripper_name] = gripper.jaws()
+    return _JAWS[gripper_name]
+
+
+def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = LabelSettings()) -> Sample:
+    """Build, drop, photograph and label scene ``index`` of a dataset."""
+    from harness.camera import OverheadCamera
+    from harness.scene import Scene, sample_objects
+
+    rng = np.random.default_rng([spec.seed, index])
+    count = int(rng.integers(spec.min_objects, spec.max_objects + 1))
+    scene = Scene(sample_objects(spec.set_name, count, rng))
+    scene.drop(rng)
+    camera = OverheadCamera(scene)
+    try:
+        observation = camera.observe()
+        segmentation = camera.segmentation()
+    finally:
+        camera.close()
+    labels = label_observation(observation, segmentation, _jaws(spec.gripper), scene.arena.floor_z, settings)
+    return Sample(observation, segmentation, labels, [a.name for a in scene.objects], index)
+
+
+def save_sample(sample: Sample, path: Path) -> None:
+    """Write atomically, so an interrupted generation never leaves half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    intrinsics = sample.observation.intrinsics
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(
+        tmp,
+        rgb=sample.observation.rgb,
+        depth=np.clip(np.round(sample.observation.depth * DEPTH_SCALE), 0, 65535).astype(np.uint16),
+        segmentation=sample.segmentation.astype(np.int8),
+        camera_pose=sample.observation.camera_pose,
+        intrinsics=np.array([intrinsics.width, intrinsics.height, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy]),
+        objects=np.array(sample.objects),
+        index=np.array(sample.index),
+        **sample.labels.arrays(),
+    )
+    os.replace(tmp, path)
+
+
+def load_sample(path: Path) -> Sample:
+    try:
+        with np.load(path) as data:
+            width, height, fx, fy, cx, cy = data["intrinsics"]
+            intrinsics = CameraIntrinsics(int(width), int(height), float(fx), float(fy), float(cx), float(cy))
+            observation = Observation(data["rgb"], data["depth"].astype(np.float32) / DEPTH_SCALE, intrinsics,
+                                      data["camera_pose"], 0.0)
+            return Sample(observation, data["segmentation"].astype(np.int32), GraspLabels.from_arrays(data),
+                          [str(o) for o in data["objects"]], int(data["index"]))
+    except (OSError, KeyError, ValueError) as exc:
+        raise HarnessError(f"{path} is not a readable dataset scene ({exc}); delete it and run generate again") from exc
+
+
+def _generate_chunk(spec: DatasetSpec, root: str, indices: list[int]) -> list[tuple[int, int, str]]:
+    done = []
+    for index in indices:
+        path = scene_path(Path(root), index)
+        try:
+            sample = make_scene_sample(spec, index)
+        except HarnessError as exc:
+            done.append((index, -1, str(exc)))
+            continue
+        save_sample(sample, path)
+        done.append((index, len(sample.labels), ""))
+    return done
+
+
+def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "") -> dict:
+    """Generate the scenes not yet on disk; return the manifest."""
+    from tqdm import tqdm
+
+    _check_spec(spec)
+    root = Path(root)
+    manifest_path = root / MANIFEST
+    if manifest_path.exists():
+        previous = json.loads(manifest_path.read_text())
+        same_spec = previous.get("spec", {}) | {"scenes": spec.scenes} == asdict(spec)
+        if not same_spec or previous.get("labeller") != asdict(LabelSettings()):
+            raise HarnessError(f"{root} holds a dataset made with other settings ({previous.get('spec')}, labeller "
+                               f"{previous.get('labeller')}); use a new --out folder")
+    root.mkdir(parents=True, exist_ok=True)
+    manifest = {"spec": asdict(spec), "labeller": asdict(LabelSettings()), "command": command,
+                "held_out": f"scene index % {HELD_OUT_EVERY} == {HELD_OUT_EVERY - 1}",
+                "purpose": "evaluation" if spec.evaluation_only else "training"}
+    manifest_path.write_text(json.dumps(manifest, indent=2))
+    todo = [k for k in range(spec.scenes) if not scene_path(root, k).exists()]
+    failures = {}
+    chunks = [todo[i:i + 10] for i in range(0, len(todo), 10)]
+    with tqdm(total=len(todo), desc="scenes", unit="scene") as bar:
+        def record(results):
+            for index, count, error in results:
+                if error:
+                    failures[index] = error
+                bar.update()
+
+        if workers <= 1:
+            for chunk in chunks:
+                record(_generate_chunk(spec, str(root), chunk))
+        else:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+                for future in as_completed([pool.submit(_generate_chunk, spec, str(root), c) for c in chunks if c]):
+                    record(future.result())
+    manifest["failed_scenes"] = {str(k): v for k, v in sorted(failures.items())}
+    manifest["stored_scenes"] = len(list((root / "scenes").glob("scene_*.npz"))) if (root / "scenes").exists() else 0
+    manifest_path.write_text(json.dumps(manifest, indent=2))
+    return manifest
+
+
+def read_manifest(root: Path) -> dict:
+    path = Path(root) / MANIFEST
+    if not path.is_file():
+        raise HarnessError(f"{root} is not a dataset folder (no {MANIFEST}); make one with `python -m harness dataset generate`")
+    return json.loads(path.read_text())
+
+
+def scene_files(root: Path, split: str = "all") -> list[Path]:
+    """Stored scenes of a split: ``train`` (not held out), ``val`` (held out) or ``all``."""
+    files = sorted((Path(root) / "scenes").glob("scene_*[0-9].npz"))
+    index = [int(f.stem.split("_")[1]) for f in files]
+    if split == "train":
+        return [f for f, k in zip(files, index) if not is_held_out(k)]
+    if split == "val":
+        return [f for f, k in zip(files, index) if is_held_out(k)]
+    if split == "all":
+        return files
+    raise HarnessError(f"split must be train, val or all, got {split!r}")
+
+
+def check_training_data(root: Path) -> dict:
+    """Refuse a dataset made for evaluation or holding an unknown object."""
+    manifest = read_manifest(root)
+    if manifest.get("purpose") != "training":
+        raise HarnessError(f"{root} was generated for evaluation only (set {manifest['spec']['set_name']!r}); "
+                           "train on a dataset of the train set")
+    leaked = sorted({s.name for s in assets.load_object_set(manifest["spec"]["set_name"]).objects} & unknown_objects())
+    if leaked:
+        raise HarnessError(f"{root} holds unknown objects ({', '.join(leaked)}); refusing to train on them")
+    return manifest
+
+
+def show(sample: Sample, every: int = 7):
+    """The RGB image with the labels drawn as the papers draw them: the region tinted, and at every
+    ``every``-th labelled pixel the jaw line with an arrow head at the d1 jaw (a circle for any angle)."""
+    from PIL import Image, ImageDraw
+
+    image = sample.observation.rgb.copy()
+    labels = sample.labels
+    image[labels.rows, labels.cols] = (0.5 * image[labels.rows, labels.cols] + [0, 127, 0]).astype(np.uint8)
+    picture = Image.fromarray(image)
+    draw = ImageDraw.Draw(picture)
+    colours = {0: (255, 200, 0), 1: (255, 0, 0), 2: (0, 90, 255)}
+    for i in range(0, len(labels), every):
+        u, v, half = float(labels.cols[i]), float(labels.rows[i]), float(labels.width_px[i]) / 2
+        colour = colours[int(labels.kind[i])]
+        if labels.kind[i] == 0:
+            draw.ellipse([u - half, v - half, u + half, v + half], outline=colour)
+            continue
+        theta = float(labels.theta[i])
+        du, dv = math.cos(theta) * half, -math.sin(theta) * half
+        draw.line([(u - du, v - dv), (u + du, v + dv)], fill=colour, width=1)
+        draw.ellipse([u + du - 2, v + dv - 2, u + du + 2, v + dv + 2], fill=colour)
+        if labels.kind[i] == 2:
+            draw.ellipse([u - du - 2, v - dv - 2, u - du + 2, v - dv + 2], fill=colour)
+    kinds = ", ".join(f"{KIND_NAMES[k]} {int((labels.kind == k).sum())}" for k in KIND_NAMES)
+    draw.text((8, 8), f"scene {sample.index}: {len(labels)} labelled pixels ({kinds})", fill=(0, 0, 0))
+    return picture

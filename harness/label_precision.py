@@ -1,0 +1,94 @@
+"""Label precision: execute labelled grasps in physics and count how many succeed.
+
+Each scene is built as the dataset builds it (same seeds, with the hand added), labelled, and
+for ``per_scene`` of its labelled objects one labelled pixel and one of its admissible angles is
+drawn at random and executed from the same saved physics state. A label succeeds when exactly
+its own object reaches the receptacle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from harness import assets
+from harness.labelling import KIND_NAMES, bin_centres
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "three-finger", seed: int = 0):
+    import pandas as pd
+    from tqdm import tqdm
+
+    from harness.camera import OverheadCamera
+    from harness.errors import SceneError
+    from harness.execution import Executor
+    from harness.grasps import ImageGrasp, image_to_world, surface_heights
+    from harness.grippers import make_gripper
+    from harness.labelling import label_observation
+    from harness.scene import Scene, sample_objects
+
+    known = {s.name for s in assets.load_object_set("known").objects}
+    rows = []
+    for index in tqdm(range(scenes), desc="label precision", unit="scene"):
+        rng = np.random.default_rng([seed, index])
+        count = int(rng.integers(1, 11))
+        scene = Scene(sample_objects(set_name, count, rng), gripper=make_gripper(gripper_name))
+        try:
+            scene.drop(rng)
+        except SceneError:
+            continue
+        camera = OverheadCamera(scene)
+        observation = camera.observe()
+        segmentation = camera.segmentation()
+        camera.close()
+        jaws = scene.gripper.jaws()
+        labels = label_observation(observation, segmentation, jaws, scene.arena.floor_z)
+        state = np.empty(mujoco.mj_stateSize(scene.model, _STATE))
+        mujoco.mj_getState(scene.model, scene.data, state, _STATE)
+        heights = surface_heights(observation)
+        objects = np.unique(labels.object_index)
+        for obj in rng.permutation(objects)[:per_scene]:
+            choices = np.nonzero(labels.object_index == obj)[0]
+            row = int(rng.choice(choices))
+            thetas = bin_centres()[labels.angles[row]]
+            theta = float(labels.theta[row]) if labels.kind[row] != 0 else float(rng.choice(thetas))
+            if labels.kind[row] == 2 and rng.random() < 0.5:
+                theta = (theta + math.pi) % (2 * math.pi)
+            grasp = ImageGrasp(float(labels.cols[row]), float(labels.rows[row]), theta, float(labels.width_px[row]))
+            conversion = image_to_world(grasp, observation, jaws, scene.arena.floor_z, heights=heights)
+            name = scene.objects[int(obj)].name
+            record = {"scene": index, "object": name, "group": "known" if name in known else "train-only",
+                      "kind": KIND_NAMES[int(labels.kind[row])], "u": grasp.u, "v": grasp.v, "theta": theta,
+                      "width_px": grasp.width_px}
+            if not conversion.ok:
+                rows.append(record | {"outcome": "not_convertible", "success": False, "detail": conversion.reason})
+                continue
+            mujoco.mj_setState(scene.model, scene.data, state, _STATE)
+            mujoco.mj_forward(scene.model, scene.data)
+            attempt = Executor(scene).attempt(conversion.grasp)
+            success = attempt.outcome.value == "success" and attempt.transported == [name]
+            rows.append(record | {"outcome": attempt.outcome.value, "success": success, "detail": attempt.detail})
+    return pd.DataFrame(rows)
+
+
+def summarize(rows):
+    """Precision by object group and label kind, with the failure types."""
+    import pandas as pd
+
+    if rows.empty:
+        return pd.DataFrame()
+    tables = []
+    for column in ("group", "kind"):
+        table = rows.groupby(column).agg(labels=("success", "size"), precision=("success", "mean"))
+        table.index = [f"{column}: {v}" for v in table.index]
+        tables.append(table)
+    total = pd.DataFrame({"labels": [len(rows)], "precision": [rows["success"].mean()]}, index=["all"])
+    summary = pd.concat(tables + [total])
+    failures = rows[~rows["success"]].groupby("outcome").size()
+    summary["failures"] = ""
+    summary.loc["all", "failures"] = ", ".join(f"{k} {v}" for k, v in failures.items())
+    return summary

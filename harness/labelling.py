@@ -1,0 +1,251 @@
+"""Grasp labels from ground truth, the way paper A's annotators drew AGA-models; pure geometry.
+
+For every object in view the labeller takes the part of it the descending fingers meet (its
+pixels above the pads' lowest point at the deepest grasp the harness would try), finds the
+narrowest direction across it through its centre, and walks the part's central axis, which runs
+across that direction. At each step along the axis the chord across the part gives the grasp
+width; the two arrow directions are tried with the harness's own image-to-world conversion
+(eq. 11, the jaw footprints, the palm), which is paper A's free-space rule with s_th = d2: both
+pass -> a symmetric label, one passes -> a one-way label whose arrow points at the d1 jaw (the side
+with less room), none -> no label there; when nothing across the narrowest direction converts, the
+next narrowest directions are tried. Round parts (all chords through the centre within
+``round_ratio``) get an any-angle label at their centre if every direction converts. The grasp
+region is at most ``region_width_m`` (L = 1 cm) wide across the axis.
+
+Labels are sparse (one row per labelled pixel) and rasterise into the networks' training maps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.grasps import ConversionSettings, ImageGrasp, JawGeometry, image_to_world, surface_heights
+from harness.observation import Observation
+
+ANGLE_BINS = 120
+"""K = 120 bins over [0, 2 pi), 3 degrees each; bin k covers [k, k + 1) x 3 degrees."""
+ANY, ONE_WAY, SYMMETRIC = 0, 1, 2
+KIND_NAMES = {ANY: "any", ONE_WAY: "one-way", SYMMETRIC: "symmetric"}
+
+
+@dataclass(frozen=True)
+class LabelSettings:
+    region_width_m: float = 0.01
+    """L: the grasp region's width across the central axis."""
+    axis_half_length_m: float = 0.03
+    """How far from the part's centre along its axis grasps are labelled (long parts tilt when
+    lifted far from their centre of mass)."""
+    round_ratio: float = 1.15
+    """A part whose longest chord through its centre is within this factor of its shortest is round."""
+    directions: int = 24
+    """Chord directions tried across [0, pi) to find the narrowest."""
+    round_directions: int = 24
+    """Arrow directions across [0, 2 pi) that must all convert for an any-angle label."""
+    fallback_directions: int = 3
+    """Directions tried, narrowest first, when no grasp across the narrowest one converts."""
+    step_px: int = 2
+    """Spacing of the grasps tried along the axis."""
+    width_pad_px: float = 2.0
+    """Added to each side of the chord, so that the jaw points land beside the part. The region's
+    half width is added too, so that from anywhere in the region both jaws land beside it."""
+    min_part_px: int = 30
+
+
+def angle_bin(theta: float, bins: int = ANGLE_BINS) -> int:
+    return int(math.floor((theta % (2 * math.pi)) / (2 * math.pi) * bins)) % bins
+
+
+def bin_centres(bins: int = ANGLE_BINS) -> np.ndarray:
+    return (np.arange(bins) + 0.5) * 2 * math.pi / bins
+
+
+@dataclass
+class GraspLabels:
+    """Sparse AGA labels: one row per labelled pixel."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    angles: np.ndarray
+    """(N, K) bool: admissible arrow-angle bins (all for any-angle, one for one-way, two opposite
+    for symmetric)."""
+    width_px: np.ndarray
+    kind: np.ndarray
+    theta: np.ndarray
+    """The label's first admissible angle (the narrowest direction for any-angle labels): what a
+    rectangle label takes, modulo pi."""
+    object_index: np.ndarray
+
+    @classmethod
+    def empty(cls, bins: int = ANGLE_BINS) -> GraspLabels:
+        return cls(np.zeros(0, np.int16), np.zeros(0, np.int16), np.zeros((0, bins), bool), np.zeros(0, np.float32),
+                   np.zeros(0, np.int8), np.zeros(0, np.float32), np.zeros(0, np.int16))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    @classmethod
+    def concatenate(cls, parts: list[GraspLabels]) -> GraspLabels:
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in
+                     ("rows", "cols", "angles", "width_px", "kind", "theta", "object_index")))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """For ``np.savez``: the angle sets bit-packed."""
+        return {"label_rows": self.rows, "label_cols": self.cols, "label_angles": np.packbits(self.angles, axis=1),
+                "label_width_px": self.width_px, "label_kind": self.kind, "label_theta": self.theta,
+                "label_object": self.object_index}
+
+    @classmethod
+    def from_arrays(cls, arrays, bins: int = ANGLE_BINS) -> GraspLabels:
+        angles = np.unpackbits(arrays["label_angles"], axis=1, count=bins).astype(bool)
+        return cls(arrays["label_rows"], arrays["label_cols"], angles, arrays["label_width_px"], arrays["label_kind"],
+                   arrays["label_theta"], arrays["label_object"])
+
+    def index_map(self, shape: tuple[int, int]) -> np.ndarray:
+        """(H, W) int: the label row at each pixel, -1 where none."""
+        index = np.full(shape, -1, np.int32)
+        index[self.rows, self.cols] = np.arange(len(self))
+        return index
+
+    def text_lines(self) -> list[str]:
+        """The released per-pixel format: ``row col [theta1 [theta2]] width_px`` (3 fields = any
+        angle, 4 = one-way, 5 = symmetric), angles in radians."""
+        lines = []
+        for i in range(len(self)):
+            head = f"{int(self.rows[i])} {int(self.cols[i])}"
+            theta = float(self.theta[i]) % (2 * math.pi)
+            if self.kind[i] == ANY:
+                lines.append(f"{head} {self.width_px[i]:.1f}")
+            elif self.kind[i] == ONE_WAY:
+                lines.append(f"{head} {theta:.4f} {self.width_px[i]:.1f}")
+            else:
+                lines.append(f"{head} {theta:.4f} {(theta + math.pi) % (2 * math.pi):.4f} {self.width_px[i]:.1f}")
+        return lines
+
+
+def _direction(theta: float) -> np.ndarray:
+    """Pixel-space unit vector (u right, v down) of an image angle (counter-clockwise from +u)."""
+    return np.array([math.cos(theta), -math.sin(theta)])
+
+
+def label_observation(observation: Observation, segmentation: np.ndarray, jaws: JawGeometry, floor_z: float,
+                      settings: LabelSettings = LabelSettings(),
+                      conversion: ConversionSettings = ConversionSettings()) -> GraspLabels:
+    """AGA labels for every object seen in ``segmentation`` (object index per pixel, -1 elsewhere)."""
+    heights = surface_heights(observation)
+    parts = []
+    for index in np.unique(segmentation[segmentation >= 0]):
+        labels = _label_object(observation, segmentation == index, int(index), heights, jaws, floor_z, settings,
+                               conversion)
+        if labels is not None:
+            parts.append(labels)
+    return GraspLabels.concatenate(parts)
+
+
+def _label_object(observation: Observation, mask: np.ndarray, index: int, heights: np.ndarray, jaws: JawGeometry,
+                  floor_z: float, settings: LabelSettings, conversion: ConversionSettings) -> GraspLabels | None:
+    if mask.sum() < settings.min_part_px:
+        return None
+    top = float(np.nanpercentile(heights[mask], 98))
+    deepest_tcp = max(top - conversion.max_descent_m, floor_z + jaws.reach_below_tcp + conversion.floor_margin_m)
+    part = mask & (np.nan_to_num(heights, nan=-np.inf) >= deepest_tcp - jaws.reach_below_tcp)
+    rows, cols = np.nonzero(part)
+    if len(rows) < settings.min_part_px:
+        return None
+    points = np.stack([cols, rows], axis=1).astype(float)
+    centre = points.mean(axis=0)
+    metres_per_px = float(np.median(observation.depth[mask])) / observation.intrinsics.fx
+
+    def try_grasp(u: float, v: float, theta: float, width_px: float) -> bool:
+        grasp = ImageGrasp(float(u), float(v), float(theta), float(width_px))
+        return image_to_world(grasp, observation, jaws, floor_z, conversion, heights).ok
+
+    angles = np.pi * np.arange(settings.directions) / settings.directions
+    chords = np.array([_chord(points, centre, a)[0] for a in angles])
+    valid = chords > 0
+    if not valid.any():
+        return None
+    narrowest = float(angles[np.argmin(np.where(valid, chords, np.inf))])
+    half_region = settings.region_width_m / metres_per_px / 2
+
+    if valid.all() and chords.max() / chords.min() < settings.round_ratio:
+        width = float(chords.max()) + 1 + 2 * (settings.width_pad_px + half_region)
+        thetas = 2 * np.pi * np.arange(settings.round_directions) / settings.round_directions
+        if all(try_grasp(centre[0], centre[1], t, width) for t in thetas):
+            near = np.linalg.norm(points - centre, axis=1) <= half_region
+            count = int(near.sum())
+            return GraspLabels(rows[near].astype(np.int16), cols[near].astype(np.int16),
+                               np.ones((count, ANGLE_BINS), bool), np.full(count, width, np.float32),
+                               np.full(count, ANY, np.int8), np.full(count, narrowest, np.float32),
+                               np.full(count, index, np.int16))
+
+    # The narrowest direction first; if no grasp across it converts (a neighbour in the way, or the
+    # part seen cut short by one on top), the next narrowest directions at least 30 degrees apart.
+    order = [int(k) for k in np.argsort(np.where(valid, chords, np.inf)) if valid[k]]
+    tried: list[float] = []
+    for k in order:
+        angle = float(angles[k])
+        if len(tried) >= settings.fallback_directions or any(
+                abs((angle - a + np.pi / 2) % np.pi - np.pi / 2) < np.radians(30) for a in tried):
+            continue
+        tried.append(angle)
+        labels = _walk_axis(points, rows, cols, centre, angle, index, metres_per_px, half_region, settings, try_grasp)
+        if labels is not None:
+            return labels
+    return None
+
+
+def _walk_axis(points, rows, cols, centre, angle, index, metres_per_px, half_region, settings, try_grasp):
+    """Labels along the part's axis for grasps across ``angle``, or None if none converts."""
+    across, along = _direction(angle), _direction(angle + np.pi / 2)
+    s, t = (points - centre) @ across, (points - centre) @ along
+    half_length = settings.axis_half_length_m / metres_per_px
+    selected: list[np.ndarray] = []
+    kinds, thetas_out, widths = [], [], []
+    for t0 in np.arange(max(t.min(), -half_length), min(t.max(), half_length) + 1e-9, settings.step_px):
+        on_line = np.abs(t - t0) <= 0.75
+        if on_line.sum() < 2:
+            continue
+        low, high = float(s[on_line].min()), float(s[on_line].max())
+        width = high - low + 1 + 2 * (settings.width_pad_px + half_region)
+        mid = centre + across * (low + high) / 2 + along * t0
+        ok = [try_grasp(mid[0], mid[1], angle, width), try_grasp(mid[0], mid[1], angle + np.pi, width)]
+        if not any(ok):
+            continue
+        band = (np.abs(t - t0) <= settings.step_px / 2) & (np.abs(s - (low + high) / 2) <= half_region)
+        if not band.any():
+            continue
+        selected.append(np.nonzero(band)[0])
+        kinds.append(SYMMETRIC if all(ok) else ONE_WAY)
+        thetas_out.append(angle if ok[0] else angle + np.pi)
+        widths.append(width)
+    if not selected:
+        return None
+    members = np.concatenate(selected)
+    counts = [len(m) for m in selected]
+    kind = np.repeat(np.array(kinds, np.int8), counts)
+    theta = np.repeat(np.array(thetas_out, np.float32), counts)
+    bins = np.zeros((len(members), ANGLE_BINS), bool)
+    for row, (k, th) in enumerate(zip(kind, theta)):
+        bins[row, angle_bin(th)] = True
+        if k == SYMMETRIC:
+            bins[row, angle_bin(th + np.pi)] = True
+    # A pixel on two steps' bands keeps its first label.
+    _, first = np.unique(members, return_index=True)
+    return GraspLabels(rows[members[first]].astype(np.int16), cols[members[first]].astype(np.int16), bins[first],
+                       np.repeat(np.array(widths, np.float32), counts)[first], kind[first],
+                       theta[first] % np.float32(2 * np.pi), np.full(len(first), index, np.int16))
+
+
+def _chord(points: np.ndarray, centre: np.ndarray, angle: float) -> tuple[float, float]:
+    """Length and midpoint offset of the part's chord through ``centre`` along an image angle."""
+    across, along = _direction(angle), _direction(angle + np.pi / 2)
+    on_line = np.abs((points - centre) @ along) <= 0.75
+    if on_line.sum() < 2:
+        return 0.0, 0.0
+    s = (points[on_line] - centre) @ across
+    return float(s.max() - s.min() + 1), float((s.max() + s.min()) / 2)

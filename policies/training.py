@@ -1,0 +1,389 @@
+"""Training the three networks on the harness's own labelled scenes.
+
+The recipe follows the papers (losses, Adam with step decay, batch 8, the augmentations of
+AFFGA-Net's code) at a size a CPU trains in minutes: the compact backbone, training crops
+smaller than the inference crop (the networks are fully convolutional) and few epochs. Each
+epoch ends with a checkpoint (``--resume`` continues from it), the validation metric on the
+held-out scenes and a training-curve PNG; the best epoch is saved as a policy checkpoint with
+its card (see :mod:`policies.learned`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from harness.errors import HarnessError
+from harness.labelling import ANGLE_BINS, GraspLabels, bin_centres
+
+WIDTH_SCALE = {"affga": 200.0, "triangle": 200.0, "rectangle": 150.0}
+"""Pixels that a width output of 1 means, as each policy reads it."""
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """Everything that decides what a training run produces (written into the weights' card)."""
+
+    network: str
+    backbone: str = "resnet18"
+    channels: int = 64
+    epochs: int = 6
+    batch_size: int = 8
+    learning_rate: float = 1e-3
+    lr_halvings: int = 4
+    """The learning rate halves this many times, evenly spread (paper A: at 100/200/300/400 of 500 epochs)."""
+    crop: int = 224
+    """Training crop; inference uses the policy's own (320 for RGB, 300 for depth)."""
+    crop_jitter_px: int = 30
+    rotation_deg: float = 30.0
+    scale_range: tuple[float, float] = (0.9, 1.1)
+    flip: bool = True
+    colour_jitter: float = 0.1
+    loss_weights: tuple[float, float, float] = (1.0, 10.0, 5.0)
+    """affga: confidence, angle, width (paper A's weights; the released code uses 1, 10, 1)."""
+    confidence_pos_weight: float = 4.0
+    """Weight of labelled pixels in the confidence (quality) loss. The papers use 1; after the few
+    epochs a CPU affords, plain losses leave the region peaks below the protocols' 0.5 threshold
+    (labelled pixels are about 2 % of a crop), so the compact recipe weighs them 4x."""
+    seed: int = 0
+    max_scenes: int | None = None
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.network not in WIDTH_SCALE:
+            raise HarnessError(f"unknown network {self.network!r}; available: {', '.join(WIDTH_SCALE)}")
+        for name in ("epochs", "batch_size", "crop"):
+            if getattr(self, name) < 1:
+                raise HarnessError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+
+    @property
+    def inputs(self) -> str:
+        return "depth" if self.network == "rectangle" else "rgb"
+
+    @property
+    def inference_crop(self) -> int:
+        return 300 if self.network == "rectangle" else 320
+
+
+# ---------------------------------------------------------------- augmentation (pure numpy)
+
+
+@dataclass(frozen=True)
+class Warp:
+    """Output crop pixel -> source pixel: a rotation (counter-clockwise as shown), a scale, an
+    optional horizontal mirror, about a source centre."""
+
+    centre: tuple[float, float]
+    size: int
+    rotation: float = 0.0
+    scale: float = 1.0
+    flip: bool = False
+
+    def source_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(u, v) source coordinates of every output pixel, each (size, size)."""
+        v, u = np.mgrid[0:self.size, 0:self.size].astype(np.float64)
+        x, y = (u - (self.size - 1) / 2) / self.scale, (v - (self.size - 1) / 2) / self.scale
+        c, s = math.cos(self.rotation), math.sin(self.rotation)
+        # inverse of the pixel-space rotation [[c, s], [-s, c]] is [[c, -s], [s, c]]
+        x, y = c * x - s * y, s * x + c * y
+        if self.flip:
+            x = -x
+        return x + self.centre[0], y + self.centre[1]
+
+    def angle(self, theta):
+        """Where an image angle goes."""
+        return ((math.pi - theta) if self.flip else theta) + self.rotation
+
+    def bin_permutation(self, bins: int = ANGLE_BINS) -> np.ndarray:
+        """new_bins[:, perm[k]] = old_bins[:, k]."""
+        return (np.floor(self.angle(bin_centres(bins)) % (2 * math.pi) / (2 * math.pi) * bins).astype(int)) % bins
+
+
+def warp_image(image: np.ndarray, warp: Warp, order: int = 1) -> np.ndarray:
+    from scipy import ndimage
+
+    u, v = warp.source_coordinates()
+    if image.ndim == 2:
+        return ndimage.map_coordinates(image, [v, u], order=order, mode="nearest")
+    return np.stack([ndimage.map_coordinates(image[..., c], [v, u], order=order, mode="nearest")
+                     for c in range(image.shape[-1])], axis=-1)
+
+
+@dataclass
+class Targets:
+    """Dense training maps of one crop."""
+
+    confidence: np.ndarray
+    """(S, S) float32, 1 in the grasp regions."""
+    angles: np.ndarray
+    """(K, S, S) bool."""
+    width_px: np.ndarray
+    theta: np.ndarray
+    """(S, S) the labels' first angle (for rectangle targets)."""
+
+
+def warp_labels(labels: GraspLabels, shape: tuple[int, int], warp: Warp) -> Targets:
+    """The labels seen through a warp: nearest source label per output pixel, angles moved, widths scaled."""
+    u, v = warp.source_coordinates()
+    iu, iv = np.round(u).astype(int), np.round(v).astype(int)
+    inside = (iu >= 0) & (iu < shape[1]) & (iv >= 0) & (iv < shape[0])
+    index = np.full(u.shape, -1, np.int64)
+    index[inside] = labels.index_map(shape)[iv[inside], iu[inside]]
+    labelled = index >= 0
+    angles = np.zeros((labels.angles.shape[1], *u.shape), bool)
+    if labelled.any():
+        moved = np.zeros_like(labels.angles)
+        moved[:, warp.bin_permutation(labels.angles.shape[1])] = labels.angles
+        angles[:, labelled] = moved[index[labelled]].T
+    width = np.zeros(u.shape, np.float32)
+    width[labelled] = labels.width_px[index[labelled]] * warp.scale
+    theta = np.zeros(u.shape, np.float32)
+    theta[labelled] = warp.angle(labels.theta[index[labelled]])
+    return Targets(labelled.astype(np.float32), angles, width, theta)
+
+
+def random_warp(recipe: Recipe, image_shape: tuple[int, int], rng: np.random.Generator, train: bool) -> Warp:
+    """A training warp, or the policy's centred crop for validation."""
+    centre = ((image_shape[1] - 1) / 2, (image_shape[0] - 1) / 2)
+    if not train:
+        return Warp(centre, recipe.inference_crop)
+    # Training crops smaller than the inference crop roam over the whole inference field.
+    reach = recipe.crop_jitter_px + max(0, recipe.inference_crop - recipe.crop) / 2
+    offset = rng.uniform(-reach, reach, 2)
+    return Warp((centre[0] + offset[0], centre[1] + offset[1]), recipe.crop,
+                rotation=math.radians(rng.uniform(-recipe.rotation_deg, recipe.rotation_deg)),
+                scale=float(rng.uniform(*recipe.scale_range)), flip=bool(recipe.flip and rng.random() < 0.5))
+
+
+# ---------------------------------------------------------------- data
+
+
+class SceneCrops:
+    """Dataset scenes -> (input, target maps) crops; a torch map-style dataset."""
+
+    def __init__(self, files: list[Path], recipe: Recipe, train: bool) -> None:
+        self.files, self.recipe, self.train = list(files), recipe, train
+        self.epoch = 0
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def __getitem__(self, item: int):
+        import torch
+
+        from harness.dataset import load_sample
+        from policies.learned import depth_input, rgb_input
+
+        sample = load_sample(self.files[item])
+        rng = np.random.default_rng([self.recipe.seed, self.epoch, item, int(self.train)])
+        warp = random_warp(self.recipe, sample.observation.depth.shape, rng, self.train)
+        targets = warp_labels(sample.labels, sample.observation.depth.shape, warp)
+        if self.recipe.inputs == "depth":
+            network_input = depth_input(warp_image(sample.observation.depth, warp))
+        else:
+            rgb = warp_image(sample.observation.rgb, warp).astype(np.float32)
+            if self.train and self.recipe.colour_jitter:
+                gain, bias = rng.uniform(1 - self.recipe.colour_jitter, 1 + self.recipe.colour_jitter, 2)
+                rgb = np.clip(rgb * gain + (bias - 1) * 128, 0, 255)
+            network_input = rgb_input(rgb.astype(np.uint8))
+        scale = WIDTH_SCALE[self.recipe.network]
+        target = {"confidence": torch.from_numpy(targets.confidence[None]),
+                  "width": torch.from_numpy(np.clip(targets.width_px / scale, 0, 1)[None])}
+        if self.recipe.network == "rectangle":
+            target["cos2"] = torch.from_numpy((np.cos(2 * targets.theta) * targets.confidence)[None])
+            target["sin2"] = torch.from_numpy((np.sin(2 * targets.theta) * targets.confidence)[None])
+        else:
+            target["angles"] = torch.from_numpy(targets.angles)  # bool; made float per batch
+        return torch.from_numpy(np.ascontiguousarray(network_input)), target
+
+
+# ---------------------------------------------------------------- losses
+
+
+def loss_terms(network: str, outputs, target, recipe: Recipe) -> dict:
+    """Each paper's loss, term by term (the total is their sum)."""
+    import torch
+    import torch.nn.functional as F
+
+    if "angles" in target:
+        target = dict(target, angles=target["angles"].float())
+    if network == "affga":
+        confidence, angles, width = outputs
+        pos = torch.tensor(recipe.confidence_pos_weight)
+        a, b, c = recipe.loss_weights
+        return {"confidence": a * F.binary_cross_entropy_with_logits(confidence, target["confidence"], pos_weight=pos),
+                "angle": b * F.binary_cross_entropy_with_logits(angles, target["angles"]),
+                "width": c * F.binary_cross_entropy_with_logits(width, target["width"])}
+    if network == "triangle":
+        confidence, angles, width = outputs
+        weight = torch.tensor([1.0, recipe.confidence_pos_weight])
+        return {"confidence": F.cross_entropy(confidence, target["confidence"][:, 0].long(), weight=weight),
+                "angle": F.binary_cross_entropy_with_logits(angles, target["angles"]),
+                "width": F.mse_loss(width, target["width"])}
+    quality, cos2, sin2, width = outputs
+    weight = 1 + (recipe.confidence_pos_weight - 1) * target["confidence"]
+    return {"quality": (weight * (quality - target["confidence"]) ** 2).mean(), "cos2": F.mse_loss(cos2, target["cos2"]),
+            "sin2": F.mse_loss(sin2, target["sin2"]), "width": F.mse_loss(width, target["width"])}
+
+
+# ---------------------------------------------------------------- the loop
+
+
+@dataclass
+class History:
+    epochs: list[dict] = field(default_factory=list)
+
+    @property
+    def best(self) -> dict | None:
+        return max(self.epochs, key=lambda e: (e["val_metric"], -e["val_loss"]), default=None)
+
+
+def _card(recipe: Recipe, data: Path, manifest: dict, history: History, epoch: dict, command: str,
+          train_scenes: int, val_scenes: int) -> dict:
+    return {"network": recipe.network, "recipe": asdict(recipe), "training_command": command,
+            "data": str(data), "data_command": manifest.get("command", ""), "data_spec": manifest.get("spec", {}),
+            "train_scenes": train_scenes, "val_scenes": val_scenes, "epoch": epoch["epoch"],
+            "val_metric": epoch["val_metric"], "val_metric_name": "top-1 grasp correct (Cornell-style: angle <= 30 deg, "
+            "Jaccard >= 0.25) on held-out scenes", "history": history.epochs}
+
+
+def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: str = "", progress: bool = True) -> dict:
+    """Train, validate every epoch, keep the best; return the card of the best epoch."""
+    import torch
+    from torch.utils.data import DataLoader
+    from tqdm import tqdm
+
+    from harness.dataset import check_training_data, scene_files
+    from policies.learned import build_network
+    from policies.metrics import validate
+
+    manifest = check_training_data(Path(data))
+    out = Path(out)
+    state_path = out / "checkpoint.pt"
+    if state_path.exists() and not resume:
+        raise HarnessError(f"{out} already holds a training run; pass --resume to continue it or choose another --out")
+    if resume and not state_path.exists():
+        raise HarnessError(f"nothing to resume in {out} (no checkpoint.pt)")
+    out.mkdir(parents=True, exist_ok=True)
+    if recipe.threads:
+        torch.set_num_threads(recipe.threads)
+    torch.manual_seed(recipe.seed)
+    train_files, val_files = scene_files(data, "train"), scene_files(data, "val")
+    if recipe.max_scenes:
+        train_files = train_files[:recipe.max_scenes]
+        val_files = val_files[:max(1, recipe.max_scenes // 9)]
+    if not train_files or not val_files:
+        raise HarnessError(f"{data} needs training and held-out scenes (every 10th is held out); it has "
+                           f"{len(train_files)} and {len(val_files)}")
+    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    options = {} if recipe.network == "rectangle" else {"channels": recipe.channels}
+    network = build_network(recipe.network, recipe.backbone, **options).to(device, memory_format=torch.channels_last)
+    optimiser = torch.optim.Adam(network.parameters(), lr=recipe.learning_rate)
+    step_epochs = max(1, recipe.epochs // (recipe.lr_halvings + 1))
+    scheduler = torch.optim.lr_scheduler.MultiStepLR(
+        optimiser, [step_epochs * k for k in range(1, recipe.lr_halvings + 1)], gamma=0.5)
+    history, start = History(), 0
+    if resume:
+        state = torch.load(state_path, map_location=device, weights_only=False)
+        # Only the number of epochs may change on resume (to train a run longer).
+        changed = {k: (state["recipe"].get(k), v) for k, v in asdict(recipe).items()
+                   if k != "epochs" and state["recipe"].get(k) != v}
+        if changed:
+            raise HarnessError(f"--resume with another recipe than the run in {out}: {changed}")
+        network.load_state_dict(state["network"])
+        optimiser.load_state_dict(state["optimiser"])
+        scheduler.load_state_dict(state["scheduler"])
+        history, start = History(state["history"]), state["epoch"] + 1
+        torch.set_rng_state(state["torch_rng"])
+    crops = SceneCrops(train_files, recipe, train=True)
+    loader = DataLoader(crops, batch_size=recipe.batch_size, shuffle=True, num_workers=0, drop_last=True,
+                        generator=torch.Generator().manual_seed(recipe.seed))
+    from harness.dataset import _jaws
+
+    jaws = _jaws(manifest["spec"].get("gripper", "three-finger"))
+    for epoch in range(start, recipe.epochs):
+        crops.epoch = epoch
+        network.train()
+        began, totals, batches = time.perf_counter(), {}, 0
+        bar = tqdm(loader, desc=f"{recipe.network} epoch {epoch + 1}/{recipe.epochs}", unit="batch", disable=not progress)
+        for inputs, target in bar:
+            inputs = inputs.to(device, memory_format=torch.channels_last)
+            target = {k: v.to(device) for k, v in target.items()}
+            terms = loss_terms(recipe.network, network(inputs), target, recipe)
+            loss = sum(terms.values())
+            if not torch.isfinite(loss):
+                raise HarnessError(f"training diverged at epoch {epoch + 1} (loss {loss.item()}); lower --lr")
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            batches += 1
+            for name, value in terms.items():
+                totals[name] = totals.get(name, 0.0) + value.item()
+            bar.set_postfix(loss=f"{loss.item():.4f}")
+        scheduler.step()
+        network.eval()
+        metric, val_loss = validate(network, recipe, val_files, jaws, device)
+        record = {"epoch": epoch + 1, "train_loss": sum(totals.values()) / max(1, batches),
+                  "train_terms": {k: v / max(1, batches) for k, v in totals.items()}, "val_loss": val_loss,
+                  "val_metric": metric, "lr": optimiser.param_groups[0]["lr"], "seconds": time.perf_counter() - began}
+        history.epochs.append(record)
+        if progress:
+            print(f"epoch {epoch + 1}: train loss {record['train_loss']:.4f}, val loss {val_loss:.4f}, "
+                  f"val top-1 correct {100 * metric:.1f} % ({record['seconds']:.0f} s)", flush=True)
+        if history.best is record:
+            card = _card(recipe, Path(data), manifest, history, record, command, len(train_files), len(val_files))
+            save_policy_checkpoint(network, recipe, card, out / f"{recipe.network}.pt")
+        tmp = state_path.with_suffix(".tmp")
+        torch.save({"recipe": asdict(recipe), "network": network.state_dict(), "optimiser": optimiser.state_dict(),
+                    "scheduler": scheduler.state_dict(), "history": history.epochs, "epoch": epoch,
+                    "torch_rng": torch.get_rng_state()}, tmp)
+        tmp.replace(state_path)
+        plot_history(history, out / "training_curve.png", recipe.network)
+    best = history.best
+    card = _card(recipe, Path(data), manifest, history, best, command, len(train_files), len(val_files))
+    card["history"] = history.epochs
+    (out / "card.json").write_text(json.dumps(card, indent=2))
+    return card
+
+
+def save_policy_checkpoint(network, recipe: Recipe, card: dict, path: Path) -> None:
+    """The checkpoint format :func:`policies.learned.load_checkpoint` reads, packed to ship small."""
+    import torch
+
+    from policies.learned import pack_state_dict
+
+    options = {} if recipe.network == "rectangle" else {"channels": recipe.channels}
+    state = pack_state_dict(network.state_dict())
+    tmp = Path(path).with_suffix(".tmp")
+    torch.save({"network": recipe.network, "backbone": recipe.backbone, "options": options, "state_dict": state,
+                "card": card}, tmp)
+    tmp.replace(path)
+    Path(path).with_suffix(".card.json").write_text(json.dumps(card, indent=2))
+
+
+def plot_history(history: History, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [e["epoch"] for e in history.epochs]
+    figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.5))
+    left.plot(epochs, [e["train_loss"] for e in history.epochs], "o-", label="train")
+    left.plot(epochs, [e["val_loss"] for e in history.epochs], "s-", label="held-out")
+    left.set_xlabel("epoch"), left.set_ylabel("loss"), left.legend()
+    right.plot(epochs, [100 * e["val_metric"] for e in history.epochs], "o-", color="tab:green")
+    right.set_xlabel("epoch"), right.set_ylabel("held-out top-1 correct (%)"), right.set_ylim(0, 100)
+    figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    plt.close(figure)
+
+
+def with_overrides(recipe: Recipe, **changes) -> Recipe:
+    return replace(recipe, **{k: v for k, v in changes.items() if v is not None})

@@ -1,0 +1,103 @@
+"""The ground-truth labeller on synthetic depth images whose right answer is known."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.grasps import JawGeometry
+from harness.labelling import ANY, ONE_WAY, SYMMETRIC, GraspLabels, LabelSettings, angle_bin, label_observation
+from harness.observation import CameraIntrinsics, Observation
+
+FLOOR_Z = 0.02
+CAMERA_Z = 0.85
+JAWS = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.12, reach_below_tcp=0.0166,
+                   palm_clearance=0.043)
+INTRINSICS = CameraIntrinsics()
+
+
+def _world(scene_boxes, discs=()):
+    """Depth and segmentation of axis-aligned boxes (x0, x1, y0, y1, height) and discs (x, y, r, height)
+    on the floor, seen from straight above (image u = world x, image v = -world y)."""
+    v, u = np.mgrid[0:INTRINSICS.height, 0:INTRINSICS.width].astype(float)
+    floor_depth = CAMERA_Z - FLOOR_Z
+    x = (u - INTRINSICS.cx) * floor_depth / INTRINSICS.fx
+    y = -(v - INTRINSICS.cy) * floor_depth / INTRINSICS.fy
+    height = np.zeros_like(x)
+    segmentation = np.full(x.shape, -1, np.int32)
+    shapes = [(lambda b: (x >= b[0]) & (x <= b[1]) & (y >= b[2]) & (y <= b[3]), b[4]) for b in scene_boxes]
+    shapes += [(lambda d: np.hypot(x - d[0], y - d[1]) <= d[2], d[3]) for d in discs]
+    for index, (box, _) in enumerate(zip(list(scene_boxes) + list(discs), shapes)):
+        inside = shapes[index][0](box)
+        height[inside] = shapes[index][1]
+        segmentation[inside] = index
+    depth = (floor_depth - height).astype(np.float32)
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = [0.0, 0.0, CAMERA_Z]
+    observation = Observation(np.zeros((*x.shape, 3), np.uint8), depth, INTRINSICS, pose, 0.0)
+    return observation, segmentation
+
+
+def _centre_label(labels: GraspLabels, u: float, v: float) -> int:
+    return int(np.argmin(np.hypot(labels.cols - u, labels.rows - v)))
+
+
+def test_a_free_bar_gets_symmetric_labels_across_it_along_its_axis():
+    observation, segmentation = _world([(-0.04, 0.04, -0.01, 0.01, 0.03)])
+    labels = label_observation(observation, segmentation, JAWS, FLOOR_Z)
+    assert len(labels) > 50
+    assert set(labels.kind.tolist()) == {SYMMETRIC}
+    # The bar lies along image u, so the jaws close along v: theta is 90 or 270 degrees.
+    assert np.allclose(np.sin(labels.theta) ** 2, 1.0, atol=0.02)
+    metres_per_px = (CAMERA_Z - FLOOR_Z - 0.03) / INTRINSICS.fx
+    across = np.abs(labels.rows - INTRINSICS.cy) * metres_per_px
+    along = np.abs(labels.cols - INTRINSICS.cx) * metres_per_px
+    assert across.max() <= 0.005 + metres_per_px  # the region is at most L = 1 cm wide
+    assert along.max() <= 0.03 + 2 * metres_per_px
+    # The chord, plus the region's width and two pixels each side, so jaws land beside the bar from anywhere in it.
+    assert np.allclose(labels.width_px * metres_per_px, 0.02 + 0.01 + 4 * metres_per_px, atol=0.003)
+    for row in range(len(labels)):
+        assert labels.angles[row].sum() == 2
+        assert labels.angles[row, angle_bin(labels.theta[row])]
+
+
+def test_a_neighbour_on_one_side_makes_a_one_way_label_pointing_at_it():
+    # Two posts 3 cm either side of the bar's middle, 1.5 cm beyond its +y side: room for the single
+    # finger's 21 mm jaw between them, not for the paired fingers' 83 mm.
+    posts = [(-0.04, -0.025, 0.027, 0.04, 0.05), (0.025, 0.04, 0.027, 0.04, 0.05)]
+    observation, segmentation = _world([(-0.04, 0.04, -0.01, 0.01, 0.03), *posts])
+    labels = label_observation(observation, segmentation, JAWS, FLOOR_Z)
+    bar = labels.object_index == 0
+    centre = _centre_label(GraspLabels(*(getattr(labels, n)[bar] for n in (
+        "rows", "cols", "angles", "width_px", "kind", "theta", "object_index"))), INTRINSICS.cx, INTRINSICS.cy)
+    assert labels.kind[bar][centre] == ONE_WAY
+    # +y in the world is image up: the arrow (toward the d1 jaw, the side with less room) points up.
+    assert labels.theta[bar][centre] == pytest.approx(math.pi / 2, abs=0.05)
+
+
+def test_a_round_part_gets_any_angle_labels_at_its_centre():
+    observation, segmentation = _world([], discs=[(0.0, 0.0, 0.03, 0.04)])
+    labels = label_observation(observation, segmentation, JAWS, FLOOR_Z)
+    assert len(labels) > 10
+    assert set(labels.kind.tolist()) == {ANY}
+    assert labels.angles.all()
+    metres_per_px = (CAMERA_Z - FLOOR_Z - 0.04) / INTRINSICS.fx
+    assert np.hypot(labels.cols - INTRINSICS.cx, labels.rows - INTRINSICS.cy).max() * metres_per_px <= 0.0055
+
+
+def test_parts_wider_than_the_hand_opens_get_no_label():
+    observation, segmentation = _world([(-0.09, 0.09, -0.08, 0.08, 0.03)])
+    assert len(label_observation(observation, segmentation, JAWS, FLOOR_Z)) == 0
+
+
+def test_labels_round_trip_through_arrays_and_write_the_released_text_format():
+    observation, segmentation = _world([(-0.04, 0.04, -0.01, 0.01, 0.03)], discs=[(0.1, 0.1, 0.02, 0.03)])
+    labels = label_observation(observation, segmentation, JAWS, FLOOR_Z, LabelSettings())
+    back = GraspLabels.from_arrays(labels.arrays())
+    for name in ("rows", "cols", "angles", "width_px", "kind", "theta", "object_index"):
+        assert np.array_equal(getattr(back, name), getattr(labels, name))
+    fields = {len(line.split()) for line in labels.text_lines()}
+    assert fields == {3, 5}  # any-angle (disc) and symmetric (bar) lines

@@ -1,0 +1,138 @@
+"""Augmentation, the detection metric and the training command (on a tiny generated dataset)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from harness import dataset
+from harness.errors import HarnessError
+from harness.grasps import ImageGrasp
+from harness.labelling import ANGLE_BINS, ONE_WAY, SYMMETRIC, GraspLabels, angle_bin
+from policies.metrics import grasp_correct, jaccard, rectangle_polygon
+from policies.training import Recipe, Warp, random_warp, train, warp_image, warp_labels
+
+
+def _labels(points, theta: float, width: float = 40.0, kind: int = ONE_WAY) -> GraspLabels:
+    rows = np.array([p[1] for p in points], np.int16)
+    cols = np.array([p[0] for p in points], np.int16)
+    angles = np.zeros((len(points), ANGLE_BINS), bool)
+    angles[:, angle_bin(theta)] = True
+    if kind == SYMMETRIC:
+        angles[:, angle_bin(theta + math.pi)] = True
+    n = len(points)
+    return GraspLabels(rows, cols, angles, np.full(n, width, np.float32), np.full(n, kind, np.int8),
+                       np.full(n, theta, np.float32), np.zeros(n, np.int16))
+
+
+@pytest.mark.parametrize("rotation_deg, flip, scale", [(0, False, 1.0), (30, False, 1.0), (-20, True, 1.1), (90, True, 0.9)])
+def test_a_warp_moves_labels_with_the_image_and_turns_their_arrows(rotation_deg, flip, scale):
+    shape = (120, 160)
+    image = np.zeros(shape, np.float32)
+    source, tip = (90, 50), None
+    theta = math.radians(20)
+    # A bright dot where the label's arrow points, 15 px from the grasp point.
+    tip = (source[0] + 15 * math.cos(theta), source[1] - 15 * math.sin(theta))
+    image[int(round(tip[1])) - 1:int(round(tip[1])) + 2, int(round(tip[0])) - 1:int(round(tip[0])) + 2] = 1.0
+    warp = Warp((80.0, 60.0), 101, math.radians(rotation_deg), scale, flip)
+    targets = warp_labels(_labels([source], theta), shape, warp)
+    warped = warp_image(image, warp)
+    rows, cols = np.nonzero(targets.confidence)
+    assert len(rows) >= 1
+    row, col = rows.mean(), cols.mean()
+    new_theta = (np.argmax(targets.angles[:, rows[0], cols[0]]) + 0.5) * 2 * math.pi / ANGLE_BINS
+    assert targets.width_px[rows[0], cols[0]] == pytest.approx(40 * scale)
+    # Following the moved arrow from the moved grasp point lands on the moved dot.
+    far = 15 * scale
+    u, v = col + far * math.cos(new_theta), row - far * math.sin(new_theta)
+    bright_rows, bright_cols = np.nonzero(warped > 0.3)
+    assert np.hypot(bright_cols.mean() - u, bright_rows.mean() - v) < 2.5
+
+
+def test_validation_sees_the_policys_centred_crop():
+    warp = random_warp(Recipe("affga"), (480, 640), np.random.default_rng(0), train=False)
+    assert warp == Warp((319.5, 239.5), 320)
+    assert random_warp(Recipe("rectangle"), (480, 640), np.random.default_rng(0), train=False).size == 300
+
+
+def test_jaccard_of_rectangles():
+    a = rectangle_polygon(50, 50, 0.0, 40, 30)
+    assert jaccard(a, a) == pytest.approx(1.0)
+    assert jaccard(a, rectangle_polygon(200, 50, 0.0, 40, 30)) == 0.0
+    assert jaccard(a, rectangle_polygon(70, 50, 0.0, 40, 30)) == pytest.approx(1 / 3)
+    assert jaccard(a, rectangle_polygon(50, 50, math.pi / 2, 40, 30)) == pytest.approx(900 / 1500)
+
+
+def test_a_grasp_is_correct_only_near_a_label_and_at_an_admissible_angle():
+    labels = _labels([(100, 100), (101, 100)], theta=math.radians(10), width=40)
+    assert grasp_correct(ImageGrasp(100, 100, math.radians(10), 40), labels)
+    assert grasp_correct(ImageGrasp(110, 104, math.radians(35), 46), labels)
+    assert not grasp_correct(ImageGrasp(100, 100, math.radians(55), 40), labels)  # 45 degrees off
+    assert not grasp_correct(ImageGrasp(160, 100, math.radians(10), 40), labels)  # no label within 30 px
+    assert not grasp_correct(ImageGrasp(100, 100, math.radians(190), 40), labels)  # one-way: wrong side
+    assert grasp_correct(ImageGrasp(100, 100, math.radians(190), 40), labels, symmetric=True)  # rectangles
+    assert not grasp_correct(ImageGrasp(100, 100, math.radians(10), 200), labels)  # Jaccard < 0.25
+
+
+def test_training_data_never_comes_from_unknown_objects(tmp_path):
+    with pytest.raises(HarnessError, match="holds unknown objects.*--evaluation-only"):
+        dataset.generate(dataset.DatasetSpec("unknown", 2), tmp_path / "d")
+    evaluation = tmp_path / "eval"
+    evaluation.mkdir()
+    (evaluation / dataset.MANIFEST).write_text(json.dumps({"spec": {"set_name": "unknown"}, "purpose": "evaluation"}))
+    with pytest.raises(HarnessError, match="generated for evaluation only"):
+        dataset.check_training_data(evaluation)
+    sneaky = tmp_path / "sneaky"
+    sneaky.mkdir()
+    (sneaky / dataset.MANIFEST).write_text(json.dumps({"spec": {"set_name": "unknown"}, "purpose": "training"}))
+    with pytest.raises(HarnessError, match="holds unknown objects"):
+        dataset.check_training_data(sneaky)
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data") / "train"
+    dataset.generate(dataset.DatasetSpec("train", 10, seed=3, max_objects=3), root, workers=1, command="test")
+    return root
+
+
+@pytest.mark.slow
+def test_generated_scenes_are_stored_reproducibly_and_labelled(tiny_dataset, tmp_path):
+    files = dataset.scene_files(tiny_dataset)
+    assert len(files) == 10
+    assert [f.name for f in dataset.scene_files(tiny_dataset, "val")] == ["scene_000009.npz"]
+    sample = dataset.load_sample(files[0])
+    assert sample.observation.rgb.shape == (480, 640, 3)
+    assert len(sample.labels) > 0
+    labelled = sample.segmentation[sample.labels.rows, sample.labels.cols]
+    assert (labelled >= 0).all()  # labels lie on objects
+    train_names = {s.name for s in dataset.assets.load_object_set("train").objects}
+    assert set(sample.objects) <= train_names
+    again = dataset.make_scene_sample(dataset.DatasetSpec("train", 10, seed=3, max_objects=3), 0)
+    assert np.array_equal(again.labels.rows, sample.labels.rows)
+    assert dataset.show(sample).size == (640, 480)
+    with pytest.raises(HarnessError, match="other settings"):
+        dataset.generate(dataset.DatasetSpec("train", 10, seed=4, max_objects=3), tiny_dataset)
+
+
+@pytest.mark.slow
+def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_dataset, tmp_path):
+    from policies.registry import make_policy
+
+    recipe = Recipe("rectangle", epochs=1, batch_size=2, crop=96, threads=1)
+    out = tmp_path / "run"
+    card = train(recipe, tiny_dataset, out, command="python -m harness train ...", progress=False)
+    assert card["epoch"] == 1 and card["data_command"] == "test" and card["train_scenes"] == 9
+    assert (out / "rectangle.pt").is_file() and (out / "training_curve.png").is_file()
+    policy = make_policy("rectangle", weights=str(out / "rectangle.pt"))
+    assert policy.weights_sha256
+    with pytest.raises(HarnessError, match="already holds a training run"):
+        train(recipe, tiny_dataset, out, progress=False)
+    with pytest.raises(HarnessError, match="another recipe"):
+        train(Recipe("rectangle", epochs=2, batch_size=4, crop=96), tiny_dataset, out, resume=True, progress=False)
+    longer = Recipe("rectangle", epochs=2, batch_size=2, crop=96, threads=1)
+    card = train(longer, tiny_dataset, out, resume=True, progress=False)
+    assert [e["epoch"] for e in card["history"]] == [1, 2]
