@@ -119,6 +119,90 @@ def grasp_figures(objects: int, attempts: int = 10, gripper: str = "three-finger
     }
 
 
+def trial_figures(protocol_name: str, policy_name: str, gripper: str, attempts: int = 20, group: str = "known") -> dict:
+    """Where an attempt's wall time goes, from a real set run by the protocol runner.
+
+    physics: inside ``mj_step``; rendering: the overhead camera; policy: ``plan``; overhead: all
+    else (control and contact checks per tick, conversion, checkpoints, rows). The harness's physics
+    rate is steps per second of everything but rendering and policy; its ratio to the rate inside
+    ``mj_step`` says what the per-tick Python costs.
+    """
+    import resource
+    import tempfile
+
+    import pandas as pd
+
+    from harness import protocols
+    from harness.runner import SetRunner, SetSpec
+    from policies.registry import make_policy
+
+    protocol = protocols.load(protocol_name, {"max_attempts": str(attempts)})
+    spec = SetSpec(protocol, policy_name, gripper, group, 0, run_id="bench")
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder)
+        (out / "sets").mkdir()
+        runner = SetRunner(spec, out, lambda: make_policy(policy_name))
+        scene, camera = runner.scene, runner.camera
+        scene.physics_seconds, scene.physics_steps, camera.render_seconds = 0.0, 0, 0.0
+        start = time.perf_counter()
+        runner.run()
+        wall = time.perf_counter() - start
+        rows = pd.read_csv(runner.rows_path)
+        steps, physics, rendering = scene.physics_steps, scene.physics_seconds, camera.render_seconds
+        policy = float(rows["planning_seconds"].sum())
+        tight_steps = 1000
+        tight_start = time.perf_counter()
+        scene.step(tight_steps)
+        tight_rate = tight_steps / (time.perf_counter() - tight_start)
+    count = len(rows)
+    overhead = wall - physics - rendering - policy
+    stepping = wall - rendering - policy
+    return {
+        "protocol": protocol_name, "policy": policy_name, "gripper": gripper, "attempts": count,
+        "executed": int((~rows["outcome"].isin(["no_grasp", "policy_error"])).sum()),
+        "successes": int((rows["outcome"] == "success").sum()),
+        "wall_seconds_per_attempt": wall / count,
+        "physics_seconds_per_attempt": physics / count,
+        "rendering_seconds_per_attempt": rendering / count,
+        "policy_seconds_per_attempt": policy / count,
+        "overhead_seconds_per_attempt": overhead / count,
+        "overhead_fraction": overhead / wall,
+        "physics_steps_per_attempt": steps / count,
+        "raw_mj_step_per_second_in_loop": steps / physics,
+        "harness_physics_steps_per_second": steps / stepping,
+        "harness_over_raw_physics_time": stepping / physics,
+        "raw_mj_step_per_second_tight_loop_end_state": tight_rate,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def scaling_figures(workers: tuple[int, ...] = (1, 2), backend: str = "ray") -> dict:
+    """Sets per minute of ``smoke`` sets (both grippers, four seeds) on a local cluster of 1 and 2 workers,
+    and whether the rows match across worker counts."""
+    import tempfile
+
+    import pandas as pd
+
+    from harness import protocols
+    from harness.campaign import run_campaign
+    from harness.runner import TIMING_COLUMNS, SetSpec
+
+    protocol = protocols.load("smoke")
+    specs = [SetSpec(protocol, "oracle", g, "known", seed, run_id="bench") for g in ("three-finger", "parallel")
+             for seed in range(4)]
+    figures, tables = {"backend": backend, "sets": len(specs)}, []
+    with tempfile.TemporaryDirectory() as folder:
+        for count in workers:
+            out = Path(folder) / f"w{count}"
+            start = time.perf_counter()
+            run_campaign(specs, out, workers=count, backend=backend, show_progress=False)
+            minutes = (time.perf_counter() - start) / 60
+            figures[f"sets_per_minute_{count}_workers"] = len(specs) / minutes
+            tables.append(pd.read_csv(out / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS)))
+    figures["same_rows_across_worker_counts"] = all(t.equals(tables[0]) for t in tables)
+    return figures
+
+
 def oracle_table(set_name: str, repeats: int, grippers: tuple[str, ...] = ("three-finger", "parallel")) -> list[dict]:
     """Every object of a set, ``repeats`` times at seeded random poses, per gripper: one row per attempt."""
     from harness import assets
@@ -175,6 +259,14 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
     if "grasp" in parts:
         figures["grasp_single"] = grasp_figures(objects=1)
         figures["grasp_clutter10"] = grasp_figures(objects=10)
+    if "trial" in parts:
+        for protocol in ("single", "clutter10"):
+            for policy, gripper in (("oracle", "three-finger"), ("affga", "three-finger"), ("rectangle", "parallel")):
+                figures[f"trial_{protocol}_{policy}"] = trial_figures(protocol, policy, gripper)
+    if "scaling" in parts:
+        if hasattr(os, "sched_setaffinity"):  # workers of their own, on every core
+            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+        figures["scaling"] = scaling_figures()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=2))
     return figures

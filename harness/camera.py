@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import mujoco
@@ -38,6 +39,8 @@ class OverheadCamera:
         self.noise = noise
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.camera_id = scene.model.camera(CAMERA_NAME).id
+        self.render_seconds = 0.0
+        """Wall seconds spent rendering (for the speed benchmark)."""
         try:
             self.renderer = mujoco.Renderer(scene.model, height=self.intrinsics.height, width=self.intrinsics.width)
         except Exception as exc:  # GL failures surface as several exception types
@@ -52,6 +55,7 @@ class OverheadCamera:
         return transform
 
     def _render(self, depth: bool = False, segmentation: bool = False) -> np.ndarray:
+        start = time.perf_counter()
         self.renderer.update_scene(self.scene.data, camera=self.camera_id)
         if depth:
             self.renderer.enable_depth_rendering()
@@ -62,6 +66,7 @@ class OverheadCamera:
         finally:
             self.renderer.disable_depth_rendering()
             self.renderer.disable_segmentation_rendering()
+            self.render_seconds += time.perf_counter() - start
 
     def rgb(self) -> np.ndarray:
         return self._render()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -110,15 +111,16 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
         bar.refresh()
 
     refresh()
+    threads = max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None
     try:
         if backend == "ray":
-            _run_ray(specs, out, workers, refresh, snapshots)
+            _run_ray(specs, out, workers, refresh, snapshots, threads)
         elif backend == "local" and workers <= 1:
             for spec in specs:
                 run_set(spec, out, on_row=lambda _row: refresh(), snapshots=snapshots)
         elif backend == "local":
             with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = [pool.submit(run_set, spec, out, None, snapshots) for spec in specs]
+                futures = [pool.submit(run_set, spec, out, None, snapshots, threads) for spec in specs]
                 while not all(f.done() for f in futures):
                     time.sleep(0.5)
                     refresh()
@@ -135,7 +137,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     return CampaignResult(out, trials, summary)
 
 
-def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: str) -> None:
+def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: str, threads: int | None) -> None:
     try:
         import ray
     except ImportError as exc:
@@ -145,7 +147,7 @@ def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: 
         ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(run_set)
-        pending = [remote.remote(spec, out, None, snapshots) for spec in specs]
+        pending = [remote.remote(spec, out, None, snapshots, threads) for spec in specs]
         while pending:
             done, pending = ray.wait(pending, timeout=0.5)
             for ref in done:

@@ -453,7 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")
-    bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"], choices=["scene", "grasp", "networks"])
+    bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"], choices=["scene", "grasp", "networks", "trial", "scaling"],
+                       help="trial: where an attempt's time goes; scaling: Ray sets per minute at 1 and 2 workers")
     bench.add_argument("--oracle-table", action="store_true",
                        help="instead: every object of --set, --repeats times, with both grippers and the oracle")
     bench.add_argument("--set", default="known")

@@ -301,6 +301,9 @@ class Executor:
         # Out of the receptacle the hand is in free space and goes home; objects come to rest.
         gripper.park(data)
         self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
+        sunk = [names[i] for i in range(len(names)) if scene.object_position(i)[2] < -0.02]
+        if sunk:  # below the table top: it went through the bin floor or the table, which solid bodies cannot
+            raise PhysicsInvalid(f"{', '.join(sunk)} fell through the bin floor")
 
         arrived = [i for i in range(len(names)) if scene.in_receptacle(i)]
         self.record.transported = [names[i] for i in arrived]

@@ -44,6 +44,9 @@ class Protocol:
     """Paper A: five failures in a row and the objects are placed again; clear-the-bin: 2 end a round."""
     confidence_threshold: float = 0.5
     jaw_clearance_m: float = 0.005
+    policy_timeout_s: float = 60.0
+    """A policy still planning after this long is stopped and the step recorded as a policy error
+    (0: no limit)."""
     max_attempts: int = 600
     """Hard cap on attempts per set: a policy that never succeeds still terminates."""
     max_attempts_per_object: int = 40
@@ -88,6 +91,8 @@ def _check(protocol: Protocol, where: str) -> None:
         fail("confidence_threshold", "it must be in [0, 1)")
     if not 0.0 <= protocol.jaw_clearance_m <= 0.05:
         fail("jaw_clearance_m", "it must be between 0 and 0.05 m")
+    if not protocol.policy_timeout_s >= 0:
+        fail("policy_timeout_s", "it must be 0 (no limit) or a positive number of seconds")
     if not protocol.groups:
         fail("groups", "name at least one object set")
     if protocol.kind == "attempts" and protocol.objects_per_scene != 1:

@@ -267,7 +267,8 @@ class SetRunner:
             self._drop(sorted(scene.active))
         target = next(iter(scene.active)) if len(scene.active) == 1 else None
         result = run_trial(self.executor, self.camera, self.policy, target=target,
-                           confidence_threshold=protocol.confidence_threshold, settings=self.settings)
+                           confidence_threshold=protocol.confidence_threshold, settings=self.settings,
+                           timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None)
         counters.attempt += 1
         credited = self._credit(result)
         replaced: list[str] = []
@@ -385,8 +386,8 @@ class SetRunner:
             "counted": counted, "credited": credited or "",
             "transported": ";".join(attempt.transported) if attempt else "",
             "replaced": ";".join(replaced), "retired": ";".join(retired),
-            "detail": (result.detail or ("" if success or not result.rejections
-                                         else "refused first: " + "; ".join(result.rejections[:2])))[:300],
+            "detail": "; ".join(text for text in (result.detail, "" if success or not result.rejections
+                                                  else "refused first: " + "; ".join(result.rejections[:2])) if text)[:300],
             "sim_seconds": _num(attempt.sim_seconds if attempt else 0.0),
             "planning_seconds": _num(result.planning_seconds),
             "wall_seconds": _num(attempt.wall_seconds if attempt else 0.0),
@@ -397,11 +398,17 @@ def _num(value: float | None) -> str:
     return "" if value is None else f"{float(value):.6g}"
 
 
-def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None, snapshots: str = "none") -> Path:
-    """Run (or resume) one set; returns its rows file."""
+def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None, snapshots: str = "none",
+            threads: int | None = None) -> Path:
+    """Run (or resume) one set; returns its rows file. ``threads``: torch threads for a learned policy
+    (workers sharing a machine each take their share of the cores instead of all of them)."""
+    import sys
+
     from policies.registry import make_policy
 
     runner = SetRunner(spec, out, lambda: make_policy(spec.policy, **dict(spec.policy_options)), on_row, snapshots)
+    if threads and "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(threads)
     runner.run()
     return runner.rows_path
 

@@ -9,6 +9,7 @@ same seed gives the same poses (seed 0 is a seed like any other).
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -147,6 +148,8 @@ class Scene:
         self.arena, self.camera_intrinsics, self.options = arena, camera, options
         self.gripper = gripper
         self.objects = list(objects)
+        self.physics_seconds, self.physics_steps = 0.0, 0
+        """Wall seconds spent inside ``mj_step`` and steps taken (for the speed benchmark)."""
         self.mjcf_root = build_arena(arena, camera, options)
         frames = []
         for asset in self.objects:
@@ -186,7 +189,10 @@ class Scene:
         return float(self.data.time)
 
     def step(self, count: int = 1) -> None:
+        start = time.perf_counter()
         mujoco.mj_step(self.model, self.data, nstep=count)
+        self.physics_seconds += time.perf_counter() - start
+        self.physics_steps += count
 
     def set_object_pose(self, index: int, position: Sequence[float], quaternion: Sequence[float]) -> None:
         adr, dof = self.qpos_adr[index], self.dof_adr[index]

@@ -7,8 +7,11 @@ executed. Every refusal is kept, so a table can say why a policy proposed nothin
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 import traceback
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from harness.camera import OverheadCamera
@@ -52,16 +55,47 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
     return None, None, rejections
 
 
+class PolicyTimeout(BaseException):
+    """Raised inside a policy that plans too long (a BaseException, so a policy's own ``except
+    Exception`` cannot swallow it)."""
+
+
+@contextmanager
+def time_limit(seconds: float):
+    """Interrupt the block after ``seconds`` with :class:`PolicyTimeout` (SIGALRM, so only in a
+    process's main thread, where every runner worker plans; elsewhere the block runs unlimited)."""
+    if seconds <= 0 or threading.current_thread() is not threading.main_thread() or not hasattr(signal, "setitimer"):
+        yield
+        return
+
+    def expire(signum, frame):
+        raise PolicyTimeout(f"the policy was still planning after {seconds:g} s (protocol field policy_timeout_s)")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target: int | None = None,
               confidence_threshold: float = 0.5, settings: ConversionSettings = ConversionSettings(),
-              hold_seconds: float = 0.0) -> TrialResult:
+              hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None) -> TrialResult:
+    """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
+    see a black image and the attempt skips a render)."""
     scene = executor.scene
-    observation = camera.observe()
+    observation = camera.observe(rgb="rgb" in policy.inputs or policy.needs_ground_truth if rgb is None else rgb)
     jaws = executor.gripper.jaws()
     truth = scene.ground_truth(target) if policy.needs_ground_truth else None
     start = time.perf_counter()
     try:
-        candidates = list(policy.plan(observation, jaws, truth))
+        with time_limit(timeout_s):
+            candidates = list(policy.plan(observation, jaws, truth))
+    except PolicyTimeout as exc:
+        return TrialResult(POLICY_ERROR, detail=f"PolicyTimeout: {exc}", planning_seconds=time.perf_counter() - start,
+                           observation=observation)
     except Exception as exc:  # a third-party policy's failure is recorded, never fatal
         return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
                            planning_seconds=time.perf_counter() - start, observation=observation)

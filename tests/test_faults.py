@@ -1,0 +1,172 @@
+"""Faults and bad input never cost results: misbehaving policies, physics blow-ups, kills, bad folders."""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harness import protocols
+from harness.campaign import run_campaign
+from harness.execution import Executor, Outcome, PhysicsInvalid
+from harness.grasps import ImageGrasp
+from harness.runner import TIMING_COLUMNS, SetSpec
+from policies import registry
+from policies.base import Policy
+from policies.oracle import OraclePolicy
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+class Misbehaves(Policy):
+    """Raises, hangs, returns NaN, nothing, a grasp outside the image; then behaves like the oracle."""
+
+    name = "misbehaves"
+    needs_ground_truth = True
+
+    def __init__(self) -> None:
+        self.calls = 0
+        self.oracle = OraclePolicy()
+
+    def plan(self, observation, jaws, ground_truth=None):
+        self.calls += 1
+        if self.calls == 1:
+            raise ValueError("the network fell over")
+        if self.calls == 2:
+            time.sleep(30)
+        if self.calls == 3:
+            return [ImageGrasp(math.nan, 100.0, 0.0, 40.0, confidence=0.9)]
+        if self.calls == 4:
+            return []
+        if self.calls == 5:
+            return [ImageGrasp(5000.0, -20.0, 0.0, 40.0, confidence=0.9)]
+        return self.oracle.plan(observation, jaws, ground_truth)
+
+
+def _specs(policy: str, overrides=None, grippers=("three-finger",)) -> list[SetSpec]:
+    loaded = protocols.load("smoke", overrides or {})
+    return [SetSpec(loaded, policy, g, loaded.groups[0], 0, run_id="faults") for g in grippers]
+
+
+def _rows(path: Path) -> pd.DataFrame:
+    return pd.read_csv(path, dtype=str, keep_default_na=False).drop(columns=list(TIMING_COLUMNS))
+
+
+def test_a_misbehaving_policy_is_recorded_with_the_reason_and_the_run_goes_on(tmp_path, monkeypatch):
+    monkeypatch.setitem(registry.BUILTIN, Misbehaves.name, Misbehaves)
+    started = time.time()
+    result = run_campaign(_specs("misbehaves", {"policy_timeout_s": "0.5"}), tmp_path / "run", show_progress=False)
+    assert time.time() - started < 25, "the hanging policy was not stopped"
+    rows = result.trials
+    assert rows["outcome"].tolist()[:5] == ["policy_error", "policy_error", "no_grasp", "no_grasp", "no_grasp"]
+    details = rows["detail"].tolist()
+    assert "ValueError: the network fell over" in details[0]
+    assert "PolicyTimeout" in details[1] and "policy_timeout_s" in details[1]
+    assert "not a number" in details[2]
+    assert "proposed nothing" in details[3]
+    assert "outside the 640x480 image" in details[4]
+    # ... and the set still reaches its quota once the policy behaves.
+    assert sorted(rows.loc[rows["credited"] != "", "credited"].value_counts().tolist()) == [2, 2]
+
+
+def test_physics_divergence_mid_run_is_invalid_not_counted_and_the_scene_is_rebuilt(tmp_path, monkeypatch):
+    original = Executor._tick
+    state = {"ticks": 0}
+
+    def diverge_once(self, phase):
+        state["ticks"] += 1
+        if phase == "close" and state.get("done") is None:
+            state["done"] = True
+            self.scene.data.qvel[self.scene.dof_adr[min(self.scene.active)]] = np.nan
+        return original(self, phase)
+
+    monkeypatch.setattr(Executor, "_tick", diverge_once)
+    result = run_campaign(_specs("oracle"), tmp_path / "run", show_progress=False)
+    rows = result.trials
+    first = rows.iloc[0]
+    assert first["outcome"] == "invalid" and str(first["counted"]) == "False"
+    assert "non-finite" in first["detail"] or "mjWARN_BAD" in first["detail"]
+    assert first["replaced"] != ""  # everything was placed again
+    assert sorted(rows.loc[rows["credited"] != "", "credited"].value_counts().tolist()) == [2, 2]
+    executed = (rows["counted"].astype(str) == "True") & ~rows["outcome"].isin(["no_grasp", "policy_error"])
+    assert result.summary.loc[0, "attempts"] == int(executed.sum())
+
+
+def test_an_object_that_falls_through_the_bin_makes_the_attempt_invalid():
+    from harness.grasps import WorldGrasp
+    from test_execution import _placed, _top
+
+    scene = _placed([("056_tennis_ball", 0.0, 0.0)])
+    adr = scene.qpos_adr[0]
+
+    def sink(phase: str) -> None:
+        if phase == "retreat":
+            scene.data.qpos[adr + 2] = -0.3
+
+    top = _top(scene, 0)
+    record = Executor(scene, on_tick=sink).attempt(WorldGrasp(np.array([0.0, 0.0, top]), 0.0, 0.09, top - 0.03))
+    assert record.outcome is Outcome.INVALID
+    assert "fell through the bin floor" in record.detail
+
+
+def test_ten_random_kills_and_resumes_end_with_the_rows_of_an_uninterrupted_run(tmp_path):
+    command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", "oracle", "--gripper", "all"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True, cwd=REPO, env=env)
+    out = tmp_path / "killed"
+    chance = random.Random(7)
+    kills = 0
+    for round_ in range(10):
+        resume = ["--resume"] if out.exists() else []
+        process = subprocess.Popen([*command, "--out", str(out), *resume], cwd=REPO, env=env,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(chance.uniform(2.0, 6.0))
+        if process.poll() is None:
+            process.send_signal(signal.SIGKILL)
+            kills += 1
+        process.wait()
+    done = subprocess.run([*command, "--out", str(out), "--resume"], capture_output=True, cwd=REPO, env=env, text=True)
+    assert done.returncode == 0, done.stderr
+    assert kills >= 5, "the runs finished before they could be killed: kill earlier"
+    pd.testing.assert_frame_equal(_rows(tmp_path / "whole" / "trials.csv"), _rows(out / "trials.csv"))
+
+
+def test_a_full_disk_is_refused_at_start(tmp_path, monkeypatch):
+    from harness.errors import HarnessError
+
+    real_write = Path.write_bytes
+
+    def full(self, data):
+        if self.name == ".write-test":
+            raise OSError(28, "No space left on device")
+        return real_write(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full)
+    with pytest.raises(HarnessError, match="cannot write results to .*No space left on device"):
+        run_campaign(_specs("oracle"), tmp_path / "run", show_progress=False)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--protocol", "smoke", "--policy", "oracle", "--gripper", "claw"], "unknown gripper 'claw'"),
+    (["run", "--protocol", "smoke", "--policy", "oracle", "--objects", "nope"], "unknown object set 'nope'"),
+    (["run", "--protocol", "nope", "--policy", "oracle"], "nope"),
+    (["run", "--protocol", "smoke", "--policy", "affga", "--weights", "/nowhere.pt"], "no weights at /nowhere.pt"),
+    (["dataset", "show", "/nowhere"], "not a dataset folder"),
+    (["train", "--policy", "affga", "--data", "/nowhere"], "not a dataset folder"),
+])
+def test_bad_command_lines_exit_with_a_message_and_write_nothing(argv, message, capsys, tmp_path, monkeypatch):
+    from harness.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "results").exists()
