@@ -226,7 +226,7 @@ def network_figures(repeats: int = 10) -> dict:
 
     from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
 
-    from policies.learned import COMPACT
+    from policies.learned import COMPACT, cpu_has_bf16_matrix_units
 
     compact = dict(COMPACT)
     backbone = compact.pop("backbone")
@@ -238,13 +238,17 @@ def network_figures(repeats: int = 10) -> dict:
     for name, (make, shape) in cases.items():
         network = make().eval().to(memory_format=torch.channels_last)
         x = torch.zeros(shape).to(memory_format=torch.channels_last)
-        with torch.no_grad():
-            network(x)
-            start = time.perf_counter()
-            for _ in range(repeats):
+        figures[name] = {"parameters": parameter_count(network)}
+        for precision in ("fp32", "bf16"):
+            if precision == "bf16" and not cpu_has_bf16_matrix_units():
+                continue
+            with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
                 network(x)
-        figures[name] = {"parameters": parameter_count(network),
-                         "cpu_ms_per_inference": 1000 * (time.perf_counter() - start) / repeats}
+                network(x)
+                start = time.perf_counter()
+                for _ in range(repeats):
+                    network(x)
+            figures[name][f"cpu_ms_per_inference_{precision}"] = 1000 * (time.perf_counter() - start) / repeats
     return figures
 
 

@@ -160,8 +160,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     protocol = protocols.load(args.protocol, protocols.parse_overrides(args.override))
     options = (("weights", str(Path(args.weights).resolve())),) if args.weights else ()
+    if args.precision:
+        options += (("precision", args.precision),)
     policy = make_policy(args.policy, **dict(options))  # bad names or weights fail here, before any work
     weights = {policy.weights: getattr(policy, "weights_sha256", "")} if policy.weights else {}
+    if hasattr(policy, "precision"):
+        weights["inference_precision"] = policy.precision
     grippers = sorted(GRIPPERS) if args.gripper == "all" else [args.gripper]
     for gripper in grippers:
         if gripper not in GRIPPERS:
@@ -270,7 +274,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     recipe = Recipe(args.policy, **{k: v for k, v in {
         "backbone": args.backbone, "channels": args.channels, "epochs": args.epochs, "batch_size": args.batch_size,
         "learning_rate": args.lr, "crop": args.crop, "seed": args.seed, "max_scenes": args.max_scenes,
-        "threads": args.threads, "confidence_pos_weight": args.pos_weight}.items() if v is not None})
+        "threads": args.threads, "confidence_pos_weight": args.pos_weight,
+        "precision": args.precision}.items() if v is not None})
     out = Path(args.out or f"results/train-{args.policy}")
     command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else ""
     card = train(recipe, Path(args.data), out, resume=args.resume, command=command)
@@ -284,12 +289,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from policies.metrics import detection_metric
     from policies.registry import make_policy
 
-    policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
+    options = {"weights": args.weights} if args.weights else {}
+    if args.precision:
+        options["precision"] = args.precision
+    policy = make_policy(args.policy, **options)
     manifest = dataset.read_manifest(Path(args.data))
     files = dataset.scene_files(Path(args.data), args.split)
     jaws = dataset._jaws(manifest["spec"].get("gripper", "three-finger"))
     result = detection_metric(policy, files, jaws, symmetric=policy.representation == "rectangle")
-    print(f"{args.policy} on {args.data} ({args.split}, set {manifest['spec']['set_name']}): "
+    print(f"{args.policy} ({getattr(policy, 'precision', '')}) on {args.data} ({args.split}, set {manifest['spec']['set_name']}): "
           f"top-1 correct {100 * result['top1_correct']:.1f} % of {result['scenes']} scenes, "
           f"{result['no_candidate']} with no candidate above 0.5")
     return 0
@@ -366,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     run.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="change one protocol rule")
     run.add_argument("--weights", help="weights of a learned policy (default: its shipped weights)")
+    run.add_argument("--precision", choices=["auto", "fp32", "bf16"],
+                     help="learned policies' inference precision (default auto: bf16 where the CPU has bf16 units)")
     run.add_argument("--snapshots", default="none", choices=["none", "failures", "all"],
                      help="save what the policy saw, with the chosen grasp drawn, per attempt")
     run.set_defaults(func=cmd_run)
@@ -440,6 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     training.add_argument("--pos-weight", type=float, help="weight of labelled pixels in the confidence loss")
     training.add_argument("--max-scenes", type=int, help="use only this many training scenes")
     training.add_argument("--threads", type=int)
+    training.add_argument("--precision", choices=["auto", "fp32", "bf16"])
     training.add_argument("--seed", type=int)
     training.add_argument("--resume", action="store_true")
     training.set_defaults(func=cmd_train)
@@ -449,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--data", required=True)
     evaluate.add_argument("--split", default="all", choices=["all", "train", "val"])
     evaluate.add_argument("--weights")
+    evaluate.add_argument("--precision", choices=["auto", "fp32", "bf16"])
     evaluate.set_defaults(func=cmd_evaluate)
 
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")

@@ -82,6 +82,10 @@ class AttemptRecord:
     detail: str = ""
 
 
+_INSTABILITY_WARNINGS = np.array([int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
+                                  int(mujoco.mjtWarning.mjWARN_BADQVEL)])
+
+
 class PhysicsInvalid(Exception):
     pass
 
@@ -95,37 +99,48 @@ class Executor:
             raise ValueError("the scene has no gripper")
         self.scene, self.gripper, self.config, self.on_tick = scene, scene.gripper, config, on_tick
         self.substeps = max(1, round(config.control_dt / scene.model.opt.timestep))
-        self._hand_geoms = set(self.gripper.geom_ids.tolist())
-        self._pads = set(self.gripper.pad_geoms.tolist())
+        ngeom = scene.model.ngeom
+        self._is_hand = np.zeros(ngeom, bool)
+        self._is_hand[self.gripper.geom_ids] = True
+        self._is_pad = np.zeros(ngeom, bool)
+        self._is_pad[self.gripper.pad_geoms] = True
+        self._geom_names: dict[int, str] = {}
 
     # ------------------------------------------------------------ low level
 
     def _tick(self, phase: str) -> None:
+        """One control tick of physics, then the checks; array operations only (no per-contact Python)."""
         self.scene.step(self.substeps)
         data = self.scene.data
-        if not np.isfinite(data.qpos).all() or not np.isfinite(data.qvel).all():
+        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
             raise PhysicsInvalid(f"non-finite state during {phase}")
-        warnings = [w for w in range(int(mujoco.mjtWarning.mjNWARNING)) if data.warning[w].number > 0]
-        bad = [w for w in warnings if w in (int(mujoco.mjtWarning.mjWARN_BADQACC), int(mujoco.mjtWarning.mjWARN_BADQPOS),
-                                           int(mujoco.mjtWarning.mjWARN_BADQVEL))]
-        if bad:
-            raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(bad[0]).name} during {phase}")
-        self._note_contacts(phase)
+        bad = _INSTABILITY_WARNINGS[data.warning.number[_INSTABILITY_WARNINGS] > 0]
+        if bad.size:
+            raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(int(bad[0])).name} during {phase}")
+        if data.ncon:
+            self._note_contacts(phase)
         if self.on_tick:
             self.on_tick(phase)
 
     def _note_contacts(self, phase: str) -> None:
-        data, model = self.scene.data, self.scene.model
-        for contact in data.contact[: data.ncon]:
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            if (g1 in self._hand_geoms) == (g2 in self._hand_geoms):
-                continue
-            other = g2 if g1 in self._hand_geoms else g1
-            index = self.scene.geom_object[other]
-            what = self.scene.objects[index].name if index >= 0 else (model.geom(other).name or "furniture")
+        """Record each new (phase, thing the hand touched) pair."""
+        pairs = self.scene.data.contact.geom
+        hand = self._is_hand[pairs]
+        mixed = hand[:, 0] != hand[:, 1]
+        if not mixed.any():
+            return
+        for other in np.unique(np.where(hand[mixed, 0], pairs[mixed, 1], pairs[mixed, 0])):
+            what = self._geom_label(int(other))
             if (phase, what) not in self._seen:
                 self._seen.add((phase, what))
                 self.record.contacts.append((phase, what))
+
+    def _geom_label(self, geom: int) -> str:
+        if geom not in self._geom_names:
+            index = self.scene.geom_object[geom]
+            self._geom_names[geom] = (self.scene.objects[index].name if index >= 0
+                                      else (self.scene.model.geom(geom).name or "furniture"))
+        return self._geom_names[geom]
 
     def _move(self, phase: str, goal: np.ndarray, speed: float, opening: float | None,
               until: Callable[[], bool] | None = None) -> bool:
@@ -153,7 +168,9 @@ class Executor:
             self._tick(phase)
             if until is not None and until():
                 return True
-            if np.allclose(target, goal_pose) and np.linalg.norm(gripper.wrist_pose(data)[:3] - goal_pose[:3]) < 0.003:
+            # np.allclose's test, without its per-call overhead (this runs every tick)
+            if (np.abs(target - goal_pose) <= 1e-8 + 1e-5 * np.abs(goal_pose)).all() and \
+                    np.linalg.norm(gripper.wrist_pose(data)[:3] - goal_pose[:3]) < 0.003:
                 return True
         return False
 
@@ -183,13 +200,16 @@ class Executor:
 
     def _held(self) -> set[int]:
         """Objects touching a pad of the single finger and a pad of the opposing jaw."""
-        data = self.scene.data
+        pairs = self.scene.data.contact.geom
+        if not len(pairs):
+            return set()
         touches: dict[int, set[int]] = {}
-        for contact in data.contact[: data.ncon]:
-            g1, g2 = int(contact.geom1), int(contact.geom2)
-            for pad, other in ((g1, g2), (g2, g1)):
-                if pad in self._pads and self.scene.geom_object[other] >= 0:
-                    touches.setdefault(int(self.scene.geom_object[other]), set()).add(pad)
+        for pad_side in (0, 1):
+            pads, others = pairs[:, pad_side], pairs[:, 1 - pad_side]
+            objects = self.scene.geom_object[others]
+            hit = self._is_pad[pads] & (objects >= 0)
+            for obj, pad in zip(objects[hit].tolist(), pads[hit].tolist()):
+                touches.setdefault(obj, set()).add(pad)
         return {index for index, pads in touches.items() if len(pads) >= 2}
 
     def target_under(self, point: np.ndarray) -> int | None:

@@ -43,6 +43,25 @@ def depth_input(crop: np.ndarray) -> np.ndarray:
     return np.clip(depth - depth.mean(), -1.0, 1.0)[None]
 
 
+def cpu_has_bf16_matrix_units() -> bool:
+    """Intel AMX or AVX-512 BF16: where oneDNN runs bfloat16 convolutions several times faster."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def resolve_precision(precision: str, device_type: str) -> str:
+    """``fp32``, ``bf16`` (autocast), or ``auto``: bf16 on CUDA and on CPUs with bf16 matrix units,
+    fp32 elsewhere. Weights stay fp32; bf16 changes outputs by well under a percent."""
+    if precision not in ("auto", "fp32", "bf16"):
+        raise HarnessError(f"precision must be auto, fp32 or bf16, got {precision!r}")
+    if precision != "auto":
+        return precision
+    return "bf16" if device_type == "cuda" or cpu_has_bf16_matrix_units() else "fp32"
+
+
 COMPACT = {"backbone": "resnet18", "channels": 64}
 """The compact size that trains and runs on a CPU (ResNet-18, decoders and heads at 64 channels)."""
 
@@ -119,11 +138,12 @@ class _NetworkPolicy(Policy):
     kind: ClassVar[str]
     input_size: ClassVar[int]
 
-    def __init__(self, weights: str | Path | None = None, device: str | None = None) -> None:
+    def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto") -> None:
         import torch
 
         path = Path(weights) if weights else WEIGHTS_DIR / f"{self.kind}.pt"
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.precision = resolve_precision(precision, self.device.type)
         # channels_last: oneDNN's faster convolution layout on CPUs (measured 1.5-4x here).
         self.network = load_checkpoint(path, self.kind).to(self.device, memory_format=torch.channels_last)
         self.weights = str(path)
@@ -140,7 +160,8 @@ class _NetworkPolicy(Policy):
     def _run(self, tensor):
         import torch
 
-        with torch.no_grad():
+        with torch.no_grad(), torch.autocast(self.device.type, dtype=torch.bfloat16,
+                                             enabled=self.precision == "bf16"):
             outputs = self.network(tensor.to(self.device, memory_format=torch.channels_last))
             return [t.float().cpu().numpy()[0] for t in outputs]
 
@@ -164,6 +185,7 @@ def policy_for_network(kind: str, network, device) -> _NetworkPolicy:
     cls = {c.kind: c for c in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}[kind]
     policy = cls.__new__(cls)
     policy.device, policy.network, policy.weights, policy.weights_sha256 = device, network, "(in memory)", ""
+    policy.precision = "fp32"
     return policy
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from harness.grasps import ImageGrasp, JawGeometry
 from harness.observation import GroundTruth, Observation, world_to_pixel
@@ -50,6 +51,7 @@ class OraclePolicy(Policy):
         com = truth.centres_of_mass[index][:2]
         others = np.concatenate([v[:, :2] for i, v in enumerate(truth.collision_vertices) if i != index]
                                 or [np.zeros((0, 2))])
+        others = cKDTree(others) if len(others) else None
         options = []
         for angle in self.angles:
             direction = np.array([math.cos(angle), math.sin(angle)])
@@ -67,11 +69,11 @@ class OraclePolicy(Policy):
         return grasps
 
     @staticmethod
-    def _arrow_order(angle: float, centre: np.ndarray, width: float, others: np.ndarray) -> list[float]:
+    def _arrow_order(angle: float, centre: np.ndarray, width: float, others: cKDTree | None) -> list[float]:
         """Both arrow directions, the one whose d2 jaw (the wider pair) has more room first."""
         def room(yaw: float) -> float:
             d2_jaw = centre - np.array([math.cos(yaw), math.sin(yaw)]) * width / 2
-            return float(np.min(np.linalg.norm(others - d2_jaw, axis=1))) if len(others) else math.inf
+            return float(others.query(d2_jaw)[0]) if others is not None else math.inf
         yaws = [angle, angle + math.pi]
         return sorted(yaws, key=room, reverse=True)
 

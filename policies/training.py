@@ -50,6 +50,13 @@ class Recipe:
     """Weight of labelled pixels in the confidence (quality) loss. The papers use 1; after the few
     epochs a CPU affords, plain losses leave the region peaks below the protocols' 0.5 threshold
     (labelled pixels are about 2 % of a crop), so the compact recipe weighs them 4x."""
+    masked_geometry_loss: bool = True
+    """Angle and width losses only where there is a label. The papers take them over every pixel
+    (labels are 0 elsewhere); with labels on about 2 % of the pixels and a few CPU epochs that leaves
+    the angle and width heads near 0 at the grasps, so the compact recipe masks them."""
+    precision: str = "auto"
+    """``bf16`` autocast, ``fp32``, or ``auto``: bf16 on CUDA and on CPUs with bf16 matrix units (measured
+    1.7x faster per training step here), fp32 elsewhere."""
     seed: int = 0
     max_scenes: int | None = None
     threads: int | None = None
@@ -210,25 +217,33 @@ def loss_terms(network: str, outputs, target, recipe: Recipe) -> dict:
     import torch
     import torch.nn.functional as F
 
-    if "angles" in target:
-        target = dict(target, angles=target["angles"].float())
+    labelled = target["confidence"]
+    if recipe.masked_geometry_loss:
+        count = labelled.sum().clamp_min(1.0)
+
+        def geometry(values):  # per-pixel losses (N, C, H, W) -> mean over labelled pixels and channels
+            return (values * labelled).sum() / (count * values.shape[1])
+    else:
+        def geometry(values):
+            return values.mean()
+
     if network == "affga":
         confidence, angles, width = outputs
-        pos = torch.tensor(recipe.confidence_pos_weight)
         a, b, c = recipe.loss_weights
-        return {"confidence": a * F.binary_cross_entropy_with_logits(confidence, target["confidence"], pos_weight=pos),
-                "angle": b * F.binary_cross_entropy_with_logits(angles, target["angles"]),
-                "width": c * F.binary_cross_entropy_with_logits(width, target["width"])}
+        pos = torch.tensor(recipe.confidence_pos_weight, device=confidence.device)
+        return {"confidence": a * F.binary_cross_entropy_with_logits(confidence, labelled, pos_weight=pos),
+                "angle": b * geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(), reduction="none")),
+                "width": c * geometry(F.binary_cross_entropy_with_logits(width, target["width"], reduction="none"))}
     if network == "triangle":
         confidence, angles, width = outputs
-        weight = torch.tensor([1.0, recipe.confidence_pos_weight])
-        return {"confidence": F.cross_entropy(confidence, target["confidence"][:, 0].long(), weight=weight),
-                "angle": F.binary_cross_entropy_with_logits(angles, target["angles"]),
-                "width": F.mse_loss(width, target["width"])}
+        weight = torch.tensor([1.0, recipe.confidence_pos_weight], device=confidence.device)
+        return {"confidence": F.cross_entropy(confidence, labelled[:, 0].long(), weight=weight),
+                "angle": geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(), reduction="none")),
+                "width": geometry((width - target["width"]) ** 2)}
     quality, cos2, sin2, width = outputs
-    weight = 1 + (recipe.confidence_pos_weight - 1) * target["confidence"]
-    return {"quality": (weight * (quality - target["confidence"]) ** 2).mean(), "cos2": F.mse_loss(cos2, target["cos2"]),
-            "sin2": F.mse_loss(sin2, target["sin2"]), "width": F.mse_loss(width, target["width"])}
+    weight = 1 + (recipe.confidence_pos_weight - 1) * labelled
+    return {"quality": (weight * (quality - labelled) ** 2).mean(), "cos2": geometry((cos2 - target["cos2"]) ** 2),
+            "sin2": geometry((sin2 - target["sin2"]) ** 2), "width": geometry((width - target["width"]) ** 2)}
 
 
 # ---------------------------------------------------------------- the loop
@@ -281,6 +296,9 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         raise HarnessError(f"{data} needs training and held-out scenes (every 10th is held out); it has "
                            f"{len(train_files)} and {len(val_files)}")
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    from policies.learned import resolve_precision
+
+    precision = resolve_precision(recipe.precision, device.type)
     options = {} if recipe.network == "rectangle" else {"channels": recipe.channels}
     network = build_network(recipe.network, recipe.backbone, **options).to(device, memory_format=torch.channels_last)
     optimiser = torch.optim.Adam(network.parameters(), lr=recipe.learning_rate)
@@ -314,7 +332,8 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         for inputs, target in bar:
             inputs = inputs.to(device, memory_format=torch.channels_last)
             target = {k: v.to(device) for k, v in target.items()}
-            terms = loss_terms(recipe.network, network(inputs), target, recipe)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
+                terms = loss_terms(recipe.network, network(inputs), target, recipe)
             loss = sum(terms.values())
             if not torch.isfinite(loss):
                 raise HarnessError(f"training diverged at epoch {epoch + 1} (loss {loss.item()}); lower --lr")
@@ -330,7 +349,8 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         metric, val_loss = validate(network, recipe, val_files, jaws, device)
         record = {"epoch": epoch + 1, "train_loss": sum(totals.values()) / max(1, batches),
                   "train_terms": {k: v / max(1, batches) for k, v in totals.items()}, "val_loss": val_loss,
-                  "val_metric": metric, "lr": optimiser.param_groups[0]["lr"], "seconds": time.perf_counter() - began}
+                  "val_metric": metric, "lr": optimiser.param_groups[0]["lr"], "seconds": time.perf_counter() - began,
+                  "precision": precision}
         history.epochs.append(record)
         if progress:
             print(f"epoch {epoch + 1}: train loss {record['train_loss']:.4f}, val loss {val_loss:.4f}, "

@@ -52,3 +52,25 @@ def test_each_network_policy_runs_end_to_end_in_smoke(tmp_path, policy, gripper)
     result = run_campaign([spec], tmp_path / "run", show_progress=False)
     assert len(result.trials) == 2
     assert set(result.trials["outcome"]) <= {"success", "blocked", "pushed", "dropped", "empty", "multiple", "no_grasp"}
+
+
+def test_packed_weights_and_bf16_inference_stay_close_to_the_float_network(tmp_path):
+    import numpy as np
+
+    from policies.learned import pack_state_dict, resolve_precision, unpack_state_dict
+
+    torch.manual_seed(0)
+    network = build_network("rectangle").eval()
+    restored = build_network("rectangle").eval()
+    restored.load_state_dict(unpack_state_dict(pack_state_dict(network.state_dict())))
+    x = torch.randn(1, 1, 300, 300)
+    with torch.no_grad():
+        reference = network(x)
+        for a, b in zip(reference, restored(x)):
+            assert float((a - b).abs().max()) < 0.02 * float(a.abs().max()) + 1e-4
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            for a, b in zip(reference, network(x)):
+                assert np.allclose(a.numpy(), b.float().numpy(), atol=0.02 * float(a.abs().max()) + 1e-3)
+    assert resolve_precision("fp32", "cpu") == "fp32" and resolve_precision("auto", "cuda") == "bf16"
+    with pytest.raises(HarnessError, match="precision must be"):
+        resolve_precision("fp8", "cpu")

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# The acceptance figures of the shipped weights: the detection metric on held-out scenes, and success
+# rates in physics against the oracle and the heuristic on the same seeds (reduced quota: QUOTA
+# successes per object instead of the papers' 10). Results under results/eval/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+QUOTA=${QUOTA:-4}
+mkdir -p results/eval
+for net in affga triangle rectangle; do
+  for data in "data/train --split val" "data/eval_known" "data/eval_unknown"; do
+    $PY -m harness evaluate --policy $net --data $data | tee -a results/eval/detection.txt
+  done
+done
+for protocol in single clutter10; do
+  for pair in affga:three-finger triangle:three-finger rectangle:parallel oracle:three-finger oracle:parallel \
+              heuristic:three-finger heuristic:parallel; do
+    policy=${pair%%:*}; gripper=${pair##*:}
+    out=results/eval/$protocol-$policy-$gripper
+    [ -f "$out/summary.csv" ] && continue
+    $PY -m harness run --protocol $protocol --policy $policy --gripper $gripper --workers 2 \
+      --override successes_per_object=$QUOTA --out "$out" $([ -d "$out" ] && echo --resume)
+  done
+done
