@@ -321,7 +321,7 @@ class Executor:
         # Out of the receptacle the hand is in free space and goes home; objects come to rest.
         gripper.park(data)
         self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
-        sunk = [names[i] for i in range(len(names)) if scene.object_position(i)[2] < -0.02]
+        sunk = [names[i] for i in sorted(scene.active) if scene.object_position(i)[2] < -0.02]
         if sunk:  # below the table top: it went through the bin floor or the table, which solid bodies cannot
             raise PhysicsInvalid(f"{', '.join(sunk)} fell through the bin floor")
 

@@ -74,3 +74,23 @@ def test_packed_weights_and_bf16_inference_stay_close_to_the_float_network(tmp_p
     assert resolve_precision("fp32", "cpu") == "fp32" and resolve_precision("auto", "cuda") == "bf16"
     with pytest.raises(HarnessError, match="precision must be"):
         resolve_precision("fp8", "cpu")
+
+
+@pytest.mark.parametrize("kind", ["affga", "triangle", "rectangle"])
+def test_shipped_weights_load_by_default_and_say_how_they_were_made(kind):
+    import json
+
+    from policies.learned import WEIGHTS_DIR
+
+    path = WEIGHTS_DIR / f"{kind}.pt"
+    assert path.stat().st_size < 20e6
+    policy = make_policy(kind)
+    assert policy.weights == str(path)
+    card = json.loads(path.with_suffix(".card.json").read_text())
+    assert card["network"] == kind
+    assert card["training_command"].startswith("python -m harness train --policy " + kind)
+    assert card["data_command"].startswith("python -m harness dataset generate --set train")
+    for key in ("train_scenes", "val_scenes", "epoch", "val_metric"):
+        assert card[key] is not None
+    assert card["recipe"]["seed"] is not None and card["data_spec"]["seed"] is not None
+    assert torch.load(path, weights_only=False)["card"]["val_metric"] == card["val_metric"]
