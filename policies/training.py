@@ -301,6 +301,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     precision = resolve_precision(recipe.precision, device.type)
     options = {} if recipe.network == "rectangle" else {"channels": recipe.channels}
     network = build_network(recipe.network, recipe.backbone, **options).to(device, memory_format=torch.channels_last)
+    set_output_priors(network, recipe.network)
     optimiser = torch.optim.Adam(network.parameters(), lr=recipe.learning_rate)
     step_epochs = max(1, recipe.epochs // (recipe.lr_halvings + 1))
     scheduler = torch.optim.lr_scheduler.MultiStepLR(
@@ -369,6 +370,36 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     card["history"] = history.epochs
     (out / "card.json").write_text(json.dumps(card, indent=2))
     return card
+
+
+def set_output_priors(network, kind: str, confidence: float = 0.02, angle: float = 2 / ANGLE_BINS,
+                      width: float = 0.35) -> None:
+    """Start each sigmoid head's bias at its label prior (as RetinaNet does for rare positives).
+
+    From the default bias of 0, AFFGA-Net's confidence head (ReLU, then a 1x1 convolution) learned in
+    its first epoch to mark grasps by the *absence* of features, behind negative weights: its output
+    then cannot rise above sigmoid(bias), and stayed at 0.43, under the 0.5 threshold (measured). From
+    the prior, background is the bias's job and grasps are what features add."""
+    import torch
+
+    def logit(p: float) -> float:
+        return math.log(p / (1 - p))
+
+    if kind == "affga":
+        layers = {"confidence": network.confidence_head[-1], "angle": network.angle_head[-1],
+                  "width": network.width_head[-1]}
+    elif kind == "triangle":
+        layers = {"confidence": network.confidence, "angle": network.angle, "width": network.width}
+    else:
+        return
+    with torch.no_grad():
+        if kind == "triangle":
+            layers["confidence"].bias.copy_(torch.tensor([0.0, logit(confidence)]))
+            layers["width"].bias.fill_(width)
+        else:
+            layers["confidence"].bias.fill_(logit(confidence))
+            layers["width"].bias.fill_(logit(width))
+        layers["angle"].bias.fill_(logit(angle))
 
 
 def save_policy_checkpoint(network, recipe: Recipe, card: dict, path: Path) -> None:

@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
-QUOTA=${QUOTA:-4}
+QUOTA=${QUOTA:-3}
 mkdir -p results/eval
 for net in affga triangle rectangle; do
   for data in "data/train --split val" "data/eval_known" "data/eval_unknown"; do

@@ -136,3 +136,20 @@ def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_datas
     longer = Recipe("rectangle", epochs=2, batch_size=2, crop=96, threads=1)
     card = train(longer, tiny_dataset, out, resume=True, progress=False)
     assert [e["epoch"] for e in card["history"]] == [1, 2]
+
+
+@pytest.mark.parametrize("kind", ["affga", "triangle"])
+def test_heads_start_at_the_label_priors(kind):
+    import torch
+
+    from policies.learned import build_network
+    from policies.training import set_output_priors
+
+    torch.manual_seed(0)
+    network = build_network(kind, channels=16).eval()
+    set_output_priors(network, kind)
+    with torch.no_grad():
+        confidence, angles, _ = network(torch.zeros(1, 3, 64, 64))
+    probability = torch.sigmoid(confidence) if kind == "affga" else torch.softmax(confidence, 1)[:, 1:]
+    assert 0.005 < float(probability.median()) < 0.08
+    assert 0.005 < float(torch.sigmoid(angles).median()) < 0.08
