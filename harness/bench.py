@@ -258,6 +258,10 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
         figures["networks"] = network_figures()
     _pin_to_one_core()
     figures["machine"]["cores_used_for_simulation"] = 1
+    if "trial" in parts:  # one core: what one of two workers gets on this machine
+        import torch
+
+        torch.set_num_threads(1)
     if "scene" in parts:
         figures["scene"] = scene_figures()
     if "grasp" in parts:

@@ -9,7 +9,7 @@ $PY -m harness dataset generate --set train --scenes 1500 --out data/train --wor
 # the shipped rectangle weights were trained in fp32, before bf16 autocast existed (its card has no precision field)
 $PY -m harness train --policy rectangle --data data/train --epochs 12 --precision fp32 --out results/train-rectangle
 $PY -m harness train --policy affga --data data/train --epochs 5 --out results/train-affga
-$PY -m harness train --policy triangle --data data/train --epochs 4 --out results/train-triangle
+$PY -m harness train --policy triangle --data data/train --epochs 3 --threads 1 --out results/train-triangle
 for net in affga triangle rectangle; do
   cp "results/train-$net/$net.pt" "results/train-$net/$net.card.json" "results/train-$net/training_curve.png" policies/weights/
   mv "policies/weights/training_curve.png" "policies/weights/$net.training_curve.png"

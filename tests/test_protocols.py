@@ -36,6 +36,8 @@ def test_override_changes_one_rule():
         ("confidence_threshold = 1.5\n", "field 'confidence_threshold'"),
         ("kind = 'attempts'\nobjects_per_scene = 3\n", "single-object"),
         ("objects_per_scene = [\n", "not valid TOML"),
+        ("policy_timeout_s = -1.0\n", "field 'policy_timeout_s'"),
+        ("groups = []\n", "field 'groups'"),
     ],
 )
 def test_malformed_protocol_files_name_the_file_and_the_field(tmp_path, text, message):
