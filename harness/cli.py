@@ -295,7 +295,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     policy = make_policy(args.policy, **options)
     manifest = dataset.read_manifest(Path(args.data))
     files = dataset.scene_files(Path(args.data), args.split)
-    jaws = dataset._jaws(manifest["spec"].get("gripper", "three-finger"))
+    jaws = dataset.jaw_geometry(manifest["spec"].get("gripper", "three-finger"))
     result = detection_metric(policy, files, jaws, symmetric=policy.representation == "rectangle")
     print(f"{args.policy} ({getattr(policy, 'precision', '')}) on {args.data} ({args.split}, set {manifest['spec']['set_name']}): "
           f"top-1 correct {100 * result['top1_correct']:.1f} % of {result['scenes']} scenes, "

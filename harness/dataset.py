@@ -81,10 +81,10 @@ def _check_spec(spec: DatasetSpec) -> None:
         raise HarnessError(f"--scenes must be at least 1, got {spec.scenes}")
 
 
-_JAWS = {}
+_JAWS: dict = {}
 
 
-def _jaws(gripper_name: str):
+def jaw_geometry(gripper_name: str):
     """The gripper's jaw geometry, measured once per process from a compiled hand."""
     if gripper_name not in _JAWS:
         from harness.grippers import make_gripper
@@ -111,7 +111,7 @@ def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = L
         segmentation = camera.segmentation()
     finally:
         camera.close()
-    labels = label_observation(observation, segmentation, _jaws(spec.gripper), scene.arena.floor_z, settings)
+    labels = label_observation(observation, segmentation, jaw_geometry(spec.gripper), scene.arena.floor_z, settings)
     return Sample(observation, segmentation, labels, [a.name for a in scene.objects], index)
 
 

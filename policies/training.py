@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -273,7 +273,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     from torch.utils.data import DataLoader
     from tqdm import tqdm
 
-    from harness.dataset import check_training_data, scene_files
+    from harness.dataset import check_training_data, jaw_geometry, scene_files
     from policies.learned import build_network
     from policies.metrics import validate
 
@@ -322,9 +322,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     crops = SceneCrops(train_files, recipe, train=True)
     loader = DataLoader(crops, batch_size=recipe.batch_size, shuffle=True, num_workers=0, drop_last=True,
                         generator=torch.Generator().manual_seed(recipe.seed))
-    from harness.dataset import _jaws
-
-    jaws = _jaws(manifest["spec"].get("gripper", "three-finger"))
+    jaws = jaw_geometry(manifest["spec"].get("gripper", "three-finger"))
     for epoch in range(start, recipe.epochs):
         crops.epoch = epoch
         network.train()
@@ -435,6 +433,3 @@ def plot_history(history: History, path: Path, title: str) -> None:
     figure.savefig(path, dpi=90)
     plt.close(figure)
 
-
-def with_overrides(recipe: Recipe, **changes) -> Recipe:
-    return replace(recipe, **{k: v for k, v in changes.items() if v is not None})
