@@ -118,8 +118,13 @@ def test_an_object_that_falls_through_the_bin_makes_the_attempt_invalid():
     assert "fell through the bin floor" in record.detail
 
 
+def _rows_written(out: Path) -> int:
+    return sum(max(0, len(path.read_text().splitlines()) - 1) for path in (out / "sets").glob("*.csv"))
+
+
 def test_ten_random_kills_and_resumes_end_with_the_rows_of_an_uninterrupted_run(tmp_path):
-    command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", "oracle", "--gripper", "all"]
+    command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", "oracle", "--gripper", "all",
+               "--override", "successes_per_object=4"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True, cwd=REPO, env=env)
     out = tmp_path / "killed"
@@ -127,16 +132,21 @@ def test_ten_random_kills_and_resumes_end_with_the_rows_of_an_uninterrupted_run(
     kills = 0
     for round_ in range(10):
         resume = ["--resume"] if out.exists() else []
+        before = _rows_written(out) if out.exists() else 0
         process = subprocess.Popen([*command, "--out", str(out), *resume], cwd=REPO, env=env,
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(chance.uniform(2.0, 6.0))
+        # Kill once this round has written a row, at a random moment after it (mid-attempt or mid-write).
+        deadline = time.time() + 120
+        while process.poll() is None and time.time() < deadline and (not out.exists() or _rows_written(out) <= before):
+            time.sleep(0.01)
+        time.sleep(chance.uniform(0.0, 0.3))
         if process.poll() is None:
             process.send_signal(signal.SIGKILL)
             kills += 1
         process.wait()
     done = subprocess.run([*command, "--out", str(out), "--resume"], capture_output=True, cwd=REPO, env=env, text=True)
     assert done.returncode == 0, done.stderr
-    assert kills >= 5, "the runs finished before they could be killed: kill earlier"
+    assert kills >= 8, f"only {kills} of 10 runs were killed before they finished"
     pd.testing.assert_frame_equal(_rows(tmp_path / "whole" / "trials.csv"), _rows(out / "trials.csv"))
 
 
