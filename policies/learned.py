@@ -239,6 +239,7 @@ class RectanglePolicy(_NetworkPolicy):
     representation = "rectangle"
     inputs = "depth"
     input_size = 300
+    width_scale = 150.0
     plans_for = "parallel"
     """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
 
@@ -250,5 +251,5 @@ class RectanglePolicy(_NetworkPolicy):
         top, left = self._crop(observation)
         depth = depth_input(observation.depth[top:top + self.input_size, left:left + self.input_size])
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
-        rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0])
+        rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale)
         return self._shift([r.to_image_grasp() for r in rectangles], top, left)

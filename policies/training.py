@@ -21,8 +21,10 @@ import numpy as np
 from harness.errors import HarnessError
 from harness.labelling import ANGLE_BINS, GraspLabels, bin_centres
 
-WIDTH_SCALE = {"affga": 200.0, "triangle": 200.0, "rectangle": 150.0}
-"""Pixels that a width output of 1 means, as each policy reads it."""
+from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
+
+WIDTH_SCALE = {policy.kind: policy.width_scale for policy in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}
+"""Pixels that a width output of 1 means: each policy's own scale, so training and inference agree."""
 
 
 @dataclass(frozen=True)
