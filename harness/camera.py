@@ -78,7 +78,7 @@ class OverheadCamera:
 
     def observe(self, rgb: bool = True) -> Observation:
         """What a policy receives. ``rgb=False`` skips the colour render for depth-only policies."""
-        mujoco.mj_forward(self.scene.model, self.scene.data)
+        self.scene.update_positions()
         height, width = self.intrinsics.height, self.intrinsics.width
         colour = self.rgb() if rgb else np.zeros((height, width, 3), np.uint8)
         return Observation(colour, self.depth(), self.intrinsics, self.pose(), self.scene.time)

@@ -7,6 +7,7 @@ descent and after the release, is the hand placed directly. Each phase has a tim
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -60,6 +61,9 @@ class ExecutionConfig:
     """A target that moved more than this before being held was pushed."""
     phase_slack: float = 1.0
     """Seconds a motion may take beyond its distance / speed before it is capped."""
+    contact_phases: tuple[str, ...] = ("open", "descend", "close")
+    """Phases whose hand contacts are recorded (what a blocked or pushed attempt touched); checking
+    contacts in every tick of lift, carry and release cost about 2 % of an attempt, for nothing."""
 
 
 @dataclass
@@ -72,7 +76,8 @@ class AttemptRecord:
     moved: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
     """Objects that moved more than 1 cm: name -> (start, end) position."""
     contacts: list[tuple[str, str]] = field(default_factory=list)
-    """(phase, what the hand touched) for each new contact pair of hand and world."""
+    """(phase, what the hand touched) for each new contact pair of hand and world, in the phases
+    :attr:`ExecutionConfig.contact_phases` names."""
     phase_seconds: dict[str, float] = field(default_factory=dict)
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
@@ -109,15 +114,17 @@ class Executor:
     # ------------------------------------------------------------ low level
 
     def _tick(self, phase: str) -> None:
-        """One control tick of physics, then the checks; array operations only (no per-contact Python)."""
+        """One control tick of physics, then the checks, with no per-contact Python.
+
+        Non-finite or runaway state shows as MuJoCo's own bad-qpos/qvel/qacc warnings, which
+        ``mj_step`` raises (and counts across an automatic reset) in every substep.
+        """
         self.scene.step(self.substeps)
         data = self.scene.data
-        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
-            raise PhysicsInvalid(f"non-finite state during {phase}")
         bad = _INSTABILITY_WARNINGS[data.warning.number[_INSTABILITY_WARNINGS] > 0]
         if bad.size:
             raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(int(bad[0])).name} during {phase}")
-        if data.ncon:
+        if data.ncon and phase in self.config.contact_phases:
             self._note_contacts(phase)
         if self.on_tick:
             self.on_tick(phase)
@@ -129,8 +136,16 @@ class Executor:
         mixed = hand[:, 0] != hand[:, 1]
         if not mixed.any():
             return
-        for other in np.unique(np.where(hand[mixed, 0], pairs[mixed, 1], pairs[mixed, 0])):
-            what = self._geom_label(int(other))
+        others = pairs[mixed][~hand[mixed]]  # the geom of each hand contact that is not the hand's
+        seen = self._seen_geoms.get(phase)
+        if seen is None:
+            seen = self._seen_geoms[phase] = np.zeros(len(self._is_hand), bool)
+        fresh = others[~seen[others]]
+        if not fresh.size:
+            return
+        seen[fresh] = True
+        for other in np.unique(fresh).tolist():
+            what = self._geom_label(other)
             if (phase, what) not in self._seen:
                 self._seen.add((phase, what))
                 self.record.contacts.append((phase, what))
@@ -144,23 +159,25 @@ class Executor:
 
     def _move(self, phase: str, goal: np.ndarray, speed: float, opening: float | None,
               until: Callable[[], bool] | None = None) -> bool:
-        """Servo the wrist to ``goal`` (x, y, z, yaw) at limited speed; True if it got there."""
+        """Servo the wrist to ``goal`` (x, y, z, yaw) at limited speed; True if it got there.
+
+        Runs every control tick, so the servo target is stepped in Python floats, not small arrays.
+        """
         gripper, data = self.gripper, self.scene.data
-        target = gripper.wrist_pose(data)
-        start_target = data.ctrl[gripper.wrist_actuators].copy()
-        target[:] = start_target
-        goal_pose = np.array([*goal[:3], goal[3], 0.0, 0.0])
-        distance = np.linalg.norm(goal_pose[:3] - target[:3])
-        turn = abs(goal_pose[3] - target[3])
-        cap = max(distance / speed, turn / self.config.turn_speed) + self.config.phase_slack
+        x, y, z, yaw, pitch, roll = data.ctrl[gripper.wrist_actuators].tolist()
+        gx, gy, gz, gyaw = (float(v) for v in goal[:4])
+        distance = math.dist((gx, gy, gz), (x, y, z))
+        cap = max(distance / speed, abs(gyaw - yaw) / self.config.turn_speed) + self.config.phase_slack
         step_linear, step_turn = speed * self.config.control_dt, self.config.turn_speed * self.config.control_dt
+        close = (lambda a, b: abs(a - b) <= 1e-8 + 1e-5 * abs(b))
         start = self.scene.time
         while self.scene.time - start < cap:
-            delta = goal_pose[:3] - target[:3]
-            norm = np.linalg.norm(delta)
-            target[:3] += delta if norm <= step_linear else delta * step_linear / norm
-            target[3] += np.clip(goal_pose[3] - target[3], -step_turn, step_turn)
-            gripper.command_wrist(data, target)
+            dx, dy, dz = gx - x, gy - y, gz - z
+            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+            scale = 1.0 if norm <= step_linear else step_linear / norm
+            x, y, z = x + dx * scale, y + dy * scale, z + dz * scale
+            yaw += min(max(gyaw - yaw, -step_turn), step_turn)
+            gripper.command_wrist(data, (x, y, z, yaw, pitch, roll))
             if opening is None:
                 gripper.command_close(data)
             else:
@@ -168,9 +185,9 @@ class Executor:
             self._tick(phase)
             if until is not None and until():
                 return True
-            # np.allclose's test, without its per-call overhead (this runs every tick)
-            if (np.abs(target - goal_pose) <= 1e-8 + 1e-5 * np.abs(goal_pose)).all() and \
-                    np.linalg.norm(gripper.wrist_pose(data)[:3] - goal_pose[:3]) < 0.003:
+            if (close(x, gx) and close(y, gy) and close(z, gz) and close(yaw, gyaw) and close(pitch, 0.0)
+                    and close(roll, 0.0)
+                    and math.dist(data.qpos[gripper.wrist_qpos[:3]].tolist(), (gx, gy, gz)) < 0.003):
                 return True
         return False
 
@@ -233,6 +250,7 @@ class Executor:
         target = self.target_under(grasp.point)
         self.record = AttemptRecord(outcome=Outcome.EMPTY, target=self.scene.objects[target].name if target is not None else None)
         self._seen: set[tuple[str, str]] = set()
+        self._seen_geoms: dict[str, np.ndarray] = {}
         start_positions = np.array([self.scene.object_position(i) for i in range(len(self.scene.objects))])
         self.scene.data.warning.number[:] = 0
         try:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.observation import Observation, pixel_to_camera_point, transform_points
+from harness.observation import Observation, pixel_to_camera_point, transform_points, world_heights
 
 
 @dataclass(frozen=True)
@@ -120,8 +120,7 @@ def _footprint_top(observation: Observation, heights: np.ndarray, centre: np.nda
 
 def surface_heights(observation: Observation) -> np.ndarray:
     """World height of the surface seen at every pixel (NaN where depth is missing)."""
-    cloud = observation.point_cloud()
-    heights = cloud[..., 2].copy()
+    heights = world_heights(observation.depth, observation.intrinsics, observation.camera_pose)
     heights[~(observation.depth > 0)] = np.nan
     return heights
 

@@ -297,6 +297,7 @@ class KinovaKG3(Gripper):
         self.finger_dof = {f: model.jnt_dofadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
         self.finger_actuators = {f: model.actuator(f"{prefix}finger_{f}").id for f in self._active}
         self._pads = np.array([model.geom(f"{prefix}pad_{f}").id for f in (1, 2, 3)])
+        self._commanded = (float("nan"), 0.0)
         self._jaw_axis_yaw = 0.0
         self._jaw_axis_yaw = self._measure_jaw_axis(model)
         self._measure_openings(model)
@@ -384,10 +385,11 @@ class KinovaKG3(Gripper):
         return self._pads[[f - 1 for f in self._active]]
 
     def command_opening(self, data: mujoco.MjData, width: float) -> None:
-        target = self.angle_for_opening(width)
+        if width != self._commanded[0]:  # called every tick, mostly with the same width
+            self._commanded = (width, self.angle_for_opening(width))
+        target, limit, qpos, ctrl = self._commanded[1], self.finger_speed_limit, data.qpos, data.ctrl
         for finger, actuator in self.finger_actuators.items():
-            error = target - data.qpos[self.finger_qpos[finger]]
-            data.ctrl[actuator] = np.clip(8.0 * error, -self.finger_speed_limit, self.finger_speed_limit)
+            ctrl[actuator] = min(max(8.0 * (target - qpos[self.finger_qpos[finger]]), -limit), limit)
 
     def command_close(self, data: mujoco.MjData) -> None:
         for actuator in self.finger_actuators.values():

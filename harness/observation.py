@@ -8,6 +8,7 @@ This module imports no simulator, so policies can depend on it.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -100,6 +101,22 @@ def depth_to_camera_points(depth: np.ndarray, intrinsics: CameraIntrinsics) -> n
     x = (u - intrinsics.cx) * z / intrinsics.fx
     y = (v - intrinsics.cy) * z / intrinsics.fy
     return np.stack([x, y, z], axis=-1)
+
+
+def world_heights(depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: np.ndarray) -> np.ndarray:
+    """World z of the point seen at every pixel: the z row of :func:`transform_points` applied to
+    :func:`depth_to_camera_points`, factored as depth times a per-pixel ray slope (no full cloud)."""
+    return depth * _ray_slopes(intrinsics, depth.shape, tuple(camera_pose[2, :3].tolist())) + camera_pose[2, 3]
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_slopes(intrinsics: CameraIntrinsics, shape: tuple[int, int], row: tuple[float, float, float]) -> np.ndarray:
+    """World dz per metre of depth along each pixel's ray (one camera: computed once)."""
+    height, width = shape
+    slopes = (row[0] * (np.arange(width) - intrinsics.cx) / intrinsics.fx)[None, :] \
+        + (row[1] * (np.arange(height) - intrinsics.cy) / intrinsics.fy)[:, None] + row[2]
+    slopes.flags.writeable = False
+    return slopes
 
 
 def pixel_to_camera_point(u: float, v: float, depth_m: float, intrinsics: CameraIntrinsics) -> np.ndarray:

@@ -53,6 +53,10 @@ class PhysicsOptions:
     """MuJoCo's island sleeping: objects at rest in the pile stop costing solver time (a settled
     10-object scene stepped 4-10x faster, measured) and wake when an awake body touches them."""
     sleep_tolerance: float = 0.001
+    native_ccd: bool = True
+    """MuJoCo's own convex collision, in every scene. dm_control's Kinova ``common.xml`` turns it off
+    for the whole model; with libccd instead, a thin sponge resting on the big shelf box was flung off
+    at 20 m/s, so every settle in a scene with a hand ran to its time cap."""
 
     def apply(self, root: mjcf.RootElement) -> None:
         """Write the options into an MJCF model's ``<option>`` and ``<compiler>``."""
@@ -80,6 +84,8 @@ class PhysicsOptions:
         flag = int(mujoco.mjtEnableBit.mjENBL_SLEEP)
         model.opt.enableflags = (model.opt.enableflags | flag) if self.sleep else (model.opt.enableflags & ~flag)
         model.opt.sleep_tolerance = self.sleep_tolerance
+        ccd = int(mujoco.mjtDisableBit.mjDSBL_NATIVECCD)
+        model.opt.disableflags = (model.opt.disableflags & ~ccd) if self.native_ccd else (model.opt.disableflags | ccd)
 
 
 DEFAULT_PHYSICS = PhysicsOptions()

@@ -111,34 +111,34 @@ class SetRunner:
         self.executor = Executor(self.scene)
         self.names = [s.name for s in self.specs]
         self.counters = _Counters()
+        self._state = np.empty(mujoco.mj_stateSize(self.scene.model, _STATE_SPEC))
 
     # ------------------------------------------------------------ checkpoint
 
-    def _save(self, pending_row: dict | None) -> None:
-        state = np.empty(mujoco.mj_stateSize(self.scene.model, _STATE_SPEC))
-        mujoco.mj_getState(self.scene.model, self.scene.data, state, _STATE_SPEC)
+    def _checkpoint(self, pending_row: dict | None) -> None:
+        """Pass the state through what a checkpoint keeps, so an uninterrupted run continues exactly
+        as a resumed one does, and write the checkpoint (with the row about to be appended)."""
+        mujoco.mj_getState(self.scene.model, self.scene.data, self._state, _STATE_SPEC)
+        self._restore(self._state)
         meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
                 "active": sorted(self.scene.active), "pending_row": pending_row}
         buffer = io.BytesIO()
-        np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
+        np.savez(buffer, physics=self._state, meta=np.array(json.dumps(meta, default=int)))
         _atomic_write(self.state_path, buffer.getvalue())
 
-    def _canonical_state(self) -> None:
-        """Pass the state through what a checkpoint keeps, so a resumed run continues identically."""
-        state = np.empty(mujoco.mj_stateSize(self.scene.model, _STATE_SPEC))
-        mujoco.mj_getState(self.scene.model, self.scene.data, state, _STATE_SPEC)
+    def _restore(self, state: np.ndarray) -> None:
+        """A fresh ``MjData`` holding ``state``, poses up to date. (Sleeping is not part of the state,
+        so every object starts the next attempt awake, resumed or not.)"""
         mujoco.mj_resetData(self.scene.model, self.scene.data)
         mujoco.mj_setState(self.scene.model, self.scene.data, state, _STATE_SPEC)
-        mujoco.mj_forward(self.scene.model, self.scene.data)
+        self.scene.update_positions()
 
     def _load(self) -> bool:
         if not self.state_path.exists():
             return False
         with np.load(self.state_path) as data:
             meta = json.loads(str(data["meta"]))
-            mujoco.mj_resetData(self.scene.model, self.scene.data)
-            mujoco.mj_setState(self.scene.model, self.scene.data, data["physics"], _STATE_SPEC)
-            mujoco.mj_forward(self.scene.model, self.scene.data)
+            self._restore(data["physics"])
         counters = meta["counters"]
         self.counters = _Counters(**counters)
         self.rng.bit_generator.state = meta["rng"]
@@ -172,12 +172,10 @@ class SetRunner:
         self.rows_path.parent.mkdir(parents=True, exist_ok=True)
         if not self._load():
             self._start()
-            self._canonical_state()
-            self._save(None)
+            self._checkpoint(None)
         while not self.counters.done:
             row = self._one_attempt()
-            self._canonical_state()
-            self._save(row)
+            self._checkpoint(row)
             self._append(row)
         self.camera.close()
 

@@ -188,6 +188,13 @@ class Scene:
     def time(self) -> float:
         return float(self.data.time)
 
+    def update_positions(self) -> None:
+        """Bring body, geom and camera poses up to date with ``qpos`` (what rendering, ray casts and
+        bin checks read) without the rest of ``mj_forward``; the next step computes everything."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+
     def step(self, count: int = 1) -> None:
         start = time.perf_counter()
         mujoco.mj_step(self.model, self.data, nstep=count)
@@ -302,9 +309,14 @@ class Scene:
         mujoco.mj_forward(self.model, self.data)
 
     def settle(self, max_seconds: float = 5.0, linear: float = 0.01, angular: float = 0.3) -> bool:
-        """Step until every object is at rest (two checks 50 ms apart) or ``max_seconds`` pass."""
+        """Step until every object in play is at rest (two checks 50 ms apart) or ``max_seconds`` pass.
+
+        Parked objects are not watched: one that misbehaved on the shelf would make every settle
+        run to its cap.
+        """
         chunk = max(1, round(0.05 / self.model.opt.timestep))
         calm = 0
+        watched = np.array(sorted(self.active), dtype=int)
         end = self.time + max_seconds
         self.model.opt.noslip_iterations = self.options.settling_noslip_iterations
         try:
@@ -313,7 +325,7 @@ class Scene:
                 if not np.isfinite(self.data.qpos).all():
                     raise SceneError("physics diverged while settling (non-finite state)")
                 speed, spin = self.object_speeds()
-                calm = calm + 1 if (speed < linear).all() and (spin < angular).all() else 0
+                calm = calm + 1 if (speed[watched] < linear).all() and (spin[watched] < angular).all() else 0
                 if calm >= 2:
                     return True
             return False

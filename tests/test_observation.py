@@ -12,6 +12,7 @@ from harness.observation import (
     invert_transform,
     pixel_to_camera_point,
     project_camera_points,
+    world_heights,
     world_to_pixel,
 )
 
@@ -63,3 +64,15 @@ def test_world_points_through_a_pose_and_back():
     np.testing.assert_allclose(cloud[..., 2], 0.0, atol=1e-6)
     with pytest.raises(ValueError):
         Observation(np.zeros((1, 1, 3), np.uint8), depth, k, pose, 0.0).point_cloud("robot")
+
+
+def test_world_heights_are_the_cloud_heights_for_a_tilted_camera():
+    from scipy.spatial.transform import Rotation
+
+    k = CameraIntrinsics(width=64, height=48, fx=60.0, fy=55.0)
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("xyz", [170, 12, 35], degrees=True).as_matrix()
+    pose[:3, 3] = [0.3, -0.2, 0.9]
+    depth = np.random.default_rng(0).uniform(0.4, 1.2, (k.height, k.width)).astype(np.float32)
+    cloud = Observation(np.zeros((k.height, k.width, 3), np.uint8), depth, k, pose, 0.0).point_cloud()
+    np.testing.assert_allclose(world_heights(depth, k, pose), cloud[..., 2], atol=1e-9)
