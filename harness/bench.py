@@ -119,21 +119,35 @@ def grasp_figures(objects: int, attempts: int = 10, gripper: str = "three-finger
     }
 
 
-def trial_figures(protocol_name: str, policy_name: str, gripper: str, attempts: int = 20, group: str = "known") -> dict:
-    """Where an attempt's wall time goes, from a real set run by the protocol runner.
+def trial_figures(protocol_name: str, policy_name: str, gripper: str, attempts: int = 20, group: str = "known",
+                  repeats: int = 3) -> dict:
+    """Where a step's wall time goes, from a real set run by the protocol runner, ``repeats`` times.
 
     physics: inside ``mj_step``; rendering: the overhead camera; policy: ``plan``; overhead: all
-    else (control and contact checks per tick, conversion, checkpoints, rows). The harness's physics
-    rate is steps per second of everything but rendering and policy; its ratio to the rate inside
-    ``mj_step`` says what the per-tick Python costs.
+    else (control and checks per tick, conversion, checkpoints, rows). The harness's physics rate
+    is steps per second of everything but rendering and policy; its ratio to the rate inside
+    ``mj_step`` (the raw rate of the same scenes, in the same run) says what the harness costs.
+    Figures are medians over the repeats: one slow disk write or VM pause moves a single run by
+    several percent.
     """
+    runs = [_one_trial_run(protocol_name, policy_name, gripper, attempts, group) for _ in range(repeats)]
+    rows = [run.pop("rows") for run in runs]
+    figures = {key: (float(np.median([run[key] for run in runs])) if isinstance(runs[0][key], float) else runs[0][key])
+               for key in runs[0]}
+    figures["repeats"] = repeats
+    figures["overhead_fraction_each_run"] = [run["overhead_fraction"] for run in runs]
+    figures["same_rows_every_repeat"] = all(r.equals(rows[0]) for r in rows)
+    return figures
+
+
+def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts: int, group: str) -> dict:
     import resource
     import tempfile
 
     import pandas as pd
 
     from harness import protocols
-    from harness.runner import SetRunner, SetSpec
+    from harness.runner import TIMING_COLUMNS, SetRunner, SetSpec
     from policies.registry import make_policy
 
     protocol = protocols.load(protocol_name, {"max_attempts": str(attempts)})
@@ -158,22 +172,51 @@ def trial_figures(protocol_name: str, policy_name: str, gripper: str, attempts: 
     overhead = wall - physics - rendering - policy
     stepping = wall - rendering - policy
     return {
-        "protocol": protocol_name, "policy": policy_name, "gripper": gripper, "attempts": count,
+        "protocol": protocol_name, "policy": policy_name, "gripper": gripper, "steps": count,
         "executed": int((~rows["outcome"].isin(["no_grasp", "policy_error"])).sum()),
         "successes": int((rows["outcome"] == "success").sum()),
-        "wall_seconds_per_attempt": wall / count,
-        "physics_seconds_per_attempt": physics / count,
-        "rendering_seconds_per_attempt": rendering / count,
-        "policy_seconds_per_attempt": policy / count,
-        "overhead_seconds_per_attempt": overhead / count,
+        "wall_seconds_per_step": wall / count,
+        "physics_seconds_per_step": physics / count,
+        "rendering_seconds_per_step": rendering / count,
+        "policy_seconds_per_step": policy / count,
+        "overhead_seconds_per_step": overhead / count,
         "overhead_fraction": overhead / wall,
-        "physics_steps_per_attempt": steps / count,
+        "physics_steps_per_step": steps / count,
         "raw_mj_step_per_second_in_loop": steps / physics,
         "harness_physics_steps_per_second": steps / stepping,
         "harness_over_raw_physics_time": stepping / physics,
         "raw_mj_step_per_second_tight_loop_end_state": tight_rate,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rows": rows.drop(columns=list(TIMING_COLUMNS)),
     }
+
+
+TARGETS = {"overhead_fraction": 0.10, "harness_over_raw_physics_time": 1.5, "peak_rss_mb": 1536.0}
+"""Issue 7's targets on the 2-core machine: overhead share, physics time against raw ``mj_step``, memory."""
+
+
+def trial_table(figures: dict) -> list[dict]:
+    """One row per trial case, in milliseconds per step (a step: one observation, plan and, unless
+    nothing was usable, one executed grasp), with the targets checked."""
+    rows = []
+    for key, case in figures.items():
+        if not key.startswith("trial_"):
+            continue
+        rows.append({
+            "case": f"{case['protocol']} / {case['policy']} / {case['gripper']}",
+            "steps (executed)": f"{case['steps']} ({case['executed']})",
+            "wall ms": round(1000 * case["wall_seconds_per_step"], 1),
+            "physics ms": round(1000 * case["physics_seconds_per_step"], 1),
+            "render ms": round(1000 * case["rendering_seconds_per_step"], 1),
+            "policy ms": round(1000 * case["policy_seconds_per_step"], 1),
+            "overhead ms": round(1000 * case["overhead_seconds_per_step"], 1),
+            "overhead %": round(100 * case["overhead_fraction"], 1),
+            "each run %": " ".join(f"{100 * f:.1f}" for f in case["overhead_fraction_each_run"]),
+            "physics / raw": round(case["harness_over_raw_physics_time"], 2),
+            "peak RSS MB": round(case["peak_rss_mb"]),
+            "targets met": all(case[name] < limit for name, limit in TARGETS.items()),
+        })
+    return rows
 
 
 def scaling_figures(workers: tuple[int, ...] = (1, 2), backend: str = "ray") -> dict:
@@ -277,4 +320,10 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
         figures["scaling"] = scaling_figures()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=2))
+    if "trial" in parts:
+        import pandas as pd
+
+        table = pd.DataFrame(trial_table(figures)).to_markdown(index=False)
+        limits = ", ".join(f"{name} < {limit:g}" for name, limit in TARGETS.items())
+        out.with_suffix(".md").write_text(f"# Trial loop, one core per worker\n\nTargets: {limits}.\n\n{table}\n")
     return figures

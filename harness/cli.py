@@ -322,15 +322,23 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(rows.groupby("gripper")["outcome"].value_counts().to_string())
         print(f"attempts written to {out}")
         return 0
-    figures = bench.run(Path(args.out), tuple(args.parts))
+    out = Path(args.out)
+    figures = bench.run(out, tuple(args.parts))
     for part, values in figures.items():
-        if part == "machine":
+        if part == "machine" or part.startswith("trial_"):
             continue
         table = Table("figure", "value", title=part)
         for key, value in values.items():
             table.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
         Console().print(table)
-    print(f"figures written to {args.out}")
+    if "trial" in args.parts:
+        rows = bench.trial_table(figures)
+        table = Table(*rows[0], title="trial loop, ms per step (medians of repeated runs)")
+        for row in rows:
+            table.add_row(*(str(v) for v in row.values()))
+        Console().print(table)
+        print(f"trial table written to {out.with_suffix('.md')}")
+    print(f"figures written to {out}")
     return 0
 
 

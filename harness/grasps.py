@@ -12,6 +12,7 @@ toward the d1 jaw (the three-fingered hand's single finger).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,6 +124,44 @@ def surface_heights(observation: Observation) -> np.ndarray:
     heights = world_heights(observation.depth, observation.intrinsics, observation.camera_pose)
     heights[~(observation.depth > 0)] = np.nan
     return heights
+
+
+def eq11_screen(grasps: list[ImageGrasp], observation: Observation, floor_z: float,
+                settings: ConversionSettings = ConversionSettings(), heights: np.ndarray | None = None) -> np.ndarray:
+    """Eq. 11 for many candidates at once: False where :func:`image_to_world` is sure to refuse.
+
+    The same quantities (the median depth around the grasp point, the surface under each jaw's
+    centre), vectorised, with 1e-9 m of slack so that rounding never refuses a grasp that the
+    one-by-one check would pass. True says only that the footprints and descent are still to check.
+    """
+    if not grasps:
+        return np.zeros(0, bool)
+    heights = surface_heights(observation) if heights is None else heights
+    intrinsics, depth = observation.intrinsics, observation.depth
+    u, v, theta, width = np.array([(g.u, g.v, g.theta, g.width_px) for g in grasps], dtype=float).T
+    possible = np.isfinite(u) & np.isfinite(v) & np.isfinite(theta) & np.isfinite(width) & (width > 0)
+    possible &= (u >= 0) & (u <= intrinsics.width - 1) & (v >= 0) & (v <= intrinsics.height - 1)
+    u, v, theta, width = (np.where(possible, x, 0.0) for x in (u, v, theta, width))
+    radius = 2
+    padded = np.pad(np.where((depth > 0) & np.isfinite(depth), depth, np.nan), radius, constant_values=np.nan)
+    offsets = np.arange(2 * radius + 1)
+    iu, iv = np.rint(u).astype(int), np.rint(v).astype(int)
+    windows = padded[(iv[:, None] + offsets)[:, :, None], (iu[:, None] + offsets)[:, None, :]].reshape(len(u), -1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows: no depth, refused below
+        point_depth = np.nanmedian(windows, axis=1)
+    row = observation.camera_pose[2]
+    point_z = (row[0] * (u - intrinsics.cx) / intrinsics.fx + row[1] * (v - intrinsics.cy) / intrinsics.fy
+               + row[2]) * point_depth + row[3]
+    possible &= np.isfinite(point_z)
+    d_xy = point_z - floor_z
+    for sign in (1.0, -1.0):  # the d1 jaw, then the d2 jaw, as image_to_world places them
+        ju = np.rint(u + sign * width / 2 * np.cos(theta))
+        jv = np.rint(v - sign * width / 2 * np.sin(theta))
+        inside = (ju >= 0) & (ju < intrinsics.width) & (jv >= 0) & (jv < intrinsics.height)
+        jaw = heights[np.where(inside, jv, 0).astype(int), np.where(inside, ju, 0).astype(int)] - floor_z
+        possible &= inside & (d_xy - jaw >= settings.jaw_clearance_m - 1e-9)
+    return possible
 
 
 def image_to_world(

@@ -14,9 +14,11 @@ import traceback
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from harness.camera import OverheadCamera
 from harness.execution import AttemptRecord, Executor
-from harness.grasps import Conversion, ConversionSettings, ImageGrasp, image_to_world, surface_heights
+from harness.grasps import Conversion, ConversionSettings, ImageGrasp, eq11_screen, image_to_world, surface_heights
 from harness.observation import Observation
 from policies.base import Policy
 
@@ -39,19 +41,32 @@ class TrialResult:
     """What the policy saw (kept for snapshots, never written to tables)."""
 
 
-def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_threshold: float) -> tuple[int | None, Conversion | None, list[str]]:
-    """The first candidate above the threshold (by confidence) that converts."""
-    rejections = []
-    ranked = sorted(range(len(candidates)), key=lambda i: -candidates[i].confidence)
+def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_threshold: float,
+                 screen=None, reasons: int = 10) -> tuple[int | None, Conversion | None, list[str]]:
+    """The first candidate above the threshold (by confidence) that converts.
+
+    ``screen`` (candidates -> bool array, e.g. :func:`harness.grasps.eq11_screen`) skips the
+    candidates that cannot convert without converting them one by one; the first ``reasons``
+    refusals are still explained exactly.
+    """
+    rejections: list[str] = []
+    confidence = np.array([c.confidence for c in candidates], dtype=float)
+    ranked = np.argsort(-confidence, kind="stable").tolist()  # NaN last
+    above = [i for i in ranked if confidence[i] > confidence_threshold]
+    possible = dict(zip(above, screen([candidates[i] for i in above]))) if screen is not None else {}
     for index in ranked:
         candidate = candidates[index]
         if not candidate.confidence > confidence_threshold:
-            rejections.append(f"#{index}: confidence {candidate.confidence:.2f} <= {confidence_threshold}")
+            if len(rejections) < reasons:
+                rejections.append(f"#{index}: confidence {candidate.confidence:.2f} <= {confidence_threshold}")
+            continue
+        if not possible.get(index, True) and len(rejections) >= reasons:
             continue
         conversion = conversion_for(candidate)
         if conversion.ok:
             return index, conversion, rejections
-        rejections.append(f"#{index}: {conversion.reason}")
+        if len(rejections) < reasons:
+            rejections.append(f"#{index}: {conversion.reason}")
     return None, None, rejections
 
 
@@ -105,6 +120,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         candidates,
         lambda c: image_to_world(c, observation, jaws, scene.arena.floor_z, settings, heights),
         confidence_threshold,
+        screen=lambda cs: eq11_screen(cs, observation, scene.arena.floor_z, settings, heights),
     )
     if index is None or conversion is None or conversion.grasp is None:
         detail = "the policy proposed nothing" if not candidates else f"none of {len(candidates)} candidates was usable"
@@ -139,7 +155,6 @@ def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: st
 
     Returns the result, the scene and the recorder (if ``recorder_factory`` made one).
     """
-    import numpy as np
 
     from harness import assets
     from harness.errors import ObjectSetError

@@ -189,7 +189,22 @@ def policy_for_network(kind: str, network, device) -> _NetworkPolicy:
     return policy
 
 
-class AFFGAPolicy(_NetworkPolicy):
+class _RegionPolicy(_NetworkPolicy):
+    """A network whose maps mark grasp regions (AFFGA-Net, the triangle network)."""
+
+    candidates: str = "all"
+    """How candidates are read from the confidence map: every pixel above 0.5, best first (paper A's
+    eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum (``max``)."""
+
+    def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
+                 candidates: str = "all") -> None:
+        if candidates not in ("all", "peaks", "max"):
+            raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
+        super().__init__(weights, device, precision)
+        self.candidates = candidates
+
+
+class AFFGAPolicy(_RegionPolicy):
     """AFFGA-Net on a 320 x 320 RGB crop: pixel-level OAR-models."""
 
     name = "affga"
@@ -206,11 +221,11 @@ class AFFGAPolicy(_NetworkPolicy):
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor)
         oars = oar_candidates(_sigmoid(confidence[0]), _sigmoid(angles), _sigmoid(width[0]), self.width_scale,
-                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px)
+                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates)
         return self._shift([o.to_image_grasp() for o in oars], top, left)
 
 
-class TrianglePolicy(_NetworkPolicy):
+class TrianglePolicy(_RegionPolicy):
     """Paper B's improved DeeplabV3+ on a 320 x 320 RGB crop: triangles."""
 
     name = "triangle"
@@ -227,7 +242,7 @@ class TrianglePolicy(_NetworkPolicy):
         confidence, angles, width = self._run(tensor)
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
         triangles = triangle_candidates(grasp_probability, _sigmoid(angles), width[0], self.width_scale,
-                                        jaws.d2 / metres_per_px)
+                                        jaws.d2 / metres_per_px, mode=self.candidates)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)
 
 

@@ -10,11 +10,14 @@ from scipy import ndimage
 from policies.representations import OAR, Rectangle, Triangle
 
 
-def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int) -> list[tuple[int, int]]:
-    """Pixels (row, col) to read grasps at, best first: local maxima, every pixel, or the global max."""
+def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int,
+           limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (rows, cols) to read grasps at, best first, at most ``limit``: every pixel above the
+    threshold, local maxima, or the global max."""
     if mode == "max":
         row, col = np.unravel_index(int(np.argmax(quality)), quality.shape)
-        return [(int(row), int(col))] if quality[row, col] > threshold else []
+        keep = quality[row, col] > threshold
+        return np.array([row] if keep else [], int), np.array([col] if keep else [], int)
     if mode == "all":
         rows, cols = np.nonzero(quality > threshold)
     elif mode == "peaks":
@@ -22,9 +25,9 @@ def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int) 
         is_peak = (quality == ndimage.maximum_filter(quality, size=size, mode="constant", cval=-np.inf))
         rows, cols = np.nonzero(is_peak & (quality > threshold))
     else:
-        raise ValueError(f"mode must be peaks, all or max, got {mode!r}")
-    order = np.argsort(-quality[rows, cols], kind="stable")
-    return [(int(rows[i]), int(cols[i])) for i in order]
+        raise ValueError(f"mode must be all, peaks or max, got {mode!r}")
+    order = np.argsort(-quality[rows, cols], kind="stable")[:limit]
+    return rows[order], cols[order]
 
 
 def bin_to_angle(index: int, bins: int) -> float:
@@ -33,24 +36,29 @@ def bin_to_angle(index: int, bins: int) -> float:
 
 
 def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
-                   d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "peaks", sigma: float = 1.0,
-                   min_distance: int = 2, limit: int = 50) -> list[OAR]:
-    """AFFGA-Net maps (sigmoid outputs: confidence HxW, angles KxHxW, width HxW in [0, 1]) -> OARs."""
+                   d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
+                   min_distance: int = 2, limit: int = 1000) -> list[OAR]:
+    """AFFGA-Net maps (sigmoid outputs: confidence HxW, angles KxHxW, width HxW in [0, 1]) -> OARs.
+
+    ``mode="all"``: every pixel above the threshold is an OAR-model, best first, as paper A's eq. 11
+    maximises Q over all of them subject to the jaw-height test (a local maximum alone fails
+    whenever its one width puts a jaw on the object).
+    """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
         width = ndimage.gaussian_filter(width, sigma)
     bins = angles.shape[0]
-    result = []
-    for row, col in _peaks(confidence, threshold, mode, min_distance)[:limit]:
-        theta = bin_to_angle(int(np.argmax(angles[:, row, col])), bins)
-        result.append(OAR(float(col), float(row), float(width[row, col] * width_scale), d1_px, d2_px, theta,
-                          float(confidence[row, col])))
-    return result
+    rows, cols = _peaks(confidence, threshold, mode, min_distance, limit)
+    best_bins = np.argmax(angles[:, rows, cols], axis=0) if rows.size else np.array([], int)
+    widths, scores = width[rows, cols] * width_scale, confidence[rows, cols]
+    return [OAR(float(col), float(row), float(w), d1_px, d2_px, bin_to_angle(int(b), bins), float(q))
+            for row, col, b, w, q in zip(rows.tolist(), cols.tolist(), best_bins.tolist(), widths.tolist(),
+                                         scores.tolist())]
 
 
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
-                        base_px: float, threshold: float = 0.5, mode: str = "peaks", sigma: float = 1.0,
-                        min_distance: int = 2, limit: int = 50) -> list[Triangle]:
+                        base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
+                        min_distance: int = 2, limit: int = 1000) -> list[Triangle]:
     """Triangle-network maps (grasp-class probability, angle sigmoids, width) -> triangles.
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
@@ -71,7 +79,7 @@ def rectangle_candidates(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray
     if sigma > 0:
         quality = ndimage.gaussian_filter(quality, sigma)
     result = []
-    for row, col in _peaks(quality, threshold, "peaks", min_distance)[:limit]:
+    for row, col in zip(*(index.tolist() for index in _peaks(quality, threshold, "peaks", min_distance, limit))):
         theta = math.atan2(float(sin2[row, col]), float(cos2[row, col])) / 2
         result.append(Rectangle(float(col), float(row), float(width[row, col] * width_scale), jaw_px, theta,
                                 float(min(1.0, quality[row, col]))))

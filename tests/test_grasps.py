@@ -105,3 +105,34 @@ def test_jaw_clearance_is_a_setting():
 def test_bad_grasps_are_refused_with_the_reason(grasp, reason):
     conversion = image_to_world(grasp, _scene([]), JAWS, 0.0)
     assert not conversion.ok and reason in conversion.reason
+
+
+def test_the_vectorised_eq11_screen_refuses_exactly_what_eq11_refuses():
+    """Thousands of random candidates over boxes, a 6 mm step (eq. 11's 5 mm margin, nearly) and
+    missing depth: the screen passes every grasp that gets past eq. 11 one by one, and no other."""
+    from harness.grasps import eq11_screen
+
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05), (0.02, 0.09, 0.03, 0.07, 0.02),
+                          (0.045, 0.065, 0.03, 0.07, 0.026), (-0.09, -0.04, 0.02, 0.06, 0.11)])
+    observation.depth[10:30, 150:190] = 0.0  # no depth there
+    rng = np.random.default_rng(0)
+
+    def around(u, v, spread, widths, count):
+        return [ImageGrasp(float(a), float(b), float(t), float(w)) for a, b, t, w in
+                zip(rng.normal(u, spread, count), rng.normal(v, spread, count), rng.uniform(0, 2 * math.pi, count),
+                    rng.uniform(*widths, count))]
+
+    scale = K.fx / (CAMERA_Z - 0.026)
+    grasps = (around(K.cx, K.cy, 80, (-5, 120), 3000) + around(K.cx, K.cy, 4, (20, 70), 1000)
+              + around(K.cx + 0.055 * scale, K.cy - 0.05 * scale, 2, (6, 16), 1000)
+              + [ImageGrasp(math.nan, 50.0, 0.0, 20.0), ImageGrasp(K.cx, K.cy, math.inf, 20.0)])
+    screen = eq11_screen(grasps, observation, floor_z=0.0)
+    conversions = [image_to_world(g, observation, JAWS, floor_z=0.0) for g in grasps]
+    after_eq11 = ("a jaw's footprint", "the pads would not reach")
+    past_eq11 = np.array([c.ok or c.reason.startswith(after_eq11) for c in conversions])
+    refused_by_eq11 = np.array(["eq. 11" in c.reason for c in conversions])
+    assert not (past_eq11 & ~screen).any()
+    assert not (refused_by_eq11 & screen).any()
+    margins = [c.heights["D_xy"] - max(c.heights["D_1"], c.heights["D_2"]) for c, p in zip(conversions, past_eq11) if p]
+    assert sum(c.ok for c in conversions) > 50 and refused_by_eq11.sum() > 500
+    assert min(margins) < 0.0065  # some pass eq. 11 by little more than its 5 mm

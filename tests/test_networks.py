@@ -46,12 +46,31 @@ def _maps(row: int, col: int, angle_bin: int, width: float, size: int = 64):
 
 def test_a_single_peak_gives_exactly_the_expected_oar():
     confidence, angles, widths = _maps(20, 33, 30, 0.25)
-    candidates = oar_candidates(confidence, angles, widths, width_scale=200.0, d1_px=8, d2_px=20, threshold=0.1)
+    candidates = oar_candidates(confidence, angles, widths, width_scale=200.0, d1_px=8, d2_px=20, threshold=0.1,
+                                mode="peaks")
     assert len(candidates) == 1
     oar = candidates[0]
     assert (oar.x, oar.y) == (33.0, 20.0)
     assert oar.theta == pytest.approx(math.pi / 2)  # bin 30 of 120
     assert oar.w == pytest.approx(50.0) and (oar.d1, oar.d2) == (8, 20)
+
+
+def test_every_pixel_above_the_threshold_is_a_candidate_best_first():
+    confidence = np.zeros((12, 12))
+    confidence[3, 4], confidence[3, 5], confidence[8, 8], confidence[0, 0] = 0.9, 0.7, 0.8, 0.4
+    angles = np.zeros((120, 12, 12))
+    angles[60, 3, 5] = 1.0
+    widths = np.full((12, 12), 0.1)
+    widths[8, 8] = 0.3
+    candidates = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0)
+    assert [(c.x, c.y) for c in candidates] == [(4.0, 3.0), (8.0, 8.0), (5.0, 3.0)]
+    assert [c.confidence for c in candidates] == [0.9, 0.8, 0.7]
+    assert candidates[1].w == pytest.approx(60.0) and candidates[2].theta == pytest.approx(math.pi)
+    peaks = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, mode="peaks")
+    assert [(c.x, c.y) for c in peaks] == [(4.0, 3.0), (8.0, 8.0)]
+    assert len(oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, limit=2)) == 2
+    with pytest.raises(ValueError, match="mode"):
+        oar_candidates(confidence, angles, widths, 200.0, 8, 20, mode="best")
 
 
 def test_angle_bins_wrap_at_0_and_2pi():
