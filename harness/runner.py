@@ -402,8 +402,10 @@ def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = No
     (workers sharing a machine each take their share of the cores instead of all of them)."""
     import sys
 
+    from harness.allocator import keep_freed_memory
     from policies.registry import make_policy
 
+    keep_freed_memory()
     runner = SetRunner(spec, out, lambda: make_policy(spec.policy, **dict(spec.policy_options)), on_row, snapshots)
     if threads and "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(threads)

@@ -1,0 +1,31 @@
+"""The speed benchmark's bookkeeping (its figures are quoted in notes, never asserted as timings)."""
+
+from __future__ import annotations
+
+import pytest
+
+from harness import bench
+
+
+def test_trial_figures_account_for_every_second_of_a_step():
+    figures = bench.trial_figures("smoke", "oracle", "parallel", attempts=3, repeats=2)
+    assert figures["steps"] == 3 and figures["repeats"] == 2
+    assert figures["same_rows_every_repeat"]
+    parts = sum(figures[f"{part}_seconds_per_step"] for part in ("physics", "rendering", "policy", "overhead"))
+    # Medians of the parts need not add up to the median wall exactly; each run's parts do.
+    assert parts == pytest.approx(figures["wall_seconds_per_step"], rel=0.5)
+    assert figures["physics_seconds_per_step"] > 0 and figures["physics_steps_per_step"] > 0
+    assert figures["raw_mj_step_per_second_in_loop"] > figures["harness_physics_steps_per_second"]
+    assert len(figures["overhead_fraction_each_run"]) == 2
+
+
+def test_the_trial_table_checks_each_target():
+    case = {"protocol": "single", "policy": "oracle", "gripper": "parallel", "steps": 20, "executed": 18,
+            "wall_seconds_per_step": 0.3, "physics_seconds_per_step": 0.25, "rendering_seconds_per_step": 0.01,
+            "policy_seconds_per_step": 0.01, "overhead_seconds_per_step": 0.03, "overhead_fraction": 0.1,
+            "overhead_fraction_each_run": [0.09, 0.1, 0.11], "harness_over_raw_physics_time": 1.1,
+            "peak_rss_mb": 900.0}
+    assert not bench.trial_table({"trial_a": case})[0]["targets met"]  # 10 % is not under 10 %
+    row = bench.trial_table({"trial_a": {**case, "overhead_fraction": 0.099}, "machine": {}})
+    assert len(row) == 1 and row[0]["targets met"] and row[0]["overhead %"] == 9.9
+    assert not bench.trial_table({"trial_a": {**case, "overhead_fraction": 0.05, "peak_rss_mb": 2000.0}})[0]["targets met"]
