@@ -220,8 +220,9 @@ def trial_table(figures: dict) -> list[dict]:
 
 
 def scaling_figures(workers: tuple[int, ...] = (1, 2), backend: str = "ray") -> dict:
-    """Sets per minute of ``smoke`` sets (both grippers, four seeds) on a local cluster of 1 and 2 workers,
-    and whether the rows match across worker counts."""
+    """Sets per minute of ``smoke`` sets (both grippers, four seeds, four successes per object) on a
+    local cluster of 1 and 2 workers, and whether the rows match across worker counts and a local
+    (process-pool) run of 2 workers."""
     import tempfile
 
     import pandas as pd
@@ -230,19 +231,21 @@ def scaling_figures(workers: tuple[int, ...] = (1, 2), backend: str = "ray") -> 
     from harness.campaign import run_campaign
     from harness.runner import TIMING_COLUMNS, SetSpec
 
-    protocol = protocols.load("smoke")
+    protocol = protocols.load("smoke", {"successes_per_object": "4"})
     specs = [SetSpec(protocol, "oracle", g, "known", seed, run_id="bench") for g in ("three-finger", "parallel")
              for seed in range(4)]
-    figures, tables = {"backend": backend, "sets": len(specs)}, []
+    figures, tables = {"backend": backend, "sets": len(specs)}, {}
     with tempfile.TemporaryDirectory() as folder:
-        for count in workers:
-            out = Path(folder) / f"w{count}"
+        for run_backend, count in [(backend, n) for n in workers] + [("local", max(workers))]:
+            out = Path(folder) / f"{run_backend}{count}"
             start = time.perf_counter()
-            run_campaign(specs, out, workers=count, backend=backend, show_progress=False)
+            run_campaign(specs, out, workers=count, backend=run_backend, show_progress=False)
             minutes = (time.perf_counter() - start) / 60
-            figures[f"sets_per_minute_{count}_workers"] = len(specs) / minutes
-            tables.append(pd.read_csv(out / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS)))
-    figures["same_rows_across_worker_counts"] = all(t.equals(tables[0]) for t in tables)
+            figures[f"sets_per_minute_{run_backend}_{count}_workers"] = len(specs) / minutes
+            tables[(run_backend, count)] = pd.read_csv(out / "trials.csv", dtype=str).drop(columns=list(TIMING_COLUMNS))
+    first = next(iter(tables.values()))
+    figures["same_rows_across_worker_counts_and_backends"] = all(t.equals(first) for t in tables.values())
+    figures["steps"] = len(first)
     return figures
 
 

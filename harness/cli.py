@@ -162,6 +162,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     options = (("weights", str(Path(args.weights).resolve())),) if args.weights else ()
     if args.precision:
         options += (("precision", args.precision),)
+    for text in args.policy_option:
+        key, sep, value = text.partition("=")
+        if not sep or not key:
+            raise HarnessError(f"--policy-option {text!r}: expected KEY=VALUE, e.g. candidates=peaks")
+        options += ((key, value),)
     policy = make_policy(args.policy, **dict(options))  # bad names or weights fail here, before any work
     weights = {policy.weights: getattr(policy, "weights_sha256", "")} if policy.weights else {}
     if hasattr(policy, "precision"):
@@ -331,12 +336,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         for key, value in values.items():
             table.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
         Console().print(table)
-    if "trial" in args.parts:
-        rows = bench.trial_table(figures)
-        table = Table(*rows[0], title="trial loop, ms per step (medians of repeated runs)")
-        for row in rows:
-            table.add_row(*(str(v) for v in row.values()))
-        Console().print(table)
+    if "trial" in args.parts:  # a wide table: printed as the markdown it is saved as
+        print(out.with_suffix(".md").read_text())
         print(f"trial table written to {out.with_suffix('.md')}")
     print(f"figures written to {out}")
     return 0
@@ -384,6 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--weights", help="weights of a learned policy (default: its shipped weights)")
     run.add_argument("--precision", choices=["auto", "fp32", "bf16"],
                      help="learned policies' inference precision (default auto: bf16 where the CPU has bf16 units)")
+    run.add_argument("--policy-option", action="append", default=[], metavar="KEY=VALUE",
+                     help="a constructor option of the policy, e.g. candidates=peaks for affga or triangle")
     run.add_argument("--snapshots", default="none", choices=["none", "failures", "all"],
                      help="save what the policy saw, with the chosen grasp drawn, per attempt")
     run.set_defaults(func=cmd_run)

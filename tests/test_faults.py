@@ -170,6 +170,10 @@ def test_a_full_disk_is_refused_at_start(tmp_path, monkeypatch):
     (["run", "--protocol", "smoke", "--policy", "oracle", "--objects", "nope"], "unknown object set 'nope'"),
     (["run", "--protocol", "nope", "--policy", "oracle"], "nope"),
     (["run", "--protocol", "smoke", "--policy", "affga", "--weights", "/nowhere.pt"], "no weights at /nowhere.pt"),
+    (["run", "--protocol", "smoke", "--policy", "affga", "--policy-option", "candidates=best"],
+     "candidates must be all, peaks or max"),
+    (["run", "--protocol", "smoke", "--policy", "oracle", "--policy-option", "candidates"], "expected KEY=VALUE"),
+    (["run", "--protocol", "smoke", "--policy", "oracle", "--policy-option", "speed=3"], "does not take ['speed']"),
     (["dataset", "show", "/nowhere"], "not a dataset folder"),
     (["train", "--policy", "affga", "--data", "/nowhere"], "not a dataset folder"),
 ])
