@@ -165,6 +165,16 @@ def test_a_full_disk_is_refused_at_start(tmp_path, monkeypatch):
         run_campaign(_specs("oracle"), tmp_path / "run", show_progress=False)
 
 
+def test_an_output_folder_that_cannot_be_made_is_refused_at_start(tmp_path):
+    from harness.errors import HarnessError
+
+    blocker = tmp_path / "results"
+    blocker.write_text("a file where the run folder should go")
+    with pytest.raises(HarnessError, match="cannot write results to .*run"):
+        run_campaign(_specs("oracle"), blocker / "run", show_progress=False)
+    assert blocker.read_text() == "a file where the run folder should go"
+
+
 @pytest.mark.parametrize("argv, message", [
     (["run", "--protocol", "smoke", "--policy", "oracle", "--gripper", "claw"], "unknown gripper 'claw'"),
     (["run", "--protocol", "smoke", "--policy", "oracle", "--objects", "nope"], "unknown object set 'nope'"),
