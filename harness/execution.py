@@ -63,7 +63,7 @@ class ExecutionConfig:
     """Seconds a motion may take beyond its distance / speed before it is capped."""
     contact_phases: tuple[str, ...] = ("open", "descend", "close")
     """Phases whose hand contacts are recorded (what a blocked or pushed attempt touched); checking
-    contacts in every tick of lift, carry and release cost about 2 % of an attempt, for nothing."""
+    contacts in every tick of lift, carry and release cost 1-2 % of an attempt, for nothing."""
 
 
 @dataclass

@@ -56,7 +56,7 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
     possible = dict(zip(above, screen([candidates[i] for i in above]))) if screen is not None else {}
     for index in ranked:
         candidate = candidates[index]
-        if not candidate.confidence > confidence_threshold:
+        if not confidence[index] > confidence_threshold:
             if len(rejections) < reasons:
                 rejections.append(f"#{index}: confidence {candidate.confidence:.2f} <= {confidence_threshold}")
             continue
@@ -155,7 +155,6 @@ def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: st
 
     Returns the result, the scene and the recorder (if ``recorder_factory`` made one).
     """
-
     from harness import assets
     from harness.errors import ObjectSetError
     from harness.grippers import make_gripper

@@ -79,7 +79,8 @@ def rectangle_candidates(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray
     if sigma > 0:
         quality = ndimage.gaussian_filter(quality, sigma)
     result = []
-    for row, col in zip(*(index.tolist() for index in _peaks(quality, threshold, "peaks", min_distance, limit))):
+    rows, cols = _peaks(quality, threshold, "peaks", min_distance, limit)
+    for row, col in zip(rows.tolist(), cols.tolist()):
         theta = math.atan2(float(sin2[row, col]), float(cos2[row, col])) / 2
         result.append(Rectangle(float(col), float(row), float(width[row, col] * width_scale), jaw_px, theta,
                                 float(min(1.0, quality[row, col]))))
