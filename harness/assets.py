@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import tempfile
 import tomllib
 from collections.abc import Callable, Iterable
@@ -377,6 +378,24 @@ def load_object(spec: ObjectSpec, params: DecompositionParams = DEFAULT_PARAMS) 
 
 
 # ---------------------------------------------------------------- object sets
+
+
+_YCB_NAME = re.compile(r"(\d{3})(?:-[a-z])?_")
+
+
+def family(name: str) -> str:
+    """An object's YCB family: its number without the letter (``"065-a_cups"`` -> ``"065"``).
+
+    Lettered YCB objects are variants of one item (ten cups, eight duplo parts), so a network that
+    trained on one has seen its family's shape; objects without a YCB number are their own family.
+    """
+    match = _YCB_NAME.match(name)
+    return match.group(1) if match else name
+
+
+def shared_families(names_a: Iterable[str], names_b: Iterable[str]) -> list[str]:
+    """The families that both groups of objects hold, sorted; empty when the groups are family-disjoint."""
+    return sorted({family(n) for n in names_a} & {family(n) for n in names_b})
 
 
 def _read_toml(path: Path) -> dict:

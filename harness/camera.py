@@ -18,16 +18,41 @@ _OPENCV_FROM_MUJOCO_CAMERA = np.diag([1.0, -1.0, -1.0])
 
 @dataclass(frozen=True)
 class DepthNoise:
-    """A simple structured-light noise model: Gaussian error growing with depth squared, and dropouts."""
+    """Active-stereo depth error of a RealSense D435i (paper A's camera), as Intel's depth-tuning
+    guide models it: the RMS error grows with the square of the distance,
+    ``z**2 * subpixel / (focal_px * baseline)``.
 
-    sigma_at_1m: float = 0.002
+    The D435i's stereo baseline is 50 mm and its depth imager spans 87 degrees over 640 px (a focal
+    length of 337 px); Intel quotes a subpixel matching accuracy of about 0.08 px for well-textured
+    scenes. That gives 4.7 mm RMS at 1 m and 3.4 mm at the overhead camera's 0.85 m. ``dropout``
+    pixels read 0, as pixels without a stereo match do (off by default: the renderer has no
+    texture-less or specular failures to place them by).
+    """
+
+    subpixel: float = 0.08
+    focal_px: float = 337.0
+    baseline_m: float = 0.050
     dropout: float = 0.0
 
+    @property
+    def sigma_at_1m(self) -> float:
+        return self.subpixel / (self.focal_px * self.baseline_m)
+
     def apply(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        noisy = depth + rng.normal(0.0, 1.0, depth.shape) * self.sigma_at_1m * depth**2
+        noise = rng.standard_normal(depth.shape, dtype=np.float32) * np.float32(self.sigma_at_1m)
+        noisy = depth + noise * depth**2
         if self.dropout > 0:
             noisy[rng.random(depth.shape) < self.dropout] = 0.0
         return noisy.astype(np.float32)
+
+
+def denoise_depth(depth: np.ndarray, size: int = 5) -> np.ndarray:
+    """A separable median (rows, then columns) over ``size`` pixels: what a grasp pipeline does to
+    stereo depth before it reads surface heights, as the RealSense SDK's spatial filter does. It
+    keeps object edges (a mean would smear them) and cuts the D435i's error about threefold."""
+    from scipy.ndimage import median_filter
+
+    return median_filter(median_filter(depth, (1, size), mode="nearest"), (size, 1), mode="nearest")
 
 
 class OverheadCamera:
@@ -71,17 +96,19 @@ class OverheadCamera:
     def rgb(self) -> np.ndarray:
         return self._render()
 
-    def depth(self) -> np.ndarray:
-        """Metres along the optical axis (the renderer linearises the depth buffer)."""
+    def depth(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Metres along the optical axis (the renderer linearises the depth buffer), with the noise
+        model's error drawn from ``rng`` (default: the camera's own generator)."""
         depth = self._render(depth=True).astype(np.float32)
-        return self.noise.apply(depth, self.rng) if self.noise else depth
+        return self.noise.apply(depth, self.rng if rng is None else rng) if self.noise else depth
 
-    def observe(self, rgb: bool = True) -> Observation:
-        """What a policy receives. ``rgb=False`` skips the colour render for depth-only policies."""
+    def observe(self, rgb: bool = True, rng: np.random.Generator | None = None) -> Observation:
+        """What a policy receives. ``rgb=False`` skips the colour render for depth-only policies;
+        ``rng`` draws the depth noise (a runner passes one per step, so a resumed run draws the same)."""
         self.scene.update_positions()
         height, width = self.intrinsics.height, self.intrinsics.width
         colour = self.rgb() if rgb else np.zeros((height, width, 3), np.uint8)
-        return Observation(colour, self.depth(), self.intrinsics, self.pose(), self.scene.time)
+        return Observation(colour, self.depth(rng), self.intrinsics, self.pose(), self.scene.time)
 
     def segmentation(self) -> np.ndarray:
         """(H, W) object index per pixel, -1 for everything that is not an object (ground truth only)."""

@@ -54,7 +54,41 @@ def _policy_notes(specs: list[SetSpec]) -> list[str]:
         if plans_for and gripper != plans_for:
             notes.append(f"{specs[0].policy} plans {plans_for}-jaw grasps; with the {gripper} gripper they are "
                          "executed as such (the single finger on one side, the finger pair on the other)")
+    return notes + seen_in_training(specs)
+
+
+def seen_in_training(specs: list[SetSpec]) -> list[str]:
+    """For a learned policy: the evaluated groups that share YCB families with its weights' training
+    set (from the weights' card), which makes those objects seen, not novel."""
+    from harness import assets
+
+    weights = dict(specs[0].policy_options).get("weights")
+    if weights is None:
+        from policies.learned import WEIGHTS_DIR
+        from policies.registry import available
+
+        kind = getattr(available().get(specs[0].policy), "kind", None)
+        weights = str(WEIGHTS_DIR / f"{kind}.pt") if kind else None
+    card_path = Path(weights).with_suffix(".card.json") if weights else None
+    if card_path is None or not card_path.exists():
+        return []
+    trained_on = json.loads(card_path.read_text()).get("data_spec", {}).get("set_name")
+    if not trained_on:
+        return []
+    training = [o.name for o in assets.load_object_set(trained_on).objects]
+    notes = []
+    for group in sorted({s.group for s in specs}):
+        shared = assets.shared_families(training, [o.name for o in assets.load_object_set(group).objects])
+        if shared:
+            notes.append(f"{specs[0].policy}'s weights were trained on set {trained_on!r}, which shares "
+                         f"{len(shared)} YCB families with {group!r} ({', '.join(shared)}): those objects are not novel")
     return notes
+
+
+def _privileged(policy: str) -> bool:
+    from policies.registry import available
+
+    return bool(getattr(available().get(policy), "needs_ground_truth", False))
 
 
 def _count_rows(out: Path, set_ids: list[str]) -> tuple[int, int]:
@@ -64,8 +98,8 @@ def _count_rows(out: Path, set_ids: list[str]) -> tuple[int, int]:
         if path.exists():
             with path.open() as stream:
                 lines = stream.read().splitlines()[1:]
-            rows += len(lines)
-            successes += sum(1 for line in lines if ",success," in line)
+            rows += sum(1 for line in lines if ",invalid,invalid," not in line)  # the headline's steps
+            successes += sum(1 for line in lines if ",success,," in line)
     return rows, successes
 
 
@@ -95,7 +129,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     if len(set(set_ids)) != len(set_ids):
         raise HarnessError("two sets have the same id; give each a different seed, gripper or group")
     manifest = results.manifest(protocols, set_ids, sorted({s.seed for s in specs}), specs[0].policy, weights or {},
-                                sys.argv, _policy_notes(specs))
+                                sys.argv, _policy_notes(specs), privileged=_privileged(specs[0].policy))
     if resume:
         _check_resume(out, manifest)
     results.write_manifest(out, manifest)
@@ -107,7 +141,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
         rows, successes = _count_rows(out, set_ids)
         bar.total = max(bar.total, rows)
         bar.n = rows
-        bar.set_postfix_str(f"success {100 * successes / rows:.1f}%" if rows else "")
+        bar.set_postfix_str(f"success {100 * successes / rows:.1f}% of steps" if rows else "")
         bar.refresh()
 
     refresh()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing
 import shutil
 import sys
@@ -106,7 +107,6 @@ def cmd_scene(args: argparse.Namespace) -> int:
 
 def cmd_grasp(args: argparse.Namespace) -> int:
     import dataclasses
-    import json
 
     from harness.recording import AttemptRecorder
     from harness.trial import grasp_once
@@ -140,14 +140,20 @@ def _print_summary(summary) -> None:
     if summary.empty:
         print("no attempts were made")
         return
-    table = Table("protocol", "gripper", "M", "objects", "attempts", "success %", "95 % CI", "failures",
-                  title="success rates")
+    privileged = bool(summary["privileged"].any()) if "privileged" in summary else False
+    title = "success rates: every step counts (no_grasp and policy_error too); executed: per executed grasp"
+    table = Table("protocol", "policy", "gripper", "M", "objects", "steps", "success %", "95 % CI", "executed",
+                  "executed %", "short of quota", "failures",
+                  title=title + ("\nPRIVILEGED policy: it sees the scene's ground truth" if privileged else ""))
     for row in summary.itertuples():
         failures = ", ".join(f"{name[9:]} {getattr(row, name)}" for name in summary.columns
                              if name.startswith("failures_") and getattr(row, name))
-        table.add_row(row.protocol, row.gripper, str(row.objects_per_scene), row.group, str(row.attempts),
+        short = getattr(row, "short_of_quota", "")
+        table.add_row(row.protocol, row.policy + (" (privileged)" if getattr(row, "privileged", False) else ""),
+                      row.gripper, str(row.objects_per_scene), row.group, str(row.steps),
                       f"{100 * row.success_rate:.2f}", f"{100 * row.ci95_low:.1f}-{100 * row.ci95_high:.1f}",
-                      failures or "-")
+                      str(row.executed), f"{100 * row.executed_success_rate:.2f}",
+                      short if isinstance(short, str) and short else "-", failures or "-")
     Console(width=max(140, shutil.get_terminal_size().columns)).print(table)
 
 
@@ -186,7 +192,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     result = run_campaign(specs, out, workers=args.workers, backend=args.backend, resume=args.resume,
                           snapshots=args.snapshots, weights=weights)
     _print_summary(result.summary)
-    print(f"results in {out}: trials.csv ({len(result.trials)} attempts), summary.csv, manifest.json")
+    for note in json.loads((out / "manifest.json").read_text()).get("notes", []):
+        print(f"note: {note}")
+    print(f"results in {out}: trials.csv ({len(result.trials)} steps), summary.csv, manifest.json")
     return 0
 
 

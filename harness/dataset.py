@@ -4,8 +4,10 @@ A dataset is a folder: ``dataset.json`` (what made it, with the exact command) a
 compressed ``scenes/scene_NNNNNN.npz`` per scene (RGB, depth in 0.1 mm steps, segmentation,
 sparse labels, camera). Scene ``k`` depends only on ``(seed, k)``, so generation can be split
 over workers, interrupted and resumed, and every tenth scene (``k % 10 == 9``) is held out for
-validation. Training data comes from the ``train`` set only; a set holding any ``unknown`` object
-can be generated for evaluation only, and the training command refuses it.
+validation. Training data must share no YCB family with ``unknown`` (``train``, or ``train_household``
+for paper B's replay): a set holding an ``unknown`` object or a sibling of one (``065-b`` and ``065-a``
+are one family) can be generated for evaluation only, and the training command refuses it, so that
+paper A's novel objects stay novel. Scene streams: :data:`harness.seeding.TRAINING`.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import assets
+from harness import assets, seeding
 from harness.errors import HarnessError
 from harness.labelling import KIND_NAMES, GraspLabels, LabelSettings, label_observation
 from harness.observation import CameraIntrinsics, Observation
@@ -37,6 +39,18 @@ def is_held_out(index: int) -> bool:
 
 def unknown_objects() -> set[str]:
     return {spec.name for spec in assets.load_object_set("unknown").objects}
+
+
+def unknown_siblings(names: set[str] | list[str]) -> list[str]:
+    """The objects of ``names`` whose YCB family is in ``unknown``: a sibling teaches its family's shape."""
+    families = set(assets.shared_families(names, unknown_objects()))
+    return sorted(name for name in names if assets.family(name) in families)
+
+
+def _leak_text(leaked: list[str]) -> str:
+    families = sorted({assets.family(name) for name in leaked})
+    shown = ", ".join(leaked[:5]) + (", ..." if len(leaked) > 5 else "")
+    return f"holds unknown objects or their YCB siblings (families {', '.join(families)}: {shown})"
 
 
 @dataclass(frozen=True)
@@ -69,10 +83,11 @@ def scene_path(root: Path, index: int) -> Path:
 def _check_spec(spec: DatasetSpec) -> None:
     object_set = assets.load_object_set(spec.set_name)
     names = {s.name for s in object_set.objects}
-    leaked = sorted(names & unknown_objects())
+    leaked = unknown_siblings(names)
     if leaked and not spec.evaluation_only:
-        raise HarnessError(f"object set {spec.set_name!r} holds unknown objects ({', '.join(leaked[:5])}...); "
-                           "training data must come from the train set. Pass --evaluation-only to make a test set.")
+        raise HarnessError(f"object set {spec.set_name!r} {_leak_text(leaked)}; training data must share no YCB "
+                           "family with 'unknown' (use train, or train_household for paper B). "
+                           "Pass --evaluation-only to make a test set.")
     if not 1 <= spec.min_objects <= spec.max_objects:
         raise HarnessError(f"objects per scene must satisfy 1 <= min <= max, got {spec.min_objects}..{spec.max_objects}")
     if spec.max_objects > len(names):
@@ -101,7 +116,7 @@ def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = L
     from harness.camera import OverheadCamera
     from harness.scene import Scene, sample_objects
 
-    rng = np.random.default_rng([spec.seed, index])
+    rng = seeding.stream(seeding.TRAINING, spec.seed, index)
     count = int(rng.integers(spec.min_objects, spec.max_objects + 1))
     scene = Scene(sample_objects(spec.set_name, count, rng))
     scene.drop(rng)
@@ -223,14 +238,14 @@ def scene_files(root: Path, split: str = "all") -> list[Path]:
 
 
 def check_training_data(root: Path) -> dict:
-    """Refuse a dataset made for evaluation or holding an unknown object."""
+    """Refuse a dataset made for evaluation or whose set shares a YCB family with ``unknown``."""
     manifest = read_manifest(root)
     if manifest.get("purpose") != "training":
         raise HarnessError(f"{root} was generated for evaluation only (set {manifest['spec']['set_name']!r}); "
                            "train on a dataset of the train set")
-    leaked = sorted({s.name for s in assets.load_object_set(manifest["spec"]["set_name"]).objects} & unknown_objects())
+    leaked = unknown_siblings({s.name for s in assets.load_object_set(manifest["spec"]["set_name"]).objects})
     if leaked:
-        raise HarnessError(f"{root} holds unknown objects ({', '.join(leaked)}); refusing to train on them")
+        raise HarnessError(f"{root} {_leak_text(leaked)}; refusing to train on them")
     return manifest
 
 

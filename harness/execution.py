@@ -31,7 +31,13 @@ class Outcome(str, Enum):
     EMPTY = "empty"
     """Closed on nothing."""
     MULTIPLE = "multiple"
-    """More than one object ended in the receptacle or in the hand."""
+    """More than one object came to rest in the receptacle."""
+    UNHELD = "unheld"
+    """An object reached the receptacle without being held between opposing jaws (carried on a
+    knuckle, balanced on a finger, or held by fingers 2 and 3 alone, which are one jaw)."""
+    WRONG_OBJECT = "wrong_object"
+    """A grasp on the target transported another object instead (paper A: success is the grasp
+    transporting *the target object* to the receptacle)."""
     INVALID = "invalid"
     """Physics warnings or divergence: the attempt does not count and the scene is rebuilt."""
 
@@ -70,14 +76,22 @@ class ExecutionConfig:
 class AttemptRecord:
     outcome: Outcome
     target: str | None
-    """The object under the grasp point when the attempt started."""
+    """The object under the grasp point in the image at planning time (from the segmentation)."""
     transported: list[str] = field(default_factory=list)
+    """Objects at rest in the receptacle after the attempt."""
     held_after_close: list[str] = field(default_factory=list)
+    held_after_lift: dict[str, list[int]] = field(default_factory=dict)
+    """Objects held between opposing jaws at the end of the lift: name -> the fingers whose pads touch it."""
+    held_at_receptacle: list[str] = field(default_factory=list)
+    """Objects still held between opposing jaws when the hand has lowered over the receptacle."""
+    judged: str | None = None
+    """The object the outcome is about: the one at rest in the receptacle (success, unheld, wrong
+    object), else the target."""
     moved: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
     """Objects that moved more than 1 cm: name -> (start, end) position."""
-    contacts: list[tuple[str, str]] = field(default_factory=list)
-    """(phase, what the hand touched) for each new contact pair of hand and world, in the phases
-    :attr:`ExecutionConfig.contact_phases` names."""
+    contacts: list[tuple[str, str, str]] = field(default_factory=list)
+    """(phase, what the hand touched, the hand part that touched it: ``finger N`` or ``palm``) for
+    each new contact of hand and world, in the phases :attr:`ExecutionConfig.contact_phases` names."""
     phase_seconds: dict[str, float] = field(default_factory=dict)
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
@@ -95,6 +109,24 @@ class PhysicsInvalid(Exception):
     pass
 
 
+def held_between_jaws(pairs: np.ndarray, geom_object: np.ndarray, pad_finger: np.ndarray) -> dict[int, set[int]]:
+    """Objects held between opposing jaws: object index -> the fingers whose pads touch it.
+
+    ``pairs`` are the contacts' geom pairs, ``geom_object`` maps a geom to its object (-1: not an
+    object) and ``pad_finger`` a geom to its finger (0: not a pad). Held means finger 1's pad (the
+    d1 jaw) and a pad of the opposing jaw (finger 2 or 3) touch the object: fingers 2 and 3 alone
+    are one jaw pressing it against nothing.
+    """
+    touches: dict[int, set[int]] = {}
+    for pad_side in (0, 1):
+        pads, others = pairs[:, pad_side], pairs[:, 1 - pad_side]
+        objects = geom_object[others]
+        hit = (pad_finger[pads] > 0) & (objects >= 0)
+        for obj, finger in zip(objects[hit].tolist(), pad_finger[pads[hit]].tolist()):
+            touches.setdefault(obj, set()).add(finger)
+    return {index: fingers for index, fingers in touches.items() if 1 in fingers and fingers & {2, 3}}
+
+
 class Executor:
     """Runs attempts on a scene that holds a gripper. ``on_tick`` (if set) sees every control tick."""
 
@@ -107,8 +139,9 @@ class Executor:
         ngeom = scene.model.ngeom
         self._is_hand = np.zeros(ngeom, bool)
         self._is_hand[self.gripper.geom_ids] = True
-        self._is_pad = np.zeros(ngeom, bool)
-        self._is_pad[self.gripper.pad_geoms] = True
+        self._pad_finger = np.zeros(ngeom, int)
+        self._pad_finger[self.gripper.pad_geoms] = self.gripper.pad_fingers
+        self._hand_part = {int(g): part for g, part in zip(self.gripper.geom_ids, self.gripper.geom_parts())}
         self._geom_names: dict[int, str] = {}
 
     # ------------------------------------------------------------ low level
@@ -130,25 +163,26 @@ class Executor:
             self.on_tick(phase)
 
     def _note_contacts(self, phase: str) -> None:
-        """Record each new (phase, thing the hand touched) pair."""
+        """Record each new (phase, thing the hand touched, hand part) triple."""
         pairs = self.scene.data.contact.geom
         hand = self._is_hand[pairs]
         mixed = hand[:, 0] != hand[:, 1]
         if not mixed.any():
             return
-        others = pairs[mixed][~hand[mixed]]  # the geom of each hand contact that is not the hand's
+        pairs, hand = pairs[mixed], hand[mixed]
+        others, parts = pairs[~hand], pairs[hand]  # per contact: the world's geom, the hand's geom
         seen = self._seen_geoms.get(phase)
         if seen is None:
-            seen = self._seen_geoms[phase] = np.zeros(len(self._is_hand), bool)
-        fresh = others[~seen[others]]
-        if not fresh.size:
+            seen = self._seen_geoms[phase] = np.zeros((len(self._is_hand), len(self._is_hand)), bool)
+        fresh = ~seen[others, parts]
+        if not fresh.any():
             return
-        seen[fresh] = True
-        for other in np.unique(fresh).tolist():
-            what = self._geom_label(other)
-            if (phase, what) not in self._seen:
-                self._seen.add((phase, what))
-                self.record.contacts.append((phase, what))
+        seen[others[fresh], parts[fresh]] = True
+        for other, part in sorted(set(zip(others[fresh].tolist(), parts[fresh].tolist()))):
+            entry = (phase, self._geom_label(other), self._hand_part[part])
+            if entry not in self._seen:
+                self._seen.add(entry)
+                self.record.contacts.append(entry)
 
     def _geom_label(self, geom: int) -> str:
         if geom not in self._geom_names:
@@ -215,19 +249,8 @@ class Executor:
         self.record.hold_slip_m = float(np.linalg.norm(end - start))
         return True
 
-    def _held(self) -> set[int]:
-        """Objects touching a pad of the single finger and a pad of the opposing jaw."""
-        pairs = self.scene.data.contact.geom
-        if not len(pairs):
-            return set()
-        touches: dict[int, set[int]] = {}
-        for pad_side in (0, 1):
-            pads, others = pairs[:, pad_side], pairs[:, 1 - pad_side]
-            objects = self.scene.geom_object[others]
-            hit = self._is_pad[pads] & (objects >= 0)
-            for obj, pad in zip(objects[hit].tolist(), pads[hit].tolist()):
-                touches.setdefault(obj, set()).add(pad)
-        return {index for index, pads in touches.items() if len(pads) >= 2}
+    def _held(self) -> dict[int, set[int]]:
+        return held_between_jaws(self.scene.data.contact.geom, self.scene.geom_object, self._pad_finger)
 
     def target_under(self, point: np.ndarray) -> int | None:
         """The object first hit by a ray cast straight down onto the grasp point."""
@@ -243,18 +266,26 @@ class Executor:
 
     # ------------------------------------------------------------ the attempt
 
-    def attempt(self, grasp: WorldGrasp, hold_seconds: float = 0.0) -> AttemptRecord:
-        """Execute one grasp; ``hold_seconds`` > 0 holds still after the lift and measures slip."""
+    def attempt(self, grasp: WorldGrasp, hold_seconds: float = 0.0, target: int | None = None,
+                require_target: bool = True) -> AttemptRecord:
+        """Execute one grasp and judge it.
+
+        ``target``: the object the grasp was planned on (the trial reads it from the segmentation at
+        the grasp pixel); None casts a ray down onto the grasp point instead. With ``require_target``
+        a grasp that transports another object is a ``wrong_object`` failure, not a success.
+        ``hold_seconds`` > 0 holds still after the lift and measures slip.
+        """
         self.hold_seconds = hold_seconds
         wall_start, sim_start = time.perf_counter(), self.scene.time
-        target = self.target_under(grasp.point)
+        if target is None:
+            target = self.target_under(grasp.point)
         self.record = AttemptRecord(outcome=Outcome.EMPTY, target=self.scene.objects[target].name if target is not None else None)
-        self._seen: set[tuple[str, str]] = set()
+        self._seen: set[tuple[str, str, str]] = set()
         self._seen_geoms: dict[str, np.ndarray] = {}
         start_positions = np.array([self.scene.object_position(i) for i in range(len(self.scene.objects))])
         self.scene.data.warning.number[:] = 0
         try:
-            self._run(grasp, target, start_positions)
+            self._run(grasp, target, start_positions, require_target)
         except PhysicsInvalid as exc:
             self.record.outcome, self.record.detail = Outcome.INVALID, str(exc)
         finally:
@@ -274,7 +305,7 @@ class Executor:
         self.record.phase_seconds[name] = round(self.scene.time - start, 4)
         return result
 
-    def _run(self, grasp: WorldGrasp, target: int | None, start_positions: np.ndarray) -> None:
+    def _run(self, grasp: WorldGrasp, target: int | None, start_positions: np.ndarray, require_target: bool) -> None:
         config, gripper, scene, data = self.config, self.gripper, self.scene, self.scene.data
         names = [o.name for o in scene.objects]
         hand_yaw = float(grasp.yaw - gripper.jaw_axis_yaw)
@@ -297,7 +328,7 @@ class Executor:
         if tcp_error > config.depth_tolerance:
             self.record.reached_depth = False
             self.record.outcome = Outcome.BLOCKED
-            hit = sorted({what for phase, what in self.record.contacts if phase == "descend"})
+            hit = sorted({f"{what} with {part}" for phase, what, part in self.record.contacts if phase == "descend"})
             self.record.detail = f"stopped {tcp_error * 1000:.0f} mm above grasp depth; touched {', '.join(hit) or 'nothing'}"
             self._move("retreat", above, config.lift_speed, grasp.opening)
             return
@@ -317,14 +348,17 @@ class Executor:
 
         lift = np.array([*grasp_wrist[:2], config.lift_height - offset[2], hand_yaw])
         self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
-        if self.hold_seconds > 0 and held:
-            self._phase("hold", lambda: self._hold(lift, sorted(held)[0]))
+        lifted = self._held()
+        self.record.held_after_lift = {names[i]: sorted(fingers) for i, fingers in sorted(lifted.items())}
+        if self.hold_seconds > 0 and lifted:
+            self._phase("hold", lambda: self._hold(lift, sorted(lifted)[0]))
         receptacle = scene.arena.receptacle_centre
         carry = np.array([receptacle[0] - offset[0], receptacle[1] - offset[1], lift[2], hand_yaw])
         self._phase("carry", lambda: self._move("carry", carry, config.carry_speed, None))
         lower = np.array([*carry[:2], config.release_height - offset[2], hand_yaw])
         self._phase("lower", lambda: self._move("lower", lower, config.lift_speed, None))
-        in_hand = self._held()
+        in_hand = set(self._held())
+        self.record.held_at_receptacle = [names[i] for i in sorted(in_hand)]
 
         def released() -> bool:
             gripper.command_opening(data, gripper.max_opening)
@@ -342,19 +376,49 @@ class Executor:
         sunk = [names[i] for i in sorted(scene.active) if scene.object_position(i)[2] < -0.02]
         if sunk:  # below the table top: it went through the bin floor or the table, which solid bodies cannot
             raise PhysicsInvalid(f"{', '.join(sunk)} fell through the bin floor")
-
-        arrived = [i for i in range(len(names)) if scene.in_receptacle(i)]
-        self.record.transported = [names[i] for i in arrived]
         moved_target = (target is not None
                         and np.linalg.norm(scene.object_position(target)[:2] - start_positions[target][:2]) > config.moved_threshold)
+        self._judge(target, held, lifted, in_hand, moved_target, require_target)
+
+    def _judge(self, target: int | None, held: dict[int, set[int]], lifted: dict[int, set[int]], in_hand: set[int],
+               moved_target: bool, require_target: bool) -> None:
+        """Paper A: success is the grasp transporting the target object to the receptacle.
+
+        Here that means: exactly one object at rest in the receptacle; held between opposing jaws
+        at the end of the lift and still when the hand reached the receptacle; and (with
+        ``require_target``) the object the grasp was planned on.
+        """
+        scene, record, names = self.scene, self.record, [o.name for o in self.scene.objects]
+        speed, spin = scene.object_speeds()
+        arrived = [i for i in range(len(names)) if scene.in_receptacle(i)
+                   and speed[i] < scene.rest_speed and spin[i] < scene.rest_spin]
+        moving = [names[i] for i in range(len(names)) if scene.in_receptacle(i) and i not in arrived]
+        record.transported = [names[i] for i in arrived]
         if len(arrived) == 1:
-            self.record.outcome = Outcome.SUCCESS
-        elif len(arrived) > 1 or len(in_hand) > 1:
-            self.record.outcome = Outcome.MULTIPLE
-        elif held:
-            self.record.outcome = Outcome.DROPPED
-            self.record.detail = "held after closing, lost before the receptacle" if not in_hand else "not released in the receptacle"
+            index = arrived[0]
+            record.judged = names[index]
+            if index not in lifted or index not in in_hand:
+                record.outcome = Outcome.UNHELD
+                when = "at the end of the lift" if index not in lifted else "when the hand reached the receptacle"
+                record.detail = f"{names[index]} reached the receptacle but was not held between the jaws {when}"
+            elif require_target and index != target:
+                record.outcome = Outcome.WRONG_OBJECT
+                record.detail = (f"planned on {names[target] if target is not None else 'no object'}, "
+                                 f"transported {names[index]}")
+            else:
+                record.outcome = Outcome.SUCCESS
+            return
+        record.judged = names[target] if target is not None else None
+        if len(arrived) > 1:
+            record.outcome = Outcome.MULTIPLE
+        elif held or lifted:
+            record.outcome = Outcome.DROPPED
+            record.detail = ("still moving in the receptacle when judged: " + ", ".join(moving) if moving
+                             else "held after closing, lost before the receptacle" if not in_hand
+                             else "not released in the receptacle")
         elif moved_target:
-            self.record.outcome = Outcome.PUSHED
+            record.outcome = Outcome.PUSHED
         else:
-            self.record.outcome = Outcome.EMPTY
+            record.outcome = Outcome.EMPTY
+        if moving and record.outcome != Outcome.DROPPED:
+            record.detail = "still moving in the receptacle when judged: " + ", ".join(moving)

@@ -53,6 +53,33 @@ class ImageGrasp:
 
 
 @dataclass(frozen=True)
+class HandPart:
+    """The underside of one part of the hand below the palm, as the descending hand presents it.
+
+    Cells of a grid in the jaw frame (x along the arrow toward the d1 jaw, y to its left, origin at
+    the TCP), each with the height of the part's lowest point over it relative to the TCP, tabulated
+    against the pad gap because the fingers move with it. The pads that hold objects are checked by
+    the jaw footprints; these are the rest (knuckles, a frozen finger), which eq. 11 and the d1/d2
+    footprints do not see (``KinovaParallel``'s frozen finger 3 hangs 45-77 mm beside the jaw line).
+    """
+
+    name: str
+    """What the hand calls it in records (``finger 3``)."""
+    openings: np.ndarray
+    """Pad gaps the cells were measured at, ascending, metres."""
+    cells: np.ndarray
+    """(openings, cells, 3): jaw-frame x, y of each cell's centre and the part's lowest z over it
+    (NaN for padding where an opening has fewer cells)."""
+
+    def at(self, opening: float) -> np.ndarray:
+        """Cells at a pad gap: the union of the two tabulated gaps around it, so never fewer."""
+        upper = int(np.clip(np.searchsorted(self.openings, opening), 0, len(self.openings) - 1))
+        lower = max(upper - 1, 0)
+        cells = self.cells[[lower, upper]].reshape(-1, 3)
+        return cells[np.isfinite(cells[:, 2])]
+
+
+@dataclass(frozen=True)
 class JawGeometry:
     """What the conversion needs to know of a gripper (all metres)."""
 
@@ -66,6 +93,8 @@ class JawGeometry:
     """Height of the palm's lowest point above the TCP."""
     opening_margin: float = 0.02
     """Pre-grasp gap beyond the grasp width."""
+    parts: tuple[HandPart, ...] = ()
+    """Every other part of the hand that reaches below the palm, measured from the compiled model."""
 
 
 @dataclass(frozen=True)
@@ -117,6 +146,20 @@ def _footprint_top(observation: Observation, heights: np.ndarray, centre: np.nda
         return math.inf
     cols, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
     return float(np.nanmax(heights[rows, cols]))
+
+
+def _part_lowest_tcp(cells: np.ndarray, heights: np.ndarray, centre: np.ndarray, axis: np.ndarray, left: np.ndarray,
+                     metres_per_px: float) -> float:
+    """Lowest TCP height at which no cell of a hand part is below the surface under it (inf off the image)."""
+    if not len(cells):
+        return -math.inf
+    points = centre + (np.outer(cells[:, 0], axis) + np.outer(cells[:, 1], left)) / metres_per_px
+    cols, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
+    height, width = heights.shape
+    if not ((cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)).all():
+        return math.inf
+    clearance = heights[rows, cols] - cells[:, 2]
+    return float(np.nanmax(clearance)) if np.isfinite(clearance).any() else -math.inf
 
 
 def surface_heights(observation: Observation) -> np.ndarray:
@@ -250,9 +293,19 @@ def image_to_world(
         under_hand = _footprint_top(observation, heights, np.array([grasp.u, grasp.v]), axis, opening_px, d2_px)
         record["under_hand_top"] = under_hand - floor_z
         tcp_z = max(tcp_z, under_hand + settings.floor_margin_m - jaws.palm_clearance)
-    if tcp_z - jaws.reach_below_tcp > point[2] - settings.jaw_clearance_m:
-        return Conversion(None, "the pads would not reach below the grasp point's surface", record)
-    record["grasp_depth"] = tcp_z - floor_z
+    # The rest of the hand below the palm must also stay above what is under each of its cells.
     opening = min(width + jaws.opening_margin, jaws.max_opening)
+    stopped_by = ""
+    left = np.array([axis[1], -axis[0]])  # the arrow's left in the image of a camera looking down
+    for part in jaws.parts:
+        lowest_tcp = _part_lowest_tcp(part.at(opening), heights, np.array([grasp.u, grasp.v]), axis, left,
+                                      metres_per_px) + settings.floor_margin_m
+        record[f"lowest_tcp_{part.name.replace(' ', '_')}"] = lowest_tcp - floor_z
+        if lowest_tcp > tcp_z:
+            tcp_z, stopped_by = lowest_tcp, part.name
+    if tcp_z - jaws.reach_below_tcp > point[2] - settings.jaw_clearance_m:
+        why = f" ({stopped_by} would come down on something first)" if stopped_by else ""
+        return Conversion(None, f"the pads would not reach below the grasp point's surface{why}", record)
+    record["grasp_depth"] = tcp_z - floor_z
     return Conversion(WorldGrasp(point=np.array([centre[0], centre[1], point[2]]), yaw=yaw, opening=opening,
                                  depth=float(tcp_z), width=width), "", record)

@@ -25,7 +25,7 @@ import numpy as np
 from dm_control import mjcf
 
 from harness.errors import HarnessError
-from harness.grasps import JawGeometry
+from harness.grasps import HandPart, JawGeometry
 
 WRIST_JOINTS = ("x", "y", "z", "yaw", "pitch", "roll")
 HAND_MOUNT_QUAT = (0.0, 1.0, 0.0, 0.0)
@@ -157,6 +157,15 @@ class Gripper(abc.ABC):
     def pad_geoms(self) -> np.ndarray:
         """Geom ids of the surfaces that hold objects."""
 
+    @property
+    @abc.abstractmethod
+    def pad_fingers(self) -> list[int]:
+        """For each of :attr:`pad_geoms`, its finger: 1 for the d1 jaw, 2 or 3 for the opposing jaw."""
+
+    @abc.abstractmethod
+    def geom_parts(self) -> list[str]:
+        """For each of the hand's geoms, the part it belongs to (``finger N`` or ``palm``), for records."""
+
     @abc.abstractmethod
     def command_opening(self, data: mujoco.MjData, width: float) -> None:
         """Drive the fingers toward a pad gap of ``width`` metres (call every control tick)."""
@@ -179,12 +188,77 @@ class Gripper(abc.ABC):
     palm_clearance: float = 0.04
     """Height of the palm's lowest point above the TCP, metres."""
 
+    def hand_parts(self) -> tuple[HandPart, ...]:
+        """Parts below the palm besides the holding pads, measured from the compiled model (after :meth:`bind`)."""
+        return ()
+
     def jaws(self) -> JawGeometry:
         """The jaw geometry that image-plane grasps are converted with (after :meth:`bind`)."""
         widths = np.linspace(0.01, self.max_opening, 20)
         return JawGeometry(d1=self.d1, d2=self.d2, jaw_thickness=self.jaw_thickness, max_opening=self.max_opening,
                            reach_below_tcp=max(self.reach_below_tcp(w) for w in widths),
-                           palm_clearance=self.palm_clearance)
+                           palm_clearance=self.palm_clearance, parts=self.hand_parts())
+
+
+_SURFACE_SAMPLES: dict[tuple, np.ndarray] = {}
+"""Surface samples by geom name, type, size and spacing: every scene compiles the same hand."""
+
+
+def _surface_samples(model: mujoco.MjModel, geom: int, spacing: float) -> np.ndarray:
+    """Points no more than ``spacing`` apart over a box or mesh geom's surface, in the geom's frame."""
+    key = (model.geom(geom).name, int(model.geom_type[geom]), tuple(model.geom_size[geom].round(6)), spacing)
+    if key not in _SURFACE_SAMPLES:
+        _SURFACE_SAMPLES[key] = _sample_surface(model, geom, spacing)
+    return _SURFACE_SAMPLES[key]
+
+
+def _sample_surface(model: mujoco.MjModel, geom: int, spacing: float) -> np.ndarray:
+    if model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_BOX:
+        size = model.geom_size[geom]
+        faces = []
+        for axis in range(3):
+            others = [k for k in range(3) if k != axis]
+            a, b = (np.linspace(-size[k], size[k], max(2, int(np.ceil(2 * size[k] / spacing)) + 1)) for k in others)
+            grid = np.stack(np.meshgrid(a, b, indexing="ij"), -1).reshape(-1, 2)
+            for sign in (-1.0, 1.0):
+                face = np.empty((len(grid), 3))
+                face[:, others], face[:, axis] = grid, sign * size[axis]
+                faces.append(face)
+        return np.concatenate(faces)
+    if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_MESH:
+        raise HarnessError(f"no surface sampling for geom type {model.geom_type[geom]} ({model.geom(geom).name})")
+    mesh = model.geom_dataid[geom]
+    vertices = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
+    triangles = vertices[model.mesh_face[model.mesh_faceadr[mesh]:model.mesh_faceadr[mesh] + model.mesh_facenum[mesh]]]
+    points = [vertices]
+    edges = np.linalg.norm(triangles - np.roll(triangles, 1, axis=1), axis=2).max(axis=1)
+    for count in np.unique(np.ceil(edges / spacing).astype(int)):
+        if count < 2:
+            continue
+        i, j = np.meshgrid(np.arange(count + 1), np.arange(count + 1), indexing="ij")
+        keep = i + j <= count
+        weights = np.stack([i[keep], j[keep]], -1) / count  # barycentric grid over the triangle
+        group = triangles[np.ceil(edges / spacing).astype(int) == count]
+        points.append((group[:, None, 0] + weights[None, :, :1] * (group[:, None, 1] - group[:, None, 0])
+                       + weights[None, :, 1:] * (group[:, None, 2] - group[:, None, 0])).reshape(-1, 3))
+    samples = np.concatenate(points)
+    # One point per spacing-sized voxel: dense enough, and a fifth of the points to move at every finger angle.
+    _, first = np.unique(np.floor(samples / spacing).astype(np.int64), axis=0, return_index=True)
+    return samples[np.sort(first)]
+
+
+def _underside(points: np.ndarray, cell: float) -> np.ndarray:
+    """(x, y) cell centres of a grid over points and the lowest z of the points in each cell."""
+    keys = np.floor(points[:, :2] / cell).astype(np.int64)
+    low = keys.min(axis=0)
+    keys -= low
+    rows = int(keys[:, 1].max()) + 1
+    flat = keys[:, 0] * rows + keys[:, 1]
+    grid = np.full(int(flat.max()) + 1, np.inf)
+    order = np.argsort(-points[:, 2])
+    grid[flat[order]] = points[order, 2]  # written highest first, so each cell keeps its lowest point
+    filled = np.nonzero(np.isfinite(grid))[0]
+    return np.column_stack([(np.column_stack([filled // rows, filled % rows]) + low + 0.5) * cell, grid[filled]])
 
 
 def _pad_frame(inward: np.ndarray, along: np.ndarray) -> np.ndarray:
@@ -211,6 +285,10 @@ class KinovaKG3(Gripper):
     paired_finger_torque = 1.0
     finger_speed_limit = 3.0
     frozen_fingers: tuple[int, ...] = ()
+    frozen_angle = 0.15
+    """Joint angle a frozen finger is held at (the joint's range is 0.15-1.35 rad; 0.15 is open)."""
+    part_cell = 0.0015
+    """Grid of the measured underside of the hand's parts, metres: about a camera pixel at the bin."""
     reference_angle = 0.45
     """Finger angle at which the pads' faces are vertical. Closer than this (most household
     widths), the pads lean in at the bottom as real fingertips do, so flat objects are pinched
@@ -257,7 +335,7 @@ class KinovaKG3(Gripper):
                 ctrlrange=[-self.finger_speed_limit, self.finger_speed_limit], forcerange=[-limit, limit],
             )
         for finger in self.frozen_fingers:
-            hand.equality.add("joint", name=f"freeze_{finger}", joint1=f"finger_{finger}", polycoef=[0.15, 0, 0, 0, 0])
+            hand.equality.add("joint", name=f"freeze_{finger}", joint1=f"finger_{finger}", polycoef=[self.frozen_angle, 0, 0, 0, 0])
         return hand
 
     def _pad_placements(self, hand: mjcf.RootElement) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -300,7 +378,19 @@ class KinovaKG3(Gripper):
         self._commanded = (float("nan"), 0.0)
         self._jaw_axis_yaw = 0.0
         self._jaw_axis_yaw = self._measure_jaw_axis(model)
+        self._part_samples = self._part_surfaces(model)
         self._measure_openings(model)
+
+    def _part_surfaces(self, model: mujoco.MjModel) -> dict[int, list[tuple[int, np.ndarray]]]:
+        """Surface samples of each finger's colliding geoms other than the holding pads (knuckles, a frozen pad)."""
+        holding = set(self.pad_geoms.tolist())
+        parts: dict[int, list[tuple[int, np.ndarray]]] = {}
+        for finger in (1, 2, 3):
+            bodies = {model.body(f"{self._hand_prefix}{name}_{finger}").id for name in ("b_finger", "b_finger_tip")}
+            parts[finger] = [(int(g), _surface_samples(model, int(g), self.part_cell)) for g in self.geom_ids
+                             if model.geom_bodyid[g] in bodies and int(g) not in holding
+                             and (model.geom_contype[g] or model.geom_conaffinity[g])]
+        return parts
 
     def _measure_jaw_axis(self, model: mujoco.MjModel) -> float:
         """The KG-3's jaw axis is the hand's +x: finger 1 faces the middle of the pair."""
@@ -333,10 +423,13 @@ class KinovaKG3(Gripper):
         data = mujoco.MjData(model)
         angles = np.linspace(0.15, 1.35, 49)
         gaps, offsets, reach, clearance = [], [], [], []
+        undersides: dict[int, list[np.ndarray]] = {finger: [] for finger in self._part_samples}
+        yaw = self.jaw_axis_yaw  # the wrist is at yaw 0 here, so world axes rotated by it are the jaw frame's
+        to_jaw = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [-np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.array(self.pad_size) / 2
         for angle in angles:
             for finger in (1, 2, 3):
-                data.qpos[self.finger_qpos[finger]] = 0.15 if finger in self.frozen_fingers else angle
+                data.qpos[self.finger_qpos[finger]] = self.frozen_angle if finger in self.frozen_fingers else angle
             mujoco.mj_kinematics(model, data)
             gaps.append(self._gap(model, data))
             tcp = self.tcp(data)
@@ -344,7 +437,13 @@ class KinovaKG3(Gripper):
             lowest = min((data.geom_xpos[g] + corners @ data.geom_xmat[g].reshape(3, 3).T)[:, 2].min() for g in self._pads)
             reach.append(tcp[2] - lowest)
             clearance.append(self._lowest_non_pad(model, data) - tcp[2])
+            for finger, samples in self._part_samples.items():
+                if samples:
+                    points = np.concatenate([data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T
+                                             for g, local in samples])
+                    undersides[finger].append(_underside((points - tcp) @ to_jaw.T, self.part_cell))
         self._angles, self._gaps, self._offsets = angles, np.array(gaps), np.array(offsets)
+        self._undersides = undersides
         self._reach = np.array(reach)
         self.palm_clearance = float(min(clearance))
         self.max_opening = float(self._gaps.max())
@@ -366,6 +465,20 @@ class KinovaKG3(Gripper):
             lowest = min(lowest, float((data.geom_xpos[geom] + local @ data.geom_xmat[geom].reshape(3, 3).T)[:, 2].min()))
         return lowest
 
+    def hand_parts(self) -> tuple[HandPart, ...]:
+        """Each finger's knuckle (and a frozen finger's pad) as the descending hand presents it, where it
+        reaches below the palm: the jaw footprints cover only the holding pads."""
+        order = np.argsort(self._gaps)
+        parts = []
+        for finger, cells in self._undersides.items():
+            if not cells or min(float(c[:, 2].min()) for c in cells) >= self.palm_clearance:
+                continue
+            table = np.full((len(cells), max(len(c) for c in cells), 3), np.nan)
+            for row, c in enumerate(cells):
+                table[row, :len(c)] = c
+            parts.append(HandPart(f"finger {finger}", self._gaps[order], table[order]))
+        return tuple(parts)
+
     def angle_for_opening(self, width: float) -> float:
         return float(np.interp(width, self._gaps[::-1], self._angles[::-1]))
 
@@ -383,6 +496,17 @@ class KinovaKG3(Gripper):
     @property
     def pad_geoms(self) -> np.ndarray:
         return self._pads[[f - 1 for f in self._active]]
+
+    @property
+    def pad_fingers(self) -> list[int]:
+        """The finger each of :attr:`pad_geoms` belongs to (1 is the d1 jaw; 2 and 3 are the d2 jaw)."""
+        return list(self._active)
+
+    def geom_parts(self) -> list[str]:
+        """A name for the part each of :attr:`geom_ids` belongs to: ``finger N`` or ``palm``."""
+        names = [self.model.body(int(self.model.geom_bodyid[g])).name for g in self.geom_ids]
+        return [next((f"finger {f}" for f in (1, 2, 3) if name.endswith(f"finger_{f}") or name.endswith(f"tip_{f}")),
+                     "palm") for name in names]
 
     def command_opening(self, data: mujoco.MjData, width: float) -> None:
         if width != self._commanded[0]:  # called every tick, mostly with the same width
@@ -403,7 +527,7 @@ class KinovaKG3(Gripper):
 
     def set_open(self, data: mujoco.MjData) -> None:
         for finger in (1, 2, 3):
-            data.qpos[self.finger_qpos[finger]] = 0.15
+            data.qpos[self.finger_qpos[finger]] = self.frozen_angle if finger in self.frozen_fingers else 0.15
             data.qvel[self.finger_dof[finger]] = 0.0
         for actuator in self.finger_actuators.values():
             data.ctrl[actuator] = 0.0
@@ -425,7 +549,7 @@ class KinovaParallel(KinovaKG3):
         data = mujoco.MjData(model)
         for finger in (1, 2):
             data.qpos[self.finger_qpos[finger]] = self.reference_angle
-        data.qpos[self.finger_qpos[3]] = 0.15
+        data.qpos[self.finger_qpos[3]] = self.frozen_angle
         mujoco.mj_kinematics(model, data)
         faces = self._pad_faces(model, data)
         direction = faces[1] - faces[2]

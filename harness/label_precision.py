@@ -1,6 +1,7 @@
 """Label precision: execute labelled grasps in physics and count how many succeed.
 
-Each scene is built as the dataset builds it (same seeds, with the hand added), labelled, and
+Each scene is built as the dataset builds it (the same training-scene stream, deliberately, so
+that the labels measured are those of the data; with the hand added), labelled, and
 for ``per_scene`` of its labelled objects one labelled pixel and one of its admissible angles is
 drawn at random and executed from the same saved physics state. A label succeeds when exactly
 its own object reaches the receptacle.
@@ -13,7 +14,7 @@ import math
 import mujoco
 import numpy as np
 
-from harness import assets
+from harness import assets, seeding
 from harness.labelling import KIND_NAMES, bin_centres
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -34,7 +35,7 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
     known = {s.name for s in assets.load_object_set("known").objects}
     rows = []
     for index in tqdm(range(scenes), desc="label precision", unit="scene"):
-        rng = np.random.default_rng([seed, index])
+        rng = seeding.stream(seeding.TRAINING, seed, index)
         count = int(rng.integers(1, 11))
         scene = Scene(sample_objects(set_name, count, rng), gripper=make_gripper(gripper_name))
         try:

@@ -53,7 +53,15 @@ class Protocol:
     """Quota protocols: an object tried this often without reaching its quota is retired and reported
     short of quota, so one ungraspable object cannot use up the set's attempts."""
     multiple_counts_as_success: bool = True
-    """Paper A: several objects in one grasp -> one, at random, goes to the receptacle and is credited."""
+    """Paper A: several objects in one grasp -> one, at random, of those that reached the receptacle is
+    credited; the rest go back."""
+    require_target: bool = True
+    """Paper A: success is the grasp transporting *the target* (the object under the grasp point) to
+    the receptacle; another object transported is a ``wrong_object`` failure. Clear-the-bin counts
+    any object removed, so its protocols turn this off."""
+    depth_noise: bool = True
+    """The policy and the grasp conversion see depth with a D435i's stereo error
+    (:class:`harness.camera.DepthNoise`); false gives them perfect depth."""
     rounds: int = 20
     """Clear-the-bin: rounds per set."""
     placement: str = "pile"

@@ -7,6 +7,7 @@ from pathlib import Path
 import pandas as pd
 
 from harness import protocols as protocol_files
+from harness import results
 from harness.campaign import run_campaign
 from harness.errors import HarnessError
 from harness.runner import SetSpec
@@ -33,7 +34,8 @@ def table_specs(table: str, policy: str, seed: int, overrides: dict[str, str]) -
 
 
 def paper_layout(table: str, summary: pd.DataFrame) -> pd.DataFrame:
-    """Rows gripper x group, one column per protocol: 'ours [95 % CI] (paper)'."""
+    """Rows gripper x group, one column per protocol: 'headline [95 % CI] n=steps; executed rate n=executed;
+    objects short of quota (paper)'. The headline counts every step; the papers' rates sit beside it."""
     layout = TABLES[table]
     rows = []
     for gripper in layout["grippers"]:
@@ -48,9 +50,9 @@ def paper_layout(table: str, summary: pd.DataFrame) -> pd.DataFrame:
                     row[label] = "not run"
                     continue
                 c = cell.iloc[0]
-                ours = f"{100 * c.success_rate:.2f} [{100 * c.ci95_low:.1f}-{100 * c.ci95_high:.1f}] n={c.attempts}"
-                if c.steps > c.attempts:
-                    ours += f" +{c.steps - c.attempts} no-grasp"
+                ours = (f"{100 * c.success_rate:.2f} [{100 * c.ci95_low:.1f}-{100 * c.ci95_high:.1f}] n={c.steps}; "
+                        f"executed {100 * c.executed_success_rate:.2f} n={c.executed}")
+                ours += results.short_of_quota_note(c, "; ")
                 row[label] = ours + (f" (paper {paper:.2f})" if paper is not None else "")
             rows.append(row)
     return pd.DataFrame(rows)
@@ -62,6 +64,10 @@ def reproduce(table: str, policy: str, seed: int, out: Path, workers: int, backe
     result = run_campaign(specs, out, workers=workers, backend=backend, resume=resume)
     layout = paper_layout(table, result.summary)
     layout.to_csv(out / f"{table}.csv", index=False)
-    (out / f"{table}.md").write_text(f"# {TABLES[table]['title']}\n\npolicy: {policy}, seed {seed}, overrides: "
-                                     f"{overrides or 'none'}\n\n" + layout.to_markdown(index=False) + "\n")
+    privileged = bool(result.summary["privileged"].any()) if "privileged" in result.summary else False
+    (out / f"{table}.md").write_text(
+        f"# {TABLES[table]['title']}\n\npolicy: {policy}{' (PRIVILEGED: sees ground truth)' if privileged else ''}, "
+        f"seed {seed}, overrides: {overrides or 'none'}\n\nEach cell: success rate over every step the robot was "
+        "asked to grasp [95 % Wilson interval] n=steps; the rate per executed grasp; objects short of quota; "
+        "the paper's figure.\n\n" + layout.to_markdown(index=False) + "\n")
     return layout, out / f"{table}.md"

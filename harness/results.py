@@ -19,11 +19,13 @@ import pandas as pd
 
 from harness.protocols import Protocol
 
-FAILURE_TYPES = ("blocked", "pushed", "dropped", "empty", "multiple", "no_grasp", "policy_error", "invalid")
+FAILURE_TYPES = ("blocked", "pushed", "dropped", "empty", "unheld", "wrong_object", "multiple", "no_grasp",
+                 "policy_error", "invalid")
 CELL = ["protocol", "policy", "gripper", "objects_per_scene", "group"]
 NOT_EXECUTED = ("no_grasp", "policy_error")
-"""Steps in which no grasp was executed. The papers' success rates are per executed grasp, so these are
-counted apart (``steps``, ``success_rate_incl_no_grasp``); they still count toward consecutive failures."""
+"""Steps in which no grasp was executed. They count in the headline ``success_rate`` (the robot was
+asked to grasp and did not: abstaining is not rewarded) and toward consecutive failures; the
+per-executed-grasp rate is the second, separately named ``executed_success_rate``."""
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -52,7 +54,11 @@ def assemble_trials(out: Path, set_ids: list[str]) -> pd.DataFrame:
 
 
 def summarize(trials: pd.DataFrame, protocols: dict[str, Protocol]) -> pd.DataFrame:
-    """Success rate per cell with counts, a 95 % Wilson interval, failure types and unmet quotas."""
+    """Success rate per cell with counts, a 95 % Wilson interval, failure types and unmet quotas.
+
+    The headline ``success_rate`` is successes over every counted step (all but ``invalid``),
+    executed or not; ``executed_success_rate`` is over executed grasps only.
+    """
     if trials.empty:
         return pd.DataFrame()
     frame = trials.copy()
@@ -62,14 +68,16 @@ def summarize(trials: pd.DataFrame, protocols: dict[str, Protocol]) -> pd.DataFr
     for key, cell in frame.groupby(CELL, sort=False):
         counted = cell[cell["counted"]]
         executed = counted[~counted["outcome"].isin(NOT_EXECUTED)]
-        successes = int((executed["outcome"] == "success").sum())
-        attempts = len(executed)
-        low, high = wilson_interval(successes, attempts)
+        successes = int((counted["outcome"] == "success").sum())
+        steps, attempts = len(counted), len(executed)
+        low, high = wilson_interval(successes, steps)
         row = dict(zip(CELL, key))
-        row.update(attempts=attempts, successes=successes,
-                   success_rate=successes / attempts if attempts else math.nan, ci95_low=low, ci95_high=high,
-                   steps=len(counted),
-                   success_rate_incl_no_grasp=successes / len(counted) if len(counted) else math.nan,
+        privileged = cell["privileged"].astype(str).str.lower() == "true" if "privileged" in cell else None
+        row.update(privileged=bool(privileged.any()) if privileged is not None else False,
+                   steps=steps, successes=successes,
+                   success_rate=successes / steps if steps else math.nan, ci95_low=low, ci95_high=high,
+                   executed=attempts, executed_success_rate=successes / attempts if attempts else math.nan,
+                   not_executed=steps - attempts,
                    invalid=int((~cell["counted"]).sum()), sets=cell["set_id"].nunique())
         for failure in FAILURE_TYPES:
             row[f"failures_{failure}"] = int((cell["failure_type"] == failure).sum())
@@ -78,11 +86,23 @@ def summarize(trials: pd.DataFrame, protocols: dict[str, Protocol]) -> pd.DataFr
             credited = counted[counted["credited"] != ""].groupby(["set_id", "credited"]).size()
             short = int((credited < protocol.successes_per_object).sum())
             row["objects_short_of_quota"] = short + _never_credited(cell, credited, protocol)
+            row["short_of_quota"] = _short_list(counted, credited, protocol)
         if protocol is not None and protocol.kind == "clear":
             rounds = cell.groupby("set_id")["round"].apply(lambda r: r.astype(int).max()).sum()
             row["percent_cleared"] = 100.0 * successes / max(1, rounds * protocol.objects_per_scene)
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _short_list(counted: pd.DataFrame, credited: pd.Series, protocol: Protocol) -> str:
+    """Objects below their quota with what they reached, e.g. ``051_large_clamp 7/10``, for tables."""
+    tried = counted[counted["object"] != ""].groupby(["set_id", "object"]).size()
+    short = []
+    for (set_id, name) in tried.index:
+        got = int(credited.get((set_id, name), 0))
+        if got < protocol.successes_per_object:
+            short.append(f"{name} {got}/{protocol.successes_per_object}")
+    return "; ".join(sorted(short))
 
 
 def _never_credited(cell: pd.DataFrame, credited: pd.Series, protocol: Protocol) -> int:
@@ -115,7 +135,9 @@ def git_commit() -> str:
 
 
 def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int], policy: str,
-             weights: dict[str, str], command: list[str], notes: list[str] | None = None) -> dict:
+             weights: dict[str, str], command: list[str], notes: list[str] | None = None,
+             privileged: bool = False) -> dict:
+    """``privileged``: the policy declares ``needs_ground_truth`` (an oracle); every table marks it."""
     from harness import __version__
 
     return {
@@ -124,6 +146,7 @@ def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int
         "git_commit": git_commit(),
         "command": command,
         "policy": policy,
+        "privileged": privileged,
         "policy_weights_sha256": weights,
         "seeds": seeds,
         "sets": set_ids,
@@ -142,6 +165,12 @@ def write_manifest(out: Path, data: dict) -> Path:
     return path
 
 
+def short_of_quota_note(row, separator: str = " ") -> str:
+    """``"<sep>N short of quota"`` for a summary row with objects below quota, else ``""``."""
+    short = getattr(row, "objects_short_of_quota", 0)
+    return f"{separator}{int(short)} short of quota" if isinstance(short, (int, float)) and short == short and short else ""
+
+
 def chart(summary: pd.DataFrame, path: Path) -> Path:
     """Success rate per cell with its 95 % interval, as a PNG."""
     import matplotlib
@@ -149,15 +178,22 @@ def chart(summary: pd.DataFrame, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = [f"{r.gripper}\nM={r.objects_per_scene} {r.group}" for r in summary.itertuples()]
+    labels = [f"{r.gripper}\nM={r.objects_per_scene} {r.group}" + short_of_quota_note(r, "\n")
+              for r in summary.itertuples()]
     rates = summary["success_rate"].to_numpy() * 100
     errors = np.clip([rates - summary["ci95_low"].to_numpy() * 100, summary["ci95_high"].to_numpy() * 100 - rates], 0, None)
     figure, axis = plt.subplots(figsize=(max(4, 1.2 * len(labels)), 3.6))
     axis.bar(range(len(labels)), rates, yerr=errors, capsize=4, color="#4c78a8")
     axis.set_xticks(range(len(labels)), labels, fontsize=7)
-    axis.set_ylabel("success rate (%)")
+    if "executed_success_rate" in summary:
+        axis.scatter(range(len(labels)), summary["executed_success_rate"].to_numpy() * 100, marker="_", s=400,
+                     color="#e45756", zorder=3, label="per executed grasp")
+        axis.legend(loc="lower right", fontsize=7)
+    axis.set_ylabel("success rate (%), every step")
     axis.set_ylim(0, 105)
-    axis.set_title(", ".join(sorted(set(summary["protocol"]))) + " / " + ", ".join(sorted(set(summary["policy"]))))
+    privileged = " (privileged: sees ground truth)" if summary.get("privileged", pd.Series([False])).any() else ""
+    axis.set_title(", ".join(sorted(set(summary["protocol"]))) + " / " + ", ".join(sorted(set(summary["policy"])))
+                   + privileged, fontsize=9)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)

@@ -22,20 +22,21 @@ import mujoco
 import numpy as np
 
 from harness import assets
-from harness.camera import OverheadCamera
+from harness.camera import DepthNoise, OverheadCamera
 from harness.errors import HarnessError, SceneError
 from harness.execution import Executor, Outcome
 from harness.grasps import ConversionSettings
 from harness.grippers import make_gripper
 from harness.protocols import Protocol
 from harness.scene import Scene
+from harness.seeding import DEPTH_NOISE, stream
 from harness.trial import NO_GRASP, TrialResult, run_trial
 
 COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
-    "object", "consecutive_failures", "grasp_u", "grasp_v", "grasp_theta", "grasp_width_px", "confidence",
+    "object", "target", "consecutive_failures", "grasp_u", "grasp_v", "grasp_theta", "grasp_width_px", "confidence",
     "world_x", "world_y", "world_z", "world_yaw", "opening_m", "depth_m", "outcome", "failure_type", "counted",
-    "credited", "transported", "replaced", "retired", "detail", "sim_seconds", "planning_seconds", "wall_seconds",
+    "credited", "judged", "held_after_lift", "transported", "replaced", "retired", "privileged", "detail", "sim_seconds", "planning_seconds", "wall_seconds",
 ]
 TIMING_COLUMNS = ("planning_seconds", "wall_seconds")
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -95,7 +96,7 @@ class SetRunner:
         self.policy = policy_factory()
         self.on_row = on_row
         object_set = assets.load_object_set(spec.group)
-        self.rng = np.random.default_rng(spec.seed)
+        self.rng = stream("evaluation", spec.seed)
         self.settings = ConversionSettings(jaw_clearance_m=self.protocol.jaw_clearance_m)
         used = self.protocol.objects_used or len(object_set.objects)
         if used > len(object_set.objects):
@@ -107,7 +108,7 @@ class SetRunner:
         self.scene.active = set()
         for index in range(len(self.specs)):
             self.scene.park(index)
-        self.camera = OverheadCamera(self.scene)
+        self.camera = OverheadCamera(self.scene, DepthNoise() if self.protocol.depth_noise else None)
         self.executor = Executor(self.scene)
         self.names = [s.name for s in self.specs]
         self.counters = _Counters()
@@ -245,16 +246,21 @@ class SetRunner:
             self.scene.active.add(index)
         self.scene.settle()
 
+    def _depth_rng(self) -> np.random.Generator:
+        """The depth noise of the coming step: a function of the set's seed and the step alone, so a
+        resumed run draws the same noise without checkpointing a generator."""
+        return stream(DEPTH_NOISE, self.spec.seed, self.counters.attempt)
+
     def _credit(self, result: TrialResult) -> str | None:
-        """The object the attempt is credited with (success, or one of several taken at random)."""
+        """The object the attempt is credited with: the success's, or, for several objects in one
+        grasp, one at random of those that came to rest in the receptacle."""
         attempt = result.attempt
         if attempt is None:
             return None
         if result.outcome == Outcome.SUCCESS.value:
             return attempt.transported[0]
         if result.outcome == Outcome.MULTIPLE.value and self.protocol.multiple_counts_as_success:
-            taken = attempt.transported or attempt.held_after_close
-            return str(self.rng.choice(sorted(taken))) if taken else None
+            return str(self.rng.choice(sorted(attempt.transported))) if attempt.transported else None
         return None
 
     def _one_attempt(self) -> dict:
@@ -266,7 +272,8 @@ class SetRunner:
         target = next(iter(scene.active)) if len(scene.active) == 1 else None
         result = run_trial(self.executor, self.camera, self.policy, target=target,
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
-                           timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None)
+                           timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
+                           require_target=protocol.require_target, depth_rng=self._depth_rng())
         counters.attempt += 1
         credited = self._credit(result)
         replaced: list[str] = []
@@ -371,19 +378,23 @@ class SetRunner:
             "run_id": spec.run_id, "set_id": spec.set_id, "protocol": self.protocol.name, "policy": spec.policy,
             "gripper": spec.gripper, "seed": spec.seed, "objects_per_scene": self.protocol.objects_per_scene,
             "group": spec.group, "attempt": self.counters.attempt, "round": self.counters.round,
-            "object": focus or "", "consecutive_failures": consecutive,
+            "object": focus or "", "target": result.target or "", "consecutive_failures": consecutive,
             "grasp_u": _num(candidate.u if candidate else None), "grasp_v": _num(candidate.v if candidate else None),
             "grasp_theta": _num(candidate.theta if candidate else None),
             "grasp_width_px": _num(candidate.width_px if candidate else None),
             "confidence": _num(candidate.confidence if candidate else None),
             "world_x": _num(grasp.point[0] if grasp else None), "world_y": _num(grasp.point[1] if grasp else None),
-            "world_z": _num(grasp.depth if grasp else None), "world_yaw": _num(grasp.yaw if grasp else None),
+            "world_z": _num(grasp.point[2] if grasp else None), "world_yaw": _num(grasp.yaw if grasp else None),
             "opening_m": _num(grasp.opening if grasp else None), "depth_m": _num(grasp.depth if grasp else None),
             "outcome": "success" if success else result.outcome,
             "failure_type": "" if success else result.outcome,
             "counted": counted, "credited": credited or "",
+            "judged": (attempt.judged or "") if attempt else "",
+            "held_after_lift": ";".join(f"{name}:{'+'.join(map(str, fingers))}"
+                                        for name, fingers in attempt.held_after_lift.items()) if attempt else "",
             "transported": ";".join(attempt.transported) if attempt else "",
             "replaced": ";".join(replaced), "retired": ";".join(retired),
+            "privileged": bool(getattr(self.policy, "needs_ground_truth", False)),
             "detail": "; ".join(text for text in (result.detail, "" if success or not result.rejections
                                                   else "refused first: " + "; ".join(result.rejections[:2])) if text)[:300],
             "sim_seconds": _num(attempt.sim_seconds if attempt else 0.0),

@@ -137,6 +137,10 @@ class Scene:
     A ``gripper``, if given, is added to the model and waits at its home pose.
     """
 
+    rest_speed = 0.01
+    """An object slower than this (m/s) and turning slower than :attr:`rest_spin` (rad/s) is at rest."""
+    rest_spin = 0.3
+
     def __init__(
         self,
         objects: Sequence[asset_lib.ObjectAsset],
@@ -308,7 +312,7 @@ class Scene:
             z += self.radii[index] + 0.005
         mujoco.mj_forward(self.model, self.data)
 
-    def settle(self, max_seconds: float = 5.0, linear: float = 0.01, angular: float = 0.3) -> bool:
+    def settle(self, max_seconds: float = 5.0, linear: float = rest_speed, angular: float = rest_spin) -> bool:
         """Step until every object in play is at rest (two checks 50 ms apart) or ``max_seconds`` pass.
 
         Parked objects are not watched: one that misbehaved on the shelf would make every settle
@@ -347,12 +351,17 @@ def sample_objects(set_name: str, count: int, rng: np.random.Generator) -> list[
 
 
 def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
-    """Build, drop and photograph a scene; write the images and a JSON description."""
+    """Build, drop and photograph a scene; write the images and a JSON description.
+
+    Its stream is tagged :data:`harness.seeding.SCENE`, so a look at seed S shows neither training
+    scene S nor evaluation set S by coincidence.
+    """
     from PIL import Image
 
+    from harness import seeding
     from harness.camera import OverheadCamera
 
-    rng = np.random.default_rng(seed)
+    rng = seeding.stream(seeding.SCENE, seed)
     scene = Scene(sample_objects(set_name, count, rng))
     settle_seconds = scene.drop(rng)
     camera = OverheadCamera(scene)

@@ -12,11 +12,11 @@ import threading
 import time
 import traceback
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from harness.camera import OverheadCamera
+from harness.camera import OverheadCamera, denoise_depth
 from harness.execution import AttemptRecord, Executor
 from harness.grasps import Conversion, ConversionSettings, ImageGrasp, eq11_screen, image_to_world, surface_heights
 from harness.observation import Observation
@@ -37,6 +37,8 @@ class TrialResult:
     rejections: list[str] = field(default_factory=list)
     planning_seconds: float = 0.0
     detail: str = ""
+    target: str | None = None
+    """The object under the chosen grasp pixel at planning time (the harness's segmentation)."""
     observation: Observation | None = field(default=None, repr=False)
     """What the policy saw (kept for snapshots, never written to tables)."""
 
@@ -95,13 +97,31 @@ def time_limit(seconds: float):
         signal.signal(signal.SIGALRM, previous)
 
 
+def planned_target(segmentation: np.ndarray, u: float, v: float, radius: int = 2) -> int | None:
+    """The object under an image grasp point: the segmentation at the pixel, else the most common
+    object within ``radius`` pixels (a grasp point on an object's very edge), else None."""
+    height, width = segmentation.shape
+    iu, iv = int(round(u)), int(round(v))
+    if not (0 <= iu < width and 0 <= iv < height):
+        return None
+    if segmentation[iv, iu] >= 0:
+        return int(segmentation[iv, iu])
+    window = segmentation[max(0, iv - radius):iv + radius + 1, max(0, iu - radius):iu + radius + 1]
+    objects = window[window >= 0]
+    return int(np.bincount(objects).argmax()) if objects.size else None
+
+
 def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target: int | None = None,
               confidence_threshold: float = 0.5, settings: ConversionSettings = ConversionSettings(),
-              hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None) -> TrialResult:
+              hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
+              require_target: bool = True, depth_rng: np.random.Generator | None = None) -> TrialResult:
     """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
-    see a black image and the attempt skips a render)."""
+    see a black image and the attempt skips a render). ``depth_rng`` draws the depth noise of this
+    step, if the camera has a noise model. ``target`` (an object index) is what an oracle is told to
+    grasp; the attempt is judged against the object under the chosen grasp pixel."""
     scene = executor.scene
-    observation = camera.observe(rgb="rgb" in policy.inputs or policy.needs_ground_truth if rgb is None else rgb)
+    observation = camera.observe(rgb="rgb" in policy.inputs or policy.needs_ground_truth if rgb is None else rgb,
+                                 rng=depth_rng)
     jaws = executor.gripper.jaws()
     truth = scene.ground_truth(target) if policy.needs_ground_truth else None
     start = time.perf_counter()
@@ -115,20 +135,25 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
                            planning_seconds=time.perf_counter() - start, observation=observation)
     planning = time.perf_counter() - start
-    heights = surface_heights(observation)
+    # The harness's own perception reads heights from filtered depth when the camera is noisy.
+    perceived = observation if camera.noise is None else replace(observation, depth=denoise_depth(observation.depth))
+    heights = surface_heights(perceived)
     index, conversion, rejections = select_grasp(
         candidates,
-        lambda c: image_to_world(c, observation, jaws, scene.arena.floor_z, settings, heights),
+        lambda c: image_to_world(c, perceived, jaws, scene.arena.floor_z, settings, heights),
         confidence_threshold,
-        screen=lambda cs: eq11_screen(cs, observation, scene.arena.floor_z, settings, heights),
+        screen=lambda cs: eq11_screen(cs, perceived, scene.arena.floor_z, settings, heights),
     )
     if index is None or conversion is None or conversion.grasp is None:
         detail = "the policy proposed nothing" if not candidates else f"none of {len(candidates)} candidates was usable"
         return TrialResult(NO_GRASP, candidates=len(candidates), rejections=rejections, planning_seconds=planning,
                            detail=detail, observation=observation)
-    record = executor.attempt(conversion.grasp, hold_seconds=hold_seconds)
-    return TrialResult(record.outcome.value, candidates[index], conversion, record, len(candidates), rejections, planning,
-                       record.detail, observation)
+    chosen = candidates[index]
+    planned = planned_target(camera.segmentation(), chosen.u, chosen.v)
+    record = executor.attempt(conversion.grasp, hold_seconds=hold_seconds, target=planned,
+                              require_target=require_target)
+    return TrialResult(record.outcome.value, chosen, conversion, record, len(candidates), rejections, planning,
+                       record.detail, target=record.target, observation=observation)
 
 
 def draw_grasp(rgb, grasp: ImageGrasp | None, label: str = ""):

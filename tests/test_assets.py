@@ -91,14 +91,82 @@ def test_unknown_set_lists_the_available_ones():
 
 
 def test_default_sets_follow_the_papers():
-    sizes = {name: len(assets.load_object_set(name).objects) for name in ("known", "unknown", "common", "adversarial")}
-    assert sizes == {"known": 20, "unknown": 20, "common": 10, "adversarial": 5}
+    names = ("known", "unknown", "train", "train_household", "common", "adversarial")
+    sizes = {name: len(assets.load_object_set(name).objects) for name in names}
+    assert sizes == {"known": 20, "unknown": 12, "train": 25, "train_household": 17, "common": 10, "adversarial": 5}
     known = set(assets.load_object_set("known").names)
     unknown = set(assets.load_object_set("unknown").names)
     train = set(assets.load_object_set("train").names)
     assert known <= train
     assert not train & unknown
     assert not known & unknown
+
+
+def test_family_is_the_ycb_number_without_its_letter():
+    assert assets.family("065-a_cups") == assets.family("065-j_cups") == "065"
+    assert assets.family("011_banana") == "011"
+    assert assets.family("adv_dented_egg") == "adv_dented_egg"
+    assert assets.family("box") == "box"
+    assert assets.shared_families(["065-a_cups", "011_banana", "box"], ["065-b_cups", "box", "012_strawberry"]) == [
+        "065", "box"]
+    assert assets.shared_families(["011_banana"], ["012_strawberry"]) == []
+
+
+def test_unknown_objects_are_of_no_training_family():
+    """Paper A's novel objects: no variant of their YCB family is in any training set."""
+    unknown = assets.load_object_set("unknown").names
+    for training in ("train", "train_household"):
+        assert assets.shared_families(unknown, assets.load_object_set(training).names) == [], training
+
+
+def test_unknown_holds_every_catalogue_object_that_qualifies():
+    """unknown.toml says the catalogue allows 12; this holds it to that."""
+    train = assets.load_object_set("train").names
+    ycb = [spec.name for spec in assets.catalog().values() if spec.source.startswith("ycb:")]
+    qualifying = {name for name in ycb if not assets.shared_families([name], train)}
+    assert qualifying == set(assets.load_object_set("unknown").names)
+
+
+def test_paper_b_training_set_holds_no_family_of_its_test_objects():
+    household = assets.load_object_set("train_household").names
+    tested = assets.load_object_set("common").names + assets.load_object_set("adversarial").names
+    assert assets.shared_families(household, tested) == []
+    train = assets.load_object_set("train").names
+    assert set(household) == {n for n in train if not assets.shared_families([n], tested)}
+
+
+def _sibling_set(user_home: Path) -> str:
+    """A user set with 063-a_marbles, whose sibling 063-b_marbles is an unknown object."""
+    folder = user_home / "sets"
+    folder.mkdir(parents=True)
+    (folder / "siblings.toml").write_text(
+        'objects = ["011_banana", {name = "063-a_marbles", source = "ycb:063-a_marbles"}]\n')
+    return "siblings"
+
+
+def test_training_data_refuses_a_set_sharing_a_family_with_unknown(tmp_path, user_home):
+    import json
+
+    from harness import dataset
+    from harness.errors import HarnessError
+
+    name = _sibling_set(user_home)
+    refused = r"holds unknown objects or their YCB siblings \(families 063: 063-a_marbles\).*--evaluation-only"
+    with pytest.raises(HarnessError, match=refused):
+        dataset.generate(dataset.DatasetSpec(name, 2, max_objects=2), tmp_path / "d")
+    dataset._check_spec(dataset.DatasetSpec(name, 2, max_objects=2, evaluation_only=True))
+    sneaky = tmp_path / "sneaky"
+    sneaky.mkdir()
+    (sneaky / dataset.MANIFEST).write_text(json.dumps({"spec": {"set_name": name}, "purpose": "training"}))
+    with pytest.raises(HarnessError, match="YCB siblings.*063-a_marbles.*refusing to train"):
+        dataset.check_training_data(sneaky)
+
+
+def test_both_training_sets_are_accepted_for_training_data():
+    from harness import dataset
+
+    for name in ("train", "train_household"):
+        dataset._check_spec(dataset.DatasetSpec(name, 2))
 
 
 def test_left_out_objects_have_reasons_and_are_in_no_set():

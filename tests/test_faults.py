@@ -98,7 +98,8 @@ def test_physics_divergence_mid_run_is_invalid_not_counted_and_the_scene_is_rebu
     assert first["replaced"] != ""  # everything was placed again
     assert sorted(rows.loc[rows["credited"] != "", "credited"].value_counts().tolist()) == [2, 2]
     executed = (rows["counted"].astype(str) == "True") & ~rows["outcome"].isin(["no_grasp", "policy_error"])
-    assert result.summary.loc[0, "attempts"] == int(executed.sum())
+    assert result.summary.loc[0, "executed"] == int(executed.sum())
+    assert result.summary.loc[0, "steps"] == int((rows["counted"].astype(str) == "True").sum())
 
 
 def test_an_object_that_falls_through_the_bin_makes_the_attempt_invalid():

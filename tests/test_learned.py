@@ -11,6 +11,7 @@ import torch
 
 from harness import protocols
 from harness.campaign import run_campaign
+from harness.results import FAILURE_TYPES
 from harness.errors import HarnessError
 from harness.runner import SetSpec
 from policies.learned import build_network, load_checkpoint
@@ -51,7 +52,7 @@ def test_each_network_policy_runs_end_to_end_in_smoke(tmp_path, policy, gripper)
                    policy_options=(("weights", str(weights)),))
     result = run_campaign([spec], tmp_path / "run", show_progress=False)
     assert len(result.trials) == 2
-    assert set(result.trials["outcome"]) <= {"success", "blocked", "pushed", "dropped", "empty", "multiple", "no_grasp"}
+    assert set(result.trials["outcome"]) <= {"success", *FAILURE_TYPES} - {"invalid", "policy_error"}
 
 
 def test_packed_weights_and_bf16_inference_stay_close_to_the_float_network(tmp_path):

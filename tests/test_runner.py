@@ -51,10 +51,15 @@ def test_smoke_with_the_oracle_and_a_summary_consistent_with_the_rows(tmp_path):
     trials = pd.read_csv(tmp_path / "run" / "trials.csv", keep_default_na=False)
     assert len(list((tmp_path / "run" / "snapshots").rglob("*.png"))) == len(trials)
     summary = pd.read_csv(tmp_path / "run" / "summary.csv")
-    counted = trials[trials["counted"] & ~trials["outcome"].isin(["no_grasp", "policy_error"])]
-    successes = int((counted["outcome"] == "success").sum())
-    assert summary.loc[0, "attempts"] == len(counted) and summary.loc[0, "successes"] == successes
-    low, high = wilson_interval(successes, len(counted))
+    steps = trials[trials["counted"]]
+    executed = steps[~steps["outcome"].isin(["no_grasp", "policy_error"])]
+    successes = int((steps["outcome"] == "success").sum())
+    assert summary.loc[0, "steps"] == len(steps) and summary.loc[0, "successes"] == successes
+    assert summary.loc[0, "executed"] == len(executed)
+    assert summary.loc[0, "executed_success_rate"] == pytest.approx(successes / len(executed))
+    # The headline counts every step the robot was asked to grasp, abstentions included.
+    assert summary.loc[0, "success_rate"] == pytest.approx(successes / len(steps))
+    low, high = wilson_interval(successes, len(steps))
     assert summary.loc[0, "ci95_low"] == pytest.approx(low) and summary.loc[0, "ci95_high"] == pytest.approx(high)
     # Quotas retire objects: each of the two objects is credited exactly twice, and then the set ends.
     assert sorted(trials.loc[trials["credited"] != "", "credited"].value_counts().to_list()) == [2, 2]

@@ -1,0 +1,199 @@
+"""What a success means (paper A: the grasp transports the target object to the receptacle) and how
+the headline rate counts: every step the robot was asked to grasp."""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harness import protocols
+from harness.camera import DepthNoise, OverheadCamera
+from harness.campaign import run_campaign
+from harness.execution import Executor, Outcome, held_between_jaws
+from harness.protocols import Protocol
+from harness.results import summarize
+from harness.runner import SetRunner, SetSpec
+from harness.trial import planned_target, run_trial
+from policies import registry
+from policies.base import Policy
+from policies.oracle import OraclePolicy
+from tests.test_execution import _placed
+
+
+# ------------------------------------------------------------ held between opposing jaws
+
+def _contacts(*pairs: tuple[int, int]) -> np.ndarray:
+    return np.array(pairs, dtype=int).reshape(-1, 2)
+
+
+# geoms 0-2: pads of fingers 1, 2, 3; geom 3: a knuckle; geoms 4, 5: objects 0 and 1
+GEOM_OBJECT = np.array([-1, -1, -1, -1, 0, 1])
+PAD_FINGER = np.array([1, 2, 3, 0, 0, 0])
+
+
+def test_held_needs_finger_1_against_finger_2_or_3():
+    assert held_between_jaws(_contacts((0, 4), (4, 1)), GEOM_OBJECT, PAD_FINGER) == {0: {1, 2}}
+    assert held_between_jaws(_contacts((4, 0), (2, 4)), GEOM_OBJECT, PAD_FINGER) == {0: {1, 3}}
+
+
+def test_fingers_2_and_3_alone_are_one_jaw_not_a_grasp():
+    assert held_between_jaws(_contacts((1, 4), (2, 4)), GEOM_OBJECT, PAD_FINGER) == {}
+
+
+def test_a_knuckle_or_a_single_pad_does_not_hold():
+    assert held_between_jaws(_contacts((3, 4), (0, 4)), GEOM_OBJECT, PAD_FINGER) == {}
+    assert held_between_jaws(_contacts((0, 4), (1, 5)), GEOM_OBJECT, PAD_FINGER) == {}
+    assert held_between_jaws(_contacts(), GEOM_OBJECT, PAD_FINGER) == {}
+
+
+# ------------------------------------------------------------ the judgement in physics
+
+def _brick_and_ball():
+    return _placed([("061_foam_brick", -0.05, 0.0), ("056_tennis_ball", 0.07, 0.0)])
+
+
+@pytest.fixture(scope="module")
+def brick_grasp():
+    """The oracle's grasp on the brick beside a ball, and the record of executing it."""
+    scene = _brick_and_ball()
+    camera = OverheadCamera(scene)
+    result = run_trial(Executor(scene), camera, OraclePolicy(), target=0)
+    camera.close()
+    return result
+
+
+@pytest.mark.slow
+def test_the_target_is_the_object_under_the_grasp_pixel_and_success_records_the_hold(brick_grasp):
+    assert brick_grasp.outcome == "success", brick_grasp.detail
+    record = brick_grasp.attempt
+    assert brick_grasp.target == record.target == record.judged == "061_foam_brick"
+    assert 1 in record.held_after_lift["061_foam_brick"] and set(record.held_after_lift["061_foam_brick"]) & {2, 3}
+    assert record.held_at_receptacle == ["061_foam_brick"]
+
+
+@pytest.mark.slow
+def test_transporting_another_object_than_the_target_is_a_wrong_object_failure(brick_grasp):
+    grasp = brick_grasp.conversion.grasp
+    record = Executor(_brick_and_ball()).attempt(grasp, target=1)
+    assert record.outcome is Outcome.WRONG_OBJECT
+    assert record.target == "056_tennis_ball" and record.judged == "061_foam_brick"
+    assert record.transported == ["061_foam_brick"]
+    relaxed = Executor(_brick_and_ball()).attempt(grasp, target=1, require_target=False)
+    assert relaxed.outcome is Outcome.SUCCESS
+
+
+@pytest.mark.slow
+def test_an_object_in_the_receptacle_that_was_not_held_is_not_a_success(brick_grasp, monkeypatch):
+    monkeypatch.setattr(Executor, "_held", lambda self: {})
+    record = Executor(_brick_and_ball()).attempt(brick_grasp.conversion.grasp, target=0)
+    assert record.transported == ["061_foam_brick"]
+    assert record.outcome is Outcome.UNHELD and "not held" in record.detail
+
+
+@pytest.mark.slow
+def test_an_object_still_moving_in_the_receptacle_is_not_judged_there(brick_grasp):
+    scene = _brick_and_ball()
+    scene.rest_speed = 0.0  # nothing counts as at rest
+    record = Executor(scene).attempt(brick_grasp.conversion.grasp, target=0)
+    assert record.outcome is not Outcome.SUCCESS and record.transported == []
+    assert "still moving" in record.detail
+
+
+def test_the_planned_target_reads_the_segmentation_at_the_grasp_pixel():
+    segmentation = np.full((20, 30), -1)
+    segmentation[5:10, 5:10] = 2
+    assert planned_target(segmentation, 7.2, 6.8) == 2
+    assert planned_target(segmentation, 11.0, 7.0) == 2  # an edge pixel: the object within 2 px
+    assert planned_target(segmentation, 20.0, 15.0) is None
+    assert planned_target(segmentation, -5.0, 3.0) is None
+
+
+def test_several_objects_credit_only_what_reached_the_receptacle():
+    runner = SimpleNamespace(protocol=Protocol(name="p"), rng=np.random.default_rng(0))
+    in_hand_only = SimpleNamespace(outcome="multiple", attempt=SimpleNamespace(transported=[], held_after_close=["a"]))
+    assert SetRunner._credit(runner, in_hand_only) is None
+    both = SimpleNamespace(outcome="multiple", attempt=SimpleNamespace(transported=["a", "b"], held_after_close=["c"]))
+    assert SetRunner._credit(runner, both) in {"a", "b"}
+
+
+# ------------------------------------------------------------ accounting
+
+def _rows(outcomes: list[str]) -> pd.DataFrame:
+    return pd.DataFrame([{"protocol": "p", "policy": "x", "gripper": "g", "objects_per_scene": "1", "group": "known",
+                          "set_id": "s", "object": "a", "round": "0", "outcome": outcome,
+                          "failure_type": "" if outcome == "success" else outcome,
+                          "counted": str(outcome != "invalid"), "credited": "a" if outcome == "success" else "",
+                          "privileged": "False"} for outcome in outcomes])
+
+
+def test_the_headline_counts_every_step_and_the_executed_rate_is_apart():
+    summary = summarize(_rows(["success", "success", "no_grasp", "policy_error", "blocked", "invalid"]),
+                        {"p": Protocol(name="p", kind="attempts")})
+    row = summary.iloc[0]
+    assert row.steps == 5 and row.executed == 3 and row.successes == 2 and row.invalid == 1
+    assert row.success_rate == pytest.approx(2 / 5)
+    assert row.executed_success_rate == pytest.approx(2 / 3)
+    assert row.ci95_low < 0.4 < row.ci95_high
+
+
+class NeverProposes(Policy):
+    name = "never-proposes"
+    inputs = "depth"
+
+    def plan(self, observation, jaws, ground_truth=None):
+        return []
+
+
+@pytest.mark.slow
+def test_in_household150_a_no_grasp_step_uses_one_of_the_objects_trials(tmp_path, monkeypatch):
+    monkeypatch.setitem(registry.BUILTIN, NeverProposes.name, NeverProposes)
+    protocol = protocols.load("household150", {"objects_used": "2", "attempts_per_object": "3"})
+    result = run_campaign([SetSpec(protocol, NeverProposes.name, "three-finger", "common", 0)], tmp_path / "run",
+                          show_progress=False)
+    assert len(result.trials) == 6 and set(result.trials["outcome"]) == {"no_grasp"}
+    row = result.summary.iloc[0]
+    assert row.steps == 6 and row.success_rate == 0.0 and row.executed == 0
+
+
+# ------------------------------------------------------------ privileged policies and depth
+
+class Spy(Policy):
+    name = "spy"
+    inputs = "depth"
+    seen: list = []
+
+    def plan(self, observation, jaws, ground_truth=None):
+        Spy.seen.append(ground_truth)
+        return []
+
+
+def test_a_policy_that_does_not_declare_ground_truth_receives_none():
+    scene = _placed([("013_apple", 0.0, 0.0)])
+    camera = OverheadCamera(scene)
+    Spy.seen = []
+    run_trial(Executor(scene), camera, Spy(), target=0)
+    assert Spy.seen == [None]
+    assert run_trial(Executor(scene), camera, OraclePolicy(), target=0).candidate is not None
+    camera.close()
+
+
+@pytest.mark.slow
+def test_privileged_policies_are_marked_in_the_manifest_and_the_summary(tmp_path):
+    protocol = protocols.load("smoke", {"successes_per_object": "1"})
+    result = run_campaign([SetSpec(protocol, "oracle", "three-finger", "known", 0)], tmp_path / "run",
+                          show_progress=False)
+    assert json.loads((tmp_path / "run" / "manifest.json").read_text())["privileged"] is True
+    assert bool(result.summary.iloc[0].privileged) is True
+
+
+def test_depth_noise_is_on_in_every_protocol_and_has_the_d435i_error_at_the_camera_height():
+    for name in ("single", "clutter10", "household150", "pile5"):
+        assert protocols.load(name).depth_noise
+    depth = np.full((200, 200), 0.85, np.float32)
+    error = DepthNoise().apply(depth, np.random.default_rng(0)) - depth
+    assert 0.0030 < error.std() < 0.0038  # 3.4 mm RMS at 0.85 m
+    assert not protocols.load("single", {"depth_noise": "false"}).depth_noise

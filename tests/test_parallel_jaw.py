@@ -1,0 +1,112 @@
+"""The hand below the palm besides the pads (knuckles, the parallel jaw's frozen finger 3) is checked."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from harness import assets
+from harness.camera import OverheadCamera
+from harness.execution import Executor, Outcome
+from harness.grasps import HandPart, ImageGrasp, JawGeometry, eq11_screen, image_to_world
+from harness.grippers import make_gripper
+from harness.observation import CameraIntrinsics, Observation, world_to_pixel
+from harness.scene import Scene
+
+K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
+CAMERA_Z = 0.8
+
+
+def _boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation:
+    """A floor at z = 0 with boxes (x0, x1, y0, y1, height), seen straight down from CAMERA_Z."""
+    heights = np.zeros((K.height, K.width))
+    v, u = np.mgrid[0:K.height, 0:K.width]
+    for x0, x1, y0, y1, h in boxes:
+        x, y = (u - K.cx) * (CAMERA_Z - h) / K.fx, -(v - K.cy) * (CAMERA_Z - h) / K.fy
+        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        heights[inside] = np.maximum(heights[inside], h)
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = [0.0, 0.0, CAMERA_Z]
+    return Observation(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32), K, pose, 0.0)
+
+
+def _side_finger(across: tuple[float, float], along: tuple[float, float], z: float) -> HandPart:
+    """A part hanging ``z`` from the TCP over a jaw-frame rectangle, the same at every opening."""
+    xs, ys = np.meshgrid(np.arange(*along, 0.0015), np.arange(*across, 0.0015), indexing="ij")
+    cells = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, z)])
+    return HandPart("finger 3", np.array([0.0, 0.2]), np.stack([cells, cells]))
+
+
+def test_a_neighbour_that_only_a_side_finger_lands_on_is_refused_naming_it():
+    jaws = JawGeometry(d1=0.02, d2=0.06, jaw_thickness=0.02, max_opening=0.12, reach_below_tcp=0.015,
+                       palm_clearance=0.04, parts=(_side_finger((-0.075, -0.045), (-0.055, -0.005), -0.005),))
+    # The target, and a taller neighbour 45-80 mm to the right of the arrow (world -y): beyond the d2
+    # footprint (30 mm either side of the jaw line) and the palm check, under the side finger only.
+    observation = _boxes([(-0.02, 0.02, -0.02, 0.02, 0.05), (-0.05, 0.0, -0.08, -0.045, 0.06)])
+    grasp = ImageGrasp(u=K.cx, v=K.cy, theta=0.0, width_px=0.04 * K.fx / (CAMERA_Z - 0.05))
+    unchecked = image_to_world(grasp, observation, dataclasses.replace(jaws, parts=()), floor_z=0.0)
+    assert unchecked.ok, unchecked.reason
+    checked = image_to_world(grasp, observation, jaws, floor_z=0.0)
+    assert not checked.ok and "finger 3" in checked.reason
+    assert checked.reason.startswith("the pads would not reach")  # after eq. 11, so the screen passes it
+    assert eq11_screen([grasp], observation, floor_z=0.0).all()
+    assert checked.heights["lowest_tcp_finger_3"] == pytest.approx(0.06 + 0.005 + 0.003, abs=1e-6)
+    # Mirrored (the arrow the other way), the side finger is over the other side of the jaw line: free.
+    mirrored = image_to_world(dataclasses.replace(grasp, theta=np.pi), observation, jaws, floor_z=0.0)
+    assert mirrored.ok, mirrored.reason
+
+
+def test_the_parts_are_measured_from_the_compiled_hands():
+    for name, fingers in (("parallel", {"finger 1", "finger 2", "finger 3"}), ("three-finger", {"finger 1", "finger 2", "finger 3"})):
+        gripper = make_gripper(name)
+        Scene([], gripper=gripper)
+        jaws = gripper.jaws()
+        assert {part.name for part in jaws.parts} == fingers
+        for part in jaws.parts:
+            assert np.all(np.diff(part.openings) > 0)
+            assert np.nanmin(part.cells[:, :, 2]) < jaws.palm_clearance  # each reaches below the palm
+    parallel = make_gripper("parallel")
+    Scene([], gripper=parallel)
+    finger_3 = next(part for part in parallel.jaws().parts if part.name == "finger 3")
+    for opening in (0.03, 0.06, 0.09, 0.12):
+        cells = finger_3.at(opening)
+        # Frozen finger 3 hangs to the right of the jaw line, reaching 20 mm past the d2 footprint, and below the TCP.
+        assert cells[:, 1].max() < -0.02 and cells[:, 1].min() < -parallel.d2 / 2 - 0.02
+        assert cells[:, 2].min() < 0.0
+
+
+def _object(name: str) -> assets.ObjectAsset:
+    return assets.load_object(assets.catalog()[name])
+
+
+def test_finger_3_on_a_neighbour_is_refused_and_blocks_the_hand_when_unchecked():
+    # The can stands 65-125 mm to the side of the jaw line (beyond the d2 footprint), 18 mm taller than the ball.
+    names_and_xy = [("056_tennis_ball", 0.0, 0.0), ("010_potted_meat_can", -0.03, -0.095)]
+    scene = Scene([_object(name) for name, _, _ in names_and_xy], gripper=make_gripper("parallel"))
+    for index, (_, x, y) in enumerate(names_and_xy):
+        scene.set_object_pose(index, [x, y, scene.arena.floor_z + scene.objects[index].extents[2] / 2 + 0.002], [1, 0, 0, 0])
+    scene.settle()
+    camera = OverheadCamera(scene)
+    try:
+        observation = camera.observe(rgb=False)
+    finally:
+        camera.close()
+    ball = scene.ground_truth().vertices[0]
+    centre, top, width = scene.object_position(0), float(ball[:, 2].max()), float(np.ptp(ball[:, 0]))
+    # Across the ball along world x, the arrow to +x: finger 3 hangs over world -y, over the can.
+    points = np.array([[centre[0], centre[1], top], [centre[0] + width / 2, centre[1], top],
+                       [centre[0] - width / 2, centre[1], top]])
+    pixels = world_to_pixel(points, observation.intrinsics, observation.camera_pose)
+    du, dv = pixels[1] - pixels[2]
+    grasp = ImageGrasp(float(pixels[0, 0]), float(pixels[0, 1]), float(np.arctan2(-dv, du)), float(np.hypot(du, dv)))
+    jaws = scene.gripper.jaws()
+    checked = image_to_world(grasp, observation, jaws, scene.arena.floor_z)
+    assert not checked.ok and "finger 3" in checked.reason
+    unchecked = image_to_world(grasp, observation, dataclasses.replace(jaws, parts=()), scene.arena.floor_z)
+    assert unchecked.ok, unchecked.reason
+    record = Executor(scene).attempt(unchecked.grasp)
+    assert record.outcome is Outcome.BLOCKED
+    assert "finger 3" in record.detail and "010_potted_meat_can" in record.detail
