@@ -81,7 +81,7 @@ class AttemptRecord:
     """Objects at rest in the receptacle after the attempt."""
     held_after_close: list[str] = field(default_factory=list)
     held_after_lift: dict[str, list[int]] = field(default_factory=dict)
-    """Objects held between opposing jaws at the end of the lift: name -> the fingers whose pads touch it."""
+    """Objects held between opposing jaws at the end of the lift: name -> the fingers that touch it."""
     held_at_receptacle: list[str] = field(default_factory=list)
     """Objects still held between opposing jaws when the hand has lowered over the receptacle."""
     judged: str | None = None
@@ -109,20 +109,22 @@ class PhysicsInvalid(Exception):
     pass
 
 
-def held_between_jaws(pairs: np.ndarray, geom_object: np.ndarray, pad_finger: np.ndarray) -> dict[int, set[int]]:
-    """Objects held between opposing jaws: object index -> the fingers whose pads touch it.
+def held_between_jaws(pairs: np.ndarray, geom_object: np.ndarray, geom_finger: np.ndarray) -> dict[int, set[int]]:
+    """Objects held between opposing jaws: object index -> the fingers that touch it.
 
     ``pairs`` are the contacts' geom pairs, ``geom_object`` maps a geom to its object (-1: not an
-    object) and ``pad_finger`` a geom to its finger (0: not a pad). Held means finger 1's pad (the
-    d1 jaw) and a pad of the opposing jaw (finger 2 or 3) touch the object: fingers 2 and 3 alone
-    are one jaw pressing it against nothing.
+    object) and ``geom_finger`` a geom to the finger it belongs to (0: not a finger; a frozen
+    finger that cannot squeeze is 0 too). Held means finger 1 (the d1 jaw) and finger 2 or 3 (the
+    opposing jaw) both touch the object, with their pads or, in an enveloping grasp, with their
+    proximal links: fingers 2 and 3 alone are one jaw pressing it against nothing, and the palm or
+    a single finger holds nothing.
     """
     touches: dict[int, set[int]] = {}
-    for pad_side in (0, 1):
-        pads, others = pairs[:, pad_side], pairs[:, 1 - pad_side]
+    for finger_side in (0, 1):
+        fingers, others = pairs[:, finger_side], pairs[:, 1 - finger_side]
         objects = geom_object[others]
-        hit = (pad_finger[pads] > 0) & (objects >= 0)
-        for obj, finger in zip(objects[hit].tolist(), pad_finger[pads[hit]].tolist()):
+        hit = (geom_finger[fingers] > 0) & (objects >= 0)
+        for obj, finger in zip(objects[hit].tolist(), geom_finger[fingers[hit]].tolist()):
             touches.setdefault(obj, set()).add(finger)
     return {index: fingers for index, fingers in touches.items() if 1 in fingers and fingers & {2, 3}}
 
@@ -139,9 +141,11 @@ class Executor:
         ngeom = scene.model.ngeom
         self._is_hand = np.zeros(ngeom, bool)
         self._is_hand[self.gripper.geom_ids] = True
-        self._pad_finger = np.zeros(ngeom, int)
-        self._pad_finger[self.gripper.pad_geoms] = self.gripper.pad_fingers
         self._hand_part = {int(g): part for g, part in zip(self.gripper.geom_ids, self.gripper.geom_parts())}
+        self._geom_finger = np.zeros(ngeom, int)
+        for geom, part in self._hand_part.items():
+            finger = int(part.split()[-1]) if part.startswith("finger") else 0
+            self._geom_finger[geom] = finger if finger in self.gripper.pad_fingers else 0
         self._geom_names: dict[int, str] = {}
 
     # ------------------------------------------------------------ low level
@@ -250,7 +254,7 @@ class Executor:
         return True
 
     def _held(self) -> dict[int, set[int]]:
-        return held_between_jaws(self.scene.data.contact.geom, self.scene.geom_object, self._pad_finger)
+        return held_between_jaws(self.scene.data.contact.geom, self.scene.geom_object, self._geom_finger)
 
     def target_under(self, point: np.ndarray) -> int | None:
         """The object first hit by a ray cast straight down onto the grasp point."""
@@ -351,7 +355,7 @@ class Executor:
         lifted = self._held()
         self.record.held_after_lift = {names[i]: sorted(fingers) for i, fingers in sorted(lifted.items())}
         if self.hold_seconds > 0 and lifted:
-            self._phase("hold", lambda: self._hold(lift, sorted(lifted)[0]))
+            self._phase("hold", lambda: self._hold(lift, min(lifted)))
         receptacle = scene.arena.receptacle_centre
         carry = np.array([receptacle[0] - offset[0], receptacle[1] - offset[1], lift[2], hand_yaw])
         self._phase("carry", lambda: self._move("carry", carry, config.carry_speed, None))
@@ -376,8 +380,8 @@ class Executor:
         sunk = [names[i] for i in sorted(scene.active) if scene.object_position(i)[2] < -0.02]
         if sunk:  # below the table top: it went through the bin floor or the table, which solid bodies cannot
             raise PhysicsInvalid(f"{', '.join(sunk)} fell through the bin floor")
-        moved_target = (target is not None
-                        and np.linalg.norm(scene.object_position(target)[:2] - start_positions[target][:2]) > config.moved_threshold)
+        moved_target = bool(target is not None and np.linalg.norm(
+            scene.object_position(target)[:2] - start_positions[target][:2]) > config.moved_threshold)
         self._judge(target, held, lifted, in_hand, moved_target, require_target)
 
     def _judge(self, target: int | None, held: dict[int, set[int]], lifted: dict[int, set[int]], in_hand: set[int],

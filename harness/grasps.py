@@ -52,7 +52,7 @@ class ImageGrasp:
     confidence: float = 1.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compared and hashed by identity
 class HandPart:
     """The underside of one part of the hand below the palm, as the descending hand presents it.
 

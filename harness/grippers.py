@@ -304,8 +304,8 @@ class KinovaKG3(Gripper):
 
     @property
     def d2(self) -> float:  # type: ignore[override]
-        """The pair's footprint: both pads and the gap between them. With finger 3 frozen open it
-        still hangs beside finger 2, so the parallel jaw's d2 footprint is just as wide."""
+        """The pair's footprint: both pads and the gap between them. The parallel jaw keeps it: its frozen
+        finger 3 hangs farther out (45-77 mm from the jaw line) and is checked as a hand part instead."""
         return 0.062 + self.pad_size[0]
 
     max_opening = 0.105
@@ -451,7 +451,7 @@ class KinovaKG3(Gripper):
     def _lowest_non_pad(self, model: mujoco.MjModel, data: mujoco.MjData) -> float:
         """Lowest point of the palm (the colliding geoms of the hand body itself), world z.
 
-        The knuckles hang beside the jaws, over the jaw footprints, which are checked for the pads.
+        The knuckles and a frozen finger reach lower; :meth:`hand_parts` gives them to the conversion.
         """
         lowest = np.inf
         palm = model.body(self._hand_prefix + "hand").id
@@ -505,7 +505,7 @@ class KinovaKG3(Gripper):
     def geom_parts(self) -> list[str]:
         """A name for the part each of :attr:`geom_ids` belongs to: ``finger N`` or ``palm``."""
         names = [self.model.body(int(self.model.geom_bodyid[g])).name for g in self.geom_ids]
-        return [next((f"finger {f}" for f in (1, 2, 3) if name.endswith(f"finger_{f}") or name.endswith(f"tip_{f}")),
+        return [next((f"finger {f}" for f in (1, 2, 3) if name.endswith((f"finger_{f}", f"tip_{f}"))),
                      "palm") for name in names]
 
     def command_opening(self, data: mujoco.MjData, width: float) -> None:
@@ -538,6 +538,13 @@ class KinovaParallel(KinovaKG3):
 
     Finger 2 sits off the hand's x axis, so the jaw axis is the line from finger 2's pad to
     finger 1's and the TCP lies on that line; the two active fingers get equal torque.
+
+    Why open: the KG-3's distal link is rigid on the proximal one here, so nowhere in the joint's
+    range (0.15-1.35 rad) does finger 3 fold above the pads' plane. Measured in the jaw frame, at
+    the closed stop its pad sits 6-48 mm beside the jaw line, 4-14 mm below the TCP, on whatever
+    is being grasped; at the open stop it is farthest out, 42-78 mm beside the line and 5-15 mm
+    below the TCP. It stays open, and the conversion checks it as the hand part ``finger 3``
+    (:meth:`hand_parts`), so a grasp that would put it on the bin wall or a neighbour is refused.
     """
 
     name = "parallel"

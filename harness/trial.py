@@ -23,6 +23,9 @@ from harness.observation import Observation
 from policies.base import Policy
 
 NO_GRASP = "no_grasp"
+FLOOR_BAND_M = 0.004
+"""Heights this close above the bin floor are the floor: four times the D435i's error at the camera's
+height after :func:`harness.camera.denoise_depth` (3.4 mm RMS filtered to about 1 mm)."""
 POLICY_ERROR = "policy_error"
 
 
@@ -135,9 +138,13 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
                            planning_seconds=time.perf_counter() - start, observation=observation)
     planning = time.perf_counter() - start
-    # The harness's own perception reads heights from filtered depth when the camera is noisy.
+    # The harness's own perception reads heights from filtered depth when the camera is noisy, and
+    # takes what lies within the filtered error of the bin floor for the floor, as a robot that knows
+    # its bin's height does; otherwise the footprint checks would see the floor's noise as obstacles.
     perceived = observation if camera.noise is None else replace(observation, depth=denoise_depth(observation.depth))
     heights = surface_heights(perceived)
+    if camera.noise is not None:
+        heights[heights < scene.arena.floor_z + FLOOR_BAND_M] = scene.arena.floor_z
     index, conversion, rejections = select_grasp(
         candidates,
         lambda c: image_to_world(c, perceived, jaws, scene.arena.floor_z, settings, heights),

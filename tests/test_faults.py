@@ -103,8 +103,9 @@ def test_physics_divergence_mid_run_is_invalid_not_counted_and_the_scene_is_rebu
 
 
 def test_an_object_that_falls_through_the_bin_makes_the_attempt_invalid():
-    from harness.grasps import WorldGrasp
     from test_execution import _placed, _top
+
+    from harness.grasps import WorldGrasp
 
     scene = _placed([("056_tennis_ball", 0.0, 0.0)])
     adr = scene.qpos_adr[0]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from types import SimpleNamespace
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -23,31 +24,33 @@ from policies.base import Policy
 from policies.oracle import OraclePolicy
 from tests.test_execution import _placed
 
-
 # ------------------------------------------------------------ held between opposing jaws
 
 def _contacts(*pairs: tuple[int, int]) -> np.ndarray:
     return np.array(pairs, dtype=int).reshape(-1, 2)
 
 
-# geoms 0-2: pads of fingers 1, 2, 3; geom 3: a knuckle; geoms 4, 5: objects 0 and 1
-GEOM_OBJECT = np.array([-1, -1, -1, -1, 0, 1])
-PAD_FINGER = np.array([1, 2, 3, 0, 0, 0])
+# geoms 0-2: pads of fingers 1, 2, 3; geom 3: finger 1's knuckle; geom 4: finger 2's knuckle;
+# geom 5: the palm; geoms 6, 7: objects 0 and 1
+GEOM_OBJECT = np.array([-1, -1, -1, -1, -1, -1, 0, 1])
+GEOM_FINGER = np.array([1, 2, 3, 1, 2, 0, 0, 0])
 
 
 def test_held_needs_finger_1_against_finger_2_or_3():
-    assert held_between_jaws(_contacts((0, 4), (4, 1)), GEOM_OBJECT, PAD_FINGER) == {0: {1, 2}}
-    assert held_between_jaws(_contacts((4, 0), (2, 4)), GEOM_OBJECT, PAD_FINGER) == {0: {1, 3}}
+    assert held_between_jaws(_contacts((0, 6), (6, 1)), GEOM_OBJECT, GEOM_FINGER) == {0: {1, 2}}
+    assert held_between_jaws(_contacts((6, 0), (2, 6)), GEOM_OBJECT, GEOM_FINGER) == {0: {1, 3}}
+    # an enveloping grasp: the proximal links of opposing fingers
+    assert held_between_jaws(_contacts((3, 6), (4, 6)), GEOM_OBJECT, GEOM_FINGER) == {0: {1, 2}}
 
 
 def test_fingers_2_and_3_alone_are_one_jaw_not_a_grasp():
-    assert held_between_jaws(_contacts((1, 4), (2, 4)), GEOM_OBJECT, PAD_FINGER) == {}
+    assert held_between_jaws(_contacts((1, 6), (2, 6), (4, 6)), GEOM_OBJECT, GEOM_FINGER) == {}
 
 
-def test_a_knuckle_or_a_single_pad_does_not_hold():
-    assert held_between_jaws(_contacts((3, 4), (0, 4)), GEOM_OBJECT, PAD_FINGER) == {}
-    assert held_between_jaws(_contacts((0, 4), (1, 5)), GEOM_OBJECT, PAD_FINGER) == {}
-    assert held_between_jaws(_contacts(), GEOM_OBJECT, PAD_FINGER) == {}
+def test_a_single_finger_or_the_palm_does_not_hold():
+    assert held_between_jaws(_contacts((3, 6), (0, 6), (5, 6)), GEOM_OBJECT, GEOM_FINGER) == {}
+    assert held_between_jaws(_contacts((0, 6), (1, 7)), GEOM_OBJECT, GEOM_FINGER) == {}
+    assert held_between_jaws(_contacts(), GEOM_OBJECT, GEOM_FINGER) == {}
 
 
 # ------------------------------------------------------------ the judgement in physics
@@ -164,7 +167,7 @@ def test_in_household150_a_no_grasp_step_uses_one_of_the_objects_trials(tmp_path
 class Spy(Policy):
     name = "spy"
     inputs = "depth"
-    seen: list = []
+    seen: ClassVar[list] = []
 
     def plan(self, observation, jaws, ground_truth=None):
         Spy.seen.append(ground_truth)

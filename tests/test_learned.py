@@ -11,8 +11,8 @@ import torch
 
 from harness import protocols
 from harness.campaign import run_campaign
-from harness.results import FAILURE_TYPES
 from harness.errors import HarnessError
+from harness.results import FAILURE_TYPES
 from harness.runner import SetSpec
 from policies.learned import build_network, load_checkpoint
 from policies.registry import make_policy

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from harness.campaign import run_campaign
+from harness.results import FAILURE_TYPES
 from harness.errors import HarnessError
 from harness import protocols
 from harness.runner import SetSpec
@@ -46,7 +47,7 @@ def test_every_policy_runs_end_to_end_in_smoke(tmp_path, policy, gripper):
     protocol = protocols.load("smoke", {"max_attempts": "4"})
     result = run_campaign([SetSpec(protocol, policy, gripper, "known", 0)], tmp_path / "run", show_progress=False)
     assert 1 <= len(result.trials) <= 4
-    assert set(result.trials["outcome"]) <= {"success", "blocked", "pushed", "dropped", "empty", "multiple", "no_grasp"}
+    assert set(result.trials["outcome"]) <= {"success", *FAILURE_TYPES} - {"invalid", "policy_error"}
 
 
 def test_policies_command_lists_them(capsys):
