@@ -81,7 +81,8 @@ def seen_in_training(specs: list[SetSpec]) -> list[str]:
         shared = assets.shared_families(training, [o.name for o in assets.load_object_set(group).objects])
         if shared:
             notes.append(f"{specs[0].policy}'s weights were trained on set {trained_on!r}, which shares "
-                         f"{len(shared)} YCB families with {group!r} ({', '.join(shared)}): those objects are not novel")
+                         f"{len(shared)} YCB families with {group!r} ({', '.join(shared)}): those objects were seen "
+                         "in training")
     return notes
 
 

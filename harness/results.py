@@ -168,7 +168,7 @@ def write_manifest(out: Path, data: dict) -> Path:
 def short_of_quota_note(row, separator: str = " ") -> str:
     """``"<sep>N short of quota"`` for a summary row with objects below quota, else ``""``."""
     short = getattr(row, "objects_short_of_quota", 0)
-    if not isinstance(short, (int, float)) or math.isnan(short) or not short:
+    if not isinstance(short, (int, float, np.number)) or math.isnan(short) or not short:
         return ""
     return f"{separator}{int(short)} short of quota"
 
