@@ -283,7 +283,8 @@ class Executor:
         wall_start, sim_start = time.perf_counter(), self.scene.time
         if target is None:
             target = self.target_under(grasp.point)
-        self.record = AttemptRecord(outcome=Outcome.EMPTY, target=self.scene.objects[target].name if target is not None else None)
+        self.record = AttemptRecord(outcome=Outcome.EMPTY,
+                                    target=self.scene.objects[target].name if target is not None else None)
         self._seen: set[tuple[str, str, str]] = set()
         self._seen_geoms: dict[str, np.ndarray] = {}
         start_positions = np.array([self.scene.object_position(i) for i in range(len(self.scene.objects))])

@@ -53,7 +53,8 @@ def paper_layout(table: str, summary: pd.DataFrame) -> pd.DataFrame:
                 ours = (f"{100 * c.success_rate:.2f} [{100 * c.ci95_low:.1f}-{100 * c.ci95_high:.1f}] n={c.steps}; "
                         f"executed {100 * c.executed_success_rate:.2f} n={c.executed}")
                 short = getattr(c, "short_of_quota", "")
-                ours += f"; short of quota: {short}" if isinstance(short, str) and short else results.short_of_quota_note(c, "; ")
+                named = isinstance(short, str) and short
+                ours += f"; short of quota: {short}" if named else results.short_of_quota_note(c, "; ")
                 row[label] = ours + (f" (paper {paper:.2f})" if paper is not None else "")
             rows.append(row)
     return pd.DataFrame(rows)

@@ -36,7 +36,8 @@ COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
     "object", "target", "consecutive_failures", "grasp_u", "grasp_v", "grasp_theta", "grasp_width_px", "confidence",
     "world_x", "world_y", "world_z", "world_yaw", "opening_m", "depth_m", "outcome", "failure_type", "counted",
-    "credited", "judged", "held_after_lift", "transported", "replaced", "retired", "privileged", "detail", "sim_seconds", "planning_seconds", "wall_seconds",
+    "credited", "judged", "held_after_lift", "transported", "replaced", "retired", "privileged", "detail",
+    "sim_seconds", "planning_seconds", "wall_seconds",
 ]
 TIMING_COLUMNS = ("planning_seconds", "wall_seconds")
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION

@@ -200,3 +200,32 @@ def test_depth_noise_is_on_in_every_protocol_and_has_the_d435i_error_at_the_came
     error = DepthNoise().apply(depth, np.random.default_rng(0)) - depth
     assert 0.0030 < error.std() < 0.0038  # 3.4 mm RMS at 0.85 m
     assert not protocols.load("single", {"depth_noise": "false"}).depth_noise
+
+
+@pytest.mark.slow
+def test_rows_record_the_target_the_hold_and_the_judged_object(tmp_path):
+    protocol = protocols.load("smoke", {"successes_per_object": "1"})
+    result = run_campaign([SetSpec(protocol, "oracle", "three-finger", "known", 0)], tmp_path / "run",
+                          show_progress=False)
+    trials = pd.read_csv(tmp_path / "run" / "trials.csv", keep_default_na=False, dtype=str)
+    assert {"target", "held_after_lift", "judged", "privileged"} <= set(trials.columns)
+    successes = trials[trials["outcome"] == "success"]
+    assert len(successes) == len(result.trials[result.trials["outcome"] == "success"]) >= 1
+    for row in successes.itertuples():
+        assert row.target == row.judged == row.credited == row.object
+        name, fingers = row.held_after_lift.split(":")
+        assert name == row.object and "1" in fingers.split("+")
+        assert float(row.world_z) >= float(row.depth_m)  # the grasp point's surface, the TCP's depth
+    assert (successes["world_z"].astype(float) > successes["depth_m"].astype(float)).any()
+
+
+def test_the_paper_layout_names_the_objects_short_of_quota_beside_both_rates():
+    from harness.reproduce import paper_layout
+
+    summary = pd.DataFrame([{"protocol": "single", "gripper": "parallel", "group": "known", "steps": 50,
+                             "success_rate": 0.4, "ci95_low": 0.3, "ci95_high": 0.5, "executed": 25,
+                             "executed_success_rate": 0.8, "objects_short_of_quota": 1,
+                             "short_of_quota": "051_large_clamp 7/10"}])
+    cell = paper_layout("table5", summary).iloc[0]["M=1"]
+    assert cell.startswith("40.00 [30.0-50.0] n=50; executed 80.00 n=25; short of quota: 051_large_clamp 7/10")
+    assert "(paper 99.50)" in cell

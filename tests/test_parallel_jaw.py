@@ -60,7 +60,8 @@ def test_a_neighbour_that_only_a_side_finger_lands_on_is_refused_naming_it():
 
 
 def test_the_parts_are_measured_from_the_compiled_hands():
-    for name, fingers in (("parallel", {"finger 1", "finger 2", "finger 3"}), ("three-finger", {"finger 1", "finger 2", "finger 3"})):
+    for name in ("parallel", "three-finger"):
+        fingers = {"finger 1", "finger 2", "finger 3"}
         gripper = make_gripper(name)
         Scene([], gripper=gripper)
         jaws = gripper.jaws()
