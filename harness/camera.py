@@ -46,13 +46,27 @@ class DepthNoise:
         return noisy.astype(np.float32)
 
 
-def denoise_depth(depth: np.ndarray, size: int = 5) -> np.ndarray:
-    """A separable median (rows, then columns) over ``size`` pixels: what a grasp pipeline does to
-    stereo depth before it reads surface heights, as the RealSense SDK's spatial filter does. It
-    keeps object edges (a mean would smear them) and cuts the D435i's error about threefold."""
-    from scipy.ndimage import median_filter
+def denoise_depth(depth: np.ndarray) -> np.ndarray:
+    """A separable 5-pixel median (rows, then columns): what a grasp pipeline does to stereo depth
+    before it reads surface heights, as the RealSense SDK's spatial filter does. It keeps object
+    edges (a mean would smear them) and cuts the D435i's error about threefold."""
+    return _median5(_median5(depth, axis=1), axis=0)
 
-    return median_filter(median_filter(depth, (1, size), mode="nearest"), (size, 1), mode="nearest")
+
+def _median5(image: np.ndarray, axis: int) -> np.ndarray:
+    """Median of each pixel and its two neighbours either side along ``axis`` (edges repeated), by
+    min/max alone: median(a, b, c, d, e) = median(e, max(min(a, b), min(c, d)), min(max(a, b), max(c, d)))."""
+    padded = np.pad(image, [(2, 2) if k == axis else (0, 0) for k in range(image.ndim)], mode="edge")
+    size = image.shape[axis]
+    window = [slice(None)] * image.ndim
+    shifted = []
+    for offset in range(5):
+        window[axis] = slice(offset, offset + size)
+        shifted.append(padded[tuple(window)])
+    a, b, c, d, e = shifted
+    low = np.maximum(np.minimum(a, b), np.minimum(c, d))
+    high = np.minimum(np.maximum(a, b), np.maximum(c, d))
+    return np.maximum(np.minimum(low, high), np.minimum(np.maximum(low, high), e))
 
 
 class OverheadCamera:

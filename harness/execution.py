@@ -80,8 +80,9 @@ class AttemptRecord:
     transported: list[str] = field(default_factory=list)
     """Objects at rest in the receptacle after the attempt."""
     held_after_close: list[str] = field(default_factory=list)
-    held_after_lift: dict[str, list[int]] = field(default_factory=dict)
-    """Objects held between opposing jaws at the end of the lift: name -> the fingers that touch it."""
+    held_after_lift: dict[str, list[str]] = field(default_factory=dict)
+    """Objects held between opposing jaws at the end of the lift: name -> what of the fingers touches
+    it (``pad 1``, ``link 2``: a pad, or a finger's link in an enveloping grasp)."""
     held_at_receptacle: list[str] = field(default_factory=list)
     """Objects still held between opposing jaws when the hand has lowered over the receptacle."""
     judged: str | None = None
@@ -253,6 +254,15 @@ class Executor:
         self.record.hold_slip_m = float(np.linalg.norm(end - start))
         return True
 
+    def _touching(self, index: int) -> list[str]:
+        """What of the active fingers touches an object: ``pad N`` or ``link N``."""
+        pairs = self.scene.data.contact.geom
+        hand = self._geom_finger[pairs] > 0
+        on_object = self.scene.geom_object[pairs[:, ::-1]] == index
+        geoms = pairs[hand & on_object]
+        pads = set(self.gripper.pad_geoms.tolist())
+        return sorted({f"{'pad' if g in pads else 'link'} {self._geom_finger[g]}" for g in geoms.tolist()})
+
     def _held(self) -> dict[int, set[int]]:
         return held_between_jaws(self.scene.data.contact.geom, self.scene.geom_object, self._geom_finger)
 
@@ -354,7 +364,7 @@ class Executor:
         lift = np.array([*grasp_wrist[:2], config.lift_height - offset[2], hand_yaw])
         self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
         lifted = self._held()
-        self.record.held_after_lift = {names[i]: sorted(fingers) for i, fingers in sorted(lifted.items())}
+        self.record.held_after_lift = {names[i]: self._touching(i) for i in sorted(lifted)}
         if self.hold_seconds > 0 and lifted:
             self._phase("hold", lambda: self._hold(lift, min(lifted)))
         receptacle = scene.arena.receptacle_centre

@@ -391,8 +391,8 @@ class SetRunner:
             "failure_type": "" if success else result.outcome,
             "counted": counted, "credited": credited or "",
             "judged": (attempt.judged or "") if attempt else "",
-            "held_after_lift": ";".join(f"{name}:{'+'.join(map(str, fingers))}"
-                                        for name, fingers in attempt.held_after_lift.items()) if attempt else "",
+            "held_after_lift": ";".join(f"{name}:{'+'.join(parts)}"
+                                        for name, parts in attempt.held_after_lift.items()) if attempt else "",
             "transported": ";".join(attempt.transported) if attempt else "",
             "replaced": ";".join(replaced), "retired": ";".join(retired),
             "privileged": bool(getattr(self.policy, "needs_ground_truth", False)),

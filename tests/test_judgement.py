@@ -74,7 +74,8 @@ def test_the_target_is_the_object_under_the_grasp_pixel_and_success_records_the_
     assert brick_grasp.outcome == "success", brick_grasp.detail
     record = brick_grasp.attempt
     assert brick_grasp.target == record.target == record.judged == "061_foam_brick"
-    assert 1 in record.held_after_lift["061_foam_brick"] and set(record.held_after_lift["061_foam_brick"]) & {2, 3}
+    touching = record.held_after_lift["061_foam_brick"]
+    assert "pad 1" in touching and {"pad 2", "pad 3"} & set(touching)
     assert record.held_at_receptacle == ["061_foam_brick"]
 
 
@@ -213,8 +214,8 @@ def test_rows_record_the_target_the_hold_and_the_judged_object(tmp_path):
     assert len(successes) == len(result.trials[result.trials["outcome"] == "success"]) >= 1
     for row in successes.itertuples():
         assert row.target == row.judged == row.credited == row.object
-        name, fingers = row.held_after_lift.split(":")
-        assert name == row.object and "1" in fingers.split("+")
+        name, parts = row.held_after_lift.split(":")
+        assert name == row.object and {"pad 1", "link 1"} & set(parts.split("+"))
         assert float(row.world_z) >= float(row.depth_m)  # the grasp point's surface, the TCP's depth
     assert (successes["world_z"].astype(float) > successes["depth_m"].astype(float)).any()
 
@@ -229,3 +230,17 @@ def test_the_paper_layout_names_the_objects_short_of_quota_beside_both_rates():
     cell = paper_layout("table5", summary).iloc[0]["M=1"]
     assert cell.startswith("40.00 [30.0-50.0] n=50; executed 80.00 n=25; short of quota: 051_large_clamp 7/10")
     assert "(paper 99.50)" in cell
+
+
+def test_the_depth_filter_is_a_separable_5_pixel_median_that_keeps_edges():
+    from scipy.ndimage import median_filter
+
+    from harness.camera import denoise_depth
+
+    depth = np.random.default_rng(3).normal(0.85, 0.003, (60, 80)).astype(np.float32)
+    expected = median_filter(median_filter(depth, (1, 5), mode="nearest"), (5, 1), mode="nearest")
+    np.testing.assert_array_equal(denoise_depth(depth), expected)
+    step = np.full((40, 40), 0.85, np.float32)
+    step[:, 20:] = 0.80  # an object's edge: a median keeps it where a mean would smear it
+    np.testing.assert_array_equal(denoise_depth(step), step)
+    assert denoise_depth(depth).std() < depth.std() / 2
