@@ -142,11 +142,14 @@ class Executor:
         ngeom = scene.model.ngeom
         self._is_hand = np.zeros(ngeom, bool)
         self._is_hand[self.gripper.geom_ids] = True
-        self._hand_part = {int(g): part for g, part in zip(self.gripper.geom_ids, self.gripper.geom_parts())}
-        self._geom_finger = np.zeros(ngeom, int)
-        for geom, part in self._hand_part.items():
-            finger = int(part.split()[-1]) if part.startswith("finger") else 0
-            self._geom_finger[geom] = finger if finger in self.gripper.pad_fingers else 0
+        self._parts = ["palm", *sorted({p for p in self.gripper.geom_parts() if p != "palm"})]
+        self._part_of = np.zeros(ngeom, int)
+        """Index into ``_parts`` of each hand geom (0, the palm, for every other geom too)."""
+        self._part_of[self.gripper.geom_ids] = [self._parts.index(p) for p in self.gripper.geom_parts()]
+        active = {f"finger {f}": f for f in self.gripper.pad_fingers}
+        finger_of_part = np.array([active.get(part, 0) for part in self._parts])
+        self._geom_finger = finger_of_part[self._part_of]
+        """The active finger each geom belongs to (0: not an active finger's, e.g. the palm or a frozen finger)."""
         self._geom_names: dict[int, str] = {}
 
     # ------------------------------------------------------------ low level
@@ -176,15 +179,16 @@ class Executor:
             return
         pairs, hand = pairs[mixed], hand[mixed]
         others, parts = pairs[~hand], pairs[hand]  # per contact: the world's geom, the hand's geom
+        parts = self._part_of[parts]
         seen = self._seen_geoms.get(phase)
         if seen is None:
-            seen = self._seen_geoms[phase] = np.zeros((len(self._is_hand), len(self._is_hand)), bool)
+            seen = self._seen_geoms[phase] = np.zeros((len(self._is_hand), len(self._parts)), bool)
         fresh = ~seen[others, parts]
         if not fresh.any():
             return
         seen[others[fresh], parts[fresh]] = True
         for other, part in sorted(set(zip(others[fresh].tolist(), parts[fresh].tolist()))):
-            entry = (phase, self._geom_label(other), self._hand_part[part])
+            entry = (phase, self._geom_label(other), self._parts[part])
             if entry not in self._seen:
                 self._seen.add(entry)
                 self.record.contacts.append(entry)
