@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import trimesh
 
-from harness.errors import AssetError, ObjectSetError
+from harness.contract import AssetError, ObjectSetError
 
 if TYPE_CHECKING:
     from dm_control import mjcf

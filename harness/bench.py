@@ -270,9 +270,8 @@ def network_figures(repeats: int = 10) -> dict:
     """Parameters and CPU milliseconds per inference (batch 1, no_grad) at each network's input size."""
     import torch
 
-    from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
-
     from policies.learned import COMPACT, cpu_has_bf16_matrix_units
+    from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
 
     compact = dict(COMPACT)
     backbone = compact.pop("backbone")

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from harness import gl
-from harness.observation import Observation
+from harness.contract import Observation
 from harness.scene import CAMERA_NAME, Scene
 
 # MuJoCo cameras look along their -z axis with +y up; OpenCV cameras look along +z with +y down.

@@ -18,9 +18,10 @@ from pathlib import Path
 import pandas as pd
 
 from harness import results
-from harness.errors import HarnessError
+from harness.contract import HarnessError, Policy, Provenance
 from harness.protocols import Protocol
 from harness.runner import SetSpec, check_output_folder, run_set
+from policies.registry import make_policy
 
 
 @dataclass
@@ -43,53 +44,32 @@ def expected_attempts(spec: SetSpec) -> int:
     return min(protocol.max_attempts, protocol.rounds)
 
 
-def _policy_notes(specs: list[SetSpec]) -> list[str]:
-    """What a reader of the tables must know about how the policy met the gripper."""
-    from policies.registry import available
-
+def policy_notes(specs: list[SetSpec], policy: Policy) -> list[str]:
+    """What a reader of the tables must know about how the policy met the gripper and the objects."""
     notes = []
-    policy = available().get(specs[0].policy)
-    plans_for = getattr(policy, "plans_for", None)
     for gripper in sorted({s.gripper for s in specs}):
-        if plans_for and gripper != plans_for:
-            notes.append(f"{specs[0].policy} plans {plans_for}-jaw grasps; with the {gripper} gripper they are "
+        if policy.plans_for and gripper != policy.plans_for:
+            notes.append(f"{specs[0].policy} plans {policy.plans_for}-jaw grasps; with the {gripper} gripper they are "
                          "executed as such (the single finger on one side, the finger pair on the other)")
-    return notes + seen_in_training(specs)
+    return notes + seen_in_training(specs[0].policy, policy.provenance(), sorted({s.group for s in specs}))
 
 
-def seen_in_training(specs: list[SetSpec]) -> list[str]:
-    """For a learned policy: the evaluated groups that share YCB families with its weights' training
-    set (from the weights' card), which makes those objects seen, not novel."""
+def seen_in_training(name: str, provenance: Provenance, groups: list[str]) -> list[str]:
+    """The evaluated groups that share YCB families with the set the policy's weights were trained on
+    (their card says which), which makes those objects seen, not novel."""
     from harness import assets
 
-    weights = dict(specs[0].policy_options).get("weights")
-    if weights is None:
-        from policies.learned import WEIGHTS_DIR
-        from policies.registry import available
-
-        kind = getattr(available().get(specs[0].policy), "kind", None)
-        weights = str(WEIGHTS_DIR / f"{kind}.pt") if kind else None
-    card_path = Path(weights).with_suffix(".card.json") if weights else None
-    if card_path is None or not card_path.exists():
+    if not provenance.trained_on:
         return []
-    trained_on = json.loads(card_path.read_text()).get("data_spec", {}).get("set_name")
-    if not trained_on:
-        return []
-    training = [o.name for o in assets.load_object_set(trained_on).objects]
+    training = [o.name for o in assets.load_object_set(provenance.trained_on).objects]
     notes = []
-    for group in sorted({s.group for s in specs}):
+    for group in groups:
         shared = assets.shared_families(training, [o.name for o in assets.load_object_set(group).objects])
         if shared:
-            notes.append(f"{specs[0].policy}'s weights were trained on set {trained_on!r}, which shares "
+            notes.append(f"{name}'s weights were trained on set {provenance.trained_on!r}, which shares "
                          f"{len(shared)} YCB families with {group!r} ({', '.join(shared)}): those objects were seen "
                          "in training")
     return notes
-
-
-def _privileged(policy: str) -> bool:
-    from policies.registry import available
-
-    return bool(getattr(available().get(policy), "needs_ground_truth", False))
 
 
 def _count_rows(out: Path, set_ids: list[str]) -> tuple[int, int]:
@@ -118,8 +98,7 @@ def _check_resume(out: Path, manifest: dict) -> None:
 
 
 def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str = "local", resume: bool = False,
-                 weights: dict[str, str] | None = None, show_progress: bool = True,
-                 snapshots: str = "none") -> CampaignResult:
+                 show_progress: bool = True, snapshots: str = "none") -> CampaignResult:
     from tqdm import tqdm
 
     if not specs:
@@ -129,8 +108,9 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     set_ids = [s.set_id for s in specs]
     if len(set(set_ids)) != len(set_ids):
         raise HarnessError("two sets have the same id; give each a different seed, gripper or group")
-    manifest = results.manifest(protocols, set_ids, sorted({s.seed for s in specs}), specs[0].policy, weights or {},
-                                sys.argv, _policy_notes(specs), privileged=_privileged(specs[0].policy))
+    policy = make_policy(specs[0].policy, **dict(specs[0].policy_options))  # bad names or weights fail here
+    manifest = results.manifest(protocols, set_ids, sorted({s.seed for s in specs}), specs[0].policy,
+                                policy.provenance(), sys.argv, policy_notes(specs, policy), policy.needs_ground_truth)
     if resume:
         _check_resume(out, manifest)
     results.write_manifest(out, manifest)

@@ -13,7 +13,7 @@ from functools import partial
 from pathlib import Path
 
 from harness import assets
-from harness.errors import HarnessError
+from harness.contract import HarnessError
 
 DEFAULT_SETS = ("train", "known", "unknown", "common", "adversarial")
 
@@ -173,10 +173,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not sep or not key:
             raise HarnessError(f"--policy-option {text!r}: expected KEY=VALUE, e.g. candidates=peaks")
         options += ((key, value),)
-    policy = make_policy(args.policy, **dict(options))  # bad names or weights fail here, before any work
-    weights = {policy.weights: getattr(policy, "weights_sha256", "")} if policy.weights else {}
-    if hasattr(policy, "precision"):
-        weights["inference_precision"] = policy.precision
+    make_policy(args.policy, **dict(options))  # bad names, options or weights fail here, before any work
     grippers = sorted(GRIPPERS) if args.gripper == "all" else [args.gripper]
     for gripper in grippers:
         if gripper not in GRIPPERS:
@@ -190,7 +187,7 @@ def cmd_run(args: argparse.Namespace) -> int:
              for g in grippers for group in groups for seed in seeds]
     out = Path(args.out or f"results/{protocol.name}-{args.policy}")
     result = run_campaign(specs, out, workers=args.workers, backend=args.backend, resume=args.resume,
-                          snapshots=args.snapshots, weights=weights)
+                          snapshots=args.snapshots)
     _print_summary(result.summary)
     for note in json.loads((out / "manifest.json").read_text()).get("notes", []):
         print(f"note: {note}")
@@ -226,13 +223,10 @@ def cmd_policies(args: argparse.Namespace) -> int:
 
     from policies.registry import available
 
-    from policies.learned import WEIGHTS_DIR
-
     table = Table("policy", "representation", "input", "weights", "from", title="policies")
     for name, cls in sorted(available().items()):
-        weights = "-"
-        if getattr(cls, "kind", None):
-            default = WEIGHTS_DIR / f"{cls.kind}.pt"
+        weights, default = "-", cls.default_weights()
+        if default is not None:
             weights = str(default) if default.exists() else f"missing ({default.name}); use --weights"
         table.add_row(name, cls.representation, cls.inputs, weights, cls.__module__)
     Console(width=max(120, shutil.get_terminal_size().columns)).print(table)
@@ -240,7 +234,7 @@ def cmd_policies(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset_generate(args: argparse.Namespace) -> int:
-    from harness import dataset
+    from harness.learning import dataset
 
     spec = dataset.DatasetSpec(args.set, args.scenes, args.seed, args.min_objects, args.max_objects, args.gripper,
                                args.evaluation_only)
@@ -257,7 +251,7 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset_show(args: argparse.Namespace) -> int:
-    from harness import dataset
+    from harness.learning import dataset
 
     dataset.read_manifest(Path(args.dir))
     path = dataset.scene_path(Path(args.dir), args.index)
@@ -270,7 +264,7 @@ def cmd_dataset_show(args: argparse.Namespace) -> int:
 
 
 def cmd_dataset_precision(args: argparse.Namespace) -> int:
-    from harness.label_precision import measure, summarize
+    from harness.learning.label_precision import measure, summarize
 
     rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed)
     out = Path(args.out)
@@ -282,7 +276,7 @@ def cmd_dataset_precision(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from policies.training import Recipe, train
+    from harness.learning.training import Recipe, train
 
     recipe = Recipe(args.policy, **{k: v for k, v in {
         "backbone": args.backbone, "channels": args.channels, "epochs": args.epochs, "batch_size": args.batch_size,
@@ -298,8 +292,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from harness import dataset
-    from policies.metrics import detection_metric
+    from harness.learning import dataset
+    from harness.learning.metrics import detection_metric
     from policies.registry import make_policy
 
     options = {"weights": args.weights} if args.weights else {}
@@ -308,9 +302,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     policy = make_policy(args.policy, **options)
     manifest = dataset.read_manifest(Path(args.data))
     files = dataset.scene_files(Path(args.data), args.split)
-    jaws = dataset.jaw_geometry(manifest["spec"].get("gripper", "three-finger"))
+    jaws = dataset.stored_jaws(Path(args.data))
     result = detection_metric(policy, files, jaws, symmetric=policy.representation == "rectangle")
-    print(f"{args.policy} ({getattr(policy, 'precision', '')}) on {args.data} ({args.split}, set {manifest['spec']['set_name']}): "
+    print(f"{args.policy} ({policy.provenance().precision}) on {args.data} ({args.split}, set {manifest['spec']['set_name']}): "
           f"top-1 correct {100 * result['top1_correct']:.1f} % of {result['scenes']} scenes, "
           f"{result['no_candidate']} with no candidate above 0.5")
     return 0

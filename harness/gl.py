@@ -10,7 +10,7 @@ from __future__ import annotations
 import ctypes.util
 import os
 
-from harness.errors import RenderingError
+from harness.contract import RenderingError
 
 _LIBRARIES = {"egl": "EGL", "osmesa": "OSMesa"}
 INSTALL_HINT = (

@@ -17,7 +17,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.observation import Observation, pixel_to_camera_point, transform_points, world_heights
+from harness.contract import (
+    ImageGrasp,
+    JawGeometry,
+    Observation,
+    pixel_to_camera_point,
+    surface_heights,
+    transform_points,
+)
 
 
 @dataclass(frozen=True)
@@ -37,64 +44,6 @@ class WorldGrasp:
     """Height of the TCP (the pads' centres) when the fingers close, metres."""
     width: float = 0.0
     """The grasp width the policy asked for, metres."""
-
-
-@dataclass(frozen=True)
-class ImageGrasp:
-    """A grasp in the image: the common form that every representation converts to."""
-
-    u: float
-    v: float
-    theta: float
-    width_px: float
-    jaw_sizes_px: tuple[float, float] | None = None
-    """(d1, d2) footprints across the jaw axis in pixels; None: the gripper's own, mapped by depth."""
-    confidence: float = 1.0
-
-
-@dataclass(frozen=True, eq=False)  # arrays: compared and hashed by identity
-class HandPart:
-    """The underside of one part of the hand below the palm, as the descending hand presents it.
-
-    Cells of a grid in the jaw frame (x along the arrow toward the d1 jaw, y to its left, origin at
-    the TCP), each with the height of the part's lowest point over it relative to the TCP, tabulated
-    against the pad gap because the fingers move with it. The pads that hold objects are checked by
-    the jaw footprints; these are the rest (knuckles, a frozen finger), which eq. 11 and the d1/d2
-    footprints do not see (``KinovaParallel``'s frozen finger 3 hangs 45-77 mm beside the jaw line).
-    """
-
-    name: str
-    """What the hand calls it in records (``finger 3``)."""
-    openings: np.ndarray
-    """Pad gaps the cells were measured at, ascending, metres."""
-    cells: np.ndarray
-    """(openings, cells, 3): jaw-frame x, y of each cell's centre and the part's lowest z over it
-    (NaN for padding where an opening has fewer cells)."""
-
-    def at(self, opening: float) -> np.ndarray:
-        """Cells at a pad gap: the union of the two tabulated gaps around it, so never fewer."""
-        upper = int(np.clip(np.searchsorted(self.openings, opening), 0, len(self.openings) - 1))
-        lower = max(upper - 1, 0)
-        cells = self.cells[[lower, upper]].reshape(-1, 3)
-        return cells[np.isfinite(cells[:, 2])]
-
-
-@dataclass(frozen=True)
-class JawGeometry:
-    """What the conversion needs to know of a gripper (all metres)."""
-
-    d1: float
-    d2: float
-    jaw_thickness: float
-    max_opening: float
-    reach_below_tcp: float
-    """How far the pads reach below the TCP."""
-    palm_clearance: float = math.inf
-    """Height of the palm's lowest point above the TCP."""
-    opening_margin: float = 0.02
-    """Pre-grasp gap beyond the grasp width."""
-    parts: tuple[HandPart, ...] = ()
-    """Every other part of the hand that reaches below the palm, measured from the compiled model."""
 
 
 @dataclass(frozen=True)
@@ -160,13 +109,6 @@ def _part_lowest_tcp(cells: np.ndarray, heights: np.ndarray, centre: np.ndarray,
         return math.inf
     clearance = heights[rows, cols] - cells[:, 2]
     return float(np.nanmax(clearance)) if np.isfinite(clearance).any() else -math.inf
-
-
-def surface_heights(observation: Observation) -> np.ndarray:
-    """World height of the surface seen at every pixel (NaN where depth is missing)."""
-    heights = world_heights(observation.depth, observation.intrinsics, observation.camera_pose)
-    heights[~(observation.depth > 0)] = np.nan
-    return heights
 
 
 def eq11_screen(grasps: list[ImageGrasp], observation: Observation, floor_z: float,

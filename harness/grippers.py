@@ -24,8 +24,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from harness.errors import HarnessError
-from harness.grasps import HandPart, JawGeometry
+from harness.contract import HandPart, HarnessError, JawGeometry
 
 WRIST_JOINTS = ("x", "y", "z", "yaw", "pitch", "roll")
 HAND_MOUNT_QUAT = (0.0, 1.0, 0.0, 0.0)

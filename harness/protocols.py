@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from harness.errors import HarnessError
+from harness.contract import HarnessError
 
 PROTOCOLS_DIR = Path(__file__).resolve().parent.parent / "protocols"
 KINDS = ("quota", "attempts", "clear")

@@ -9,7 +9,7 @@ import pandas as pd
 from harness import protocols as protocol_files
 from harness import results
 from harness.campaign import run_campaign
-from harness.errors import HarnessError
+from harness.contract import HarnessError
 from harness.runner import SetSpec
 
 TABLES = {

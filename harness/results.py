@@ -6,6 +6,7 @@ rebuilds the same tables that a run printed.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from harness.contract import Provenance
 from harness.protocols import Protocol
 
 FAILURE_TYPES = ("blocked", "pushed", "dropped", "empty", "unheld", "wrong_object", "multiple", "no_grasp",
@@ -135,7 +137,7 @@ def git_commit() -> str:
 
 
 def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int], policy: str,
-             weights: dict[str, str], command: list[str], notes: list[str] | None = None,
+             provenance: Provenance, command: list[str], notes: list[str] | None = None,
              privileged: bool = False) -> dict:
     """``privileged``: the policy declares ``needs_ground_truth`` (an oracle); every table marks it."""
     from harness import __version__
@@ -147,7 +149,7 @@ def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int
         "command": command,
         "policy": policy,
         "privileged": privileged,
-        "policy_weights_sha256": weights,
+        "policy_provenance": dataclasses.asdict(provenance),
         "seeds": seeds,
         "sets": set_ids,
         "protocols": {name: {"file": str(p.source), "sha256": p.sha256, "text": p.text,

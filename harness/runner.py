@@ -23,13 +23,13 @@ import numpy as np
 
 from harness import assets
 from harness.camera import DepthNoise, OverheadCamera
-from harness.errors import HarnessError, SceneError
+from harness.contract import HarnessError, Policy, SceneError
 from harness.execution import Executor, Outcome
 from harness.grasps import ConversionSettings
 from harness.grippers import make_gripper
 from harness.protocols import Protocol
 from harness.scene import Scene
-from harness.seeding import DEPTH_NOISE, stream
+from harness.seeding import DEPTH_NOISE, POLICY, stream
 from harness.trial import NO_GRASP, TrialResult, run_trial
 
 COLUMNS = [
@@ -87,7 +87,7 @@ def _atomic_write(path: Path, data: bytes) -> None:
 class SetRunner:
     """Runs one set to its end, or resumes it from its checkpoint."""
 
-    def __init__(self, spec: SetSpec, out: Path, policy_factory: Callable[[], object],
+    def __init__(self, spec: SetSpec, out: Path, policy_factory: Callable[[], Policy],
                  on_row: Callable[[dict], None] | None = None, snapshots: str = "none") -> None:
         self.spec, self.protocol = spec, spec.protocol
         self.snapshots = snapshots
@@ -271,6 +271,7 @@ class SetRunner:
             # Paper B: every trial of an object starts from a fresh random pose.
             self._drop(sorted(scene.active))
         target = next(iter(scene.active)) if len(scene.active) == 1 else None
+        self.policy.reset(stream(POLICY, self.spec.seed, self.counters.attempt))
         result = run_trial(self.executor, self.camera, self.policy, target=target,
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
@@ -395,7 +396,7 @@ class SetRunner:
                                         for name, parts in attempt.held_after_lift.items()) if attempt else "",
             "transported": ";".join(attempt.transported) if attempt else "",
             "replaced": ";".join(replaced), "retired": ";".join(retired),
-            "privileged": bool(getattr(self.policy, "needs_ground_truth", False)),
+            "privileged": self.policy.needs_ground_truth,
             "detail": "; ".join(text for text in (result.detail, "" if success or not result.rejections
                                                   else "refused first: " + "; ".join(result.rejections[:2])) if text)[:300],
             "sim_seconds": _num(attempt.sim_seconds if attempt else 0.0),

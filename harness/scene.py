@@ -20,8 +20,7 @@ import numpy as np
 from dm_control import mjcf
 
 from harness import assets as asset_lib
-from harness.errors import ObjectSetError, SceneError
-from harness.observation import CameraIntrinsics, GroundTruth
+from harness.contract import CameraIntrinsics, GroundTruth, ObjectSetError, SceneError
 from harness.physics import DEFAULT_PHYSICS, PhysicsOptions
 
 if TYPE_CHECKING:

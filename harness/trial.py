@@ -17,10 +17,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from harness.camera import OverheadCamera, denoise_depth
+from harness.contract import ImageGrasp, Observation, Policy, surface_heights
 from harness.execution import AttemptRecord, Executor
-from harness.grasps import Conversion, ConversionSettings, ImageGrasp, eq11_screen, image_to_world, surface_heights
-from harness.observation import Observation
-from policies.base import Policy
+from harness.grasps import Conversion, ConversionSettings, eq11_screen, image_to_world
 
 NO_GRASP = "no_grasp"
 FLOOR_BAND_M = 0.004
@@ -188,7 +187,7 @@ def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: st
     Returns the result, the scene and the recorder (if ``recorder_factory`` made one).
     """
     from harness import assets
-    from harness.errors import ObjectSetError
+    from harness.contract import ObjectSetError
     from harness.grippers import make_gripper
     from harness.scene import Scene
 

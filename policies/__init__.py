@@ -1,4 +1,4 @@
 """Grasp policies: the policy interface, the grasp representations and their networks.
 
-Policies receive a :class:`harness.observation.Observation` and never touch MuJoCo.
+Policies receive a :class:`harness.contract.Observation` and never touch MuJoCo.
 """

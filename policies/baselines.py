@@ -11,9 +11,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from harness.grasps import ImageGrasp, JawGeometry, surface_heights
-from harness.observation import GroundTruth, Observation
-from policies.base import Policy
+from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, Policy, surface_heights
 
 ABOVE_FLOOR_M = 0.006
 """A pixel more than this above the estimated floor belongs to something on it."""
@@ -45,8 +43,9 @@ class RandomPolicy(Policy):
     name = "random"
     inputs = "depth"
 
-    def __init__(self, seed: int = 0, candidates: int = 20) -> None:
-        self.rng = np.random.default_rng(seed)
+    def __init__(self, candidates: int = 20) -> None:
+        """Its random numbers come from :meth:`Policy.reset`, which the runner calls before every step
+        with a generator of the set's seed and the step: a resumed run draws the same grasps."""
         self.candidates = candidates
 
     def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:

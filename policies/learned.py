@@ -9,15 +9,13 @@ per worker), then runs batched under ``no_grad`` on CUDA when there is one, else
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
-from harness.errors import HarnessError
-from harness.grasps import ImageGrasp, JawGeometry
-from harness.observation import GroundTruth, Observation
-from policies.base import Policy
+from harness.contract import GroundTruth, HarnessError, ImageGrasp, JawGeometry, Observation, Policy, Provenance
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
@@ -138,16 +136,33 @@ class _NetworkPolicy(Policy):
     kind: ClassVar[str]
     input_size: ClassVar[int]
 
-    def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto") -> None:
+    def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
+                 network=None) -> None:
+        """``network``: a network in memory instead of weights on disk (training validates through the
+        same plan code); it runs in fp32 on ``device``."""
         import torch
 
-        path = Path(weights) if weights else WEIGHTS_DIR / f"{self.kind}.pt"
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        if network is not None:
+            self.network, self.weights, self.weights_sha256, self.precision = network, "(in memory)", "", "fp32"
+            self.trained_on: str | None = None
+            return
+        path = Path(weights) if weights else self.default_weights()
         self.precision = resolve_precision(precision, self.device.type)
         # channels_last: oneDNN's faster convolution layout on CPUs (measured 1.5-4x here).
         self.network = load_checkpoint(path, self.kind).to(self.device, memory_format=torch.channels_last)
         self.weights = str(path)
         self.weights_sha256 = file_sha256(path)
+        card = path.with_suffix(".card.json")
+        self.trained_on = (json.loads(card.read_text()).get("data_spec", {}).get("set_name")
+                           if card.is_file() else None)
+
+    def provenance(self) -> Provenance:
+        return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on)
+
+    @classmethod
+    def default_weights(cls) -> Path:
+        return WEIGHTS_DIR / f"{cls.kind}.pt"
 
     def _crop(self, observation: Observation) -> tuple[int, int]:
         """Top-left corner of the centred square crop the network sees."""
@@ -183,10 +198,7 @@ class _NetworkPolicy(Policy):
 def policy_for_network(kind: str, network, device) -> _NetworkPolicy:
     """A policy around a network in memory (training validates through the same plan code)."""
     cls = {c.kind: c for c in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}[kind]
-    policy = cls.__new__(cls)
-    policy.device, policy.network, policy.weights, policy.weights_sha256 = device, network, "(in memory)", ""
-    policy.precision = "fp32"
-    return policy
+    return cls(device=str(device), network=network)
 
 
 class _RegionPolicy(_NetworkPolicy):
@@ -197,10 +209,10 @@ class _RegionPolicy(_NetworkPolicy):
     eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum (``max``)."""
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 candidates: str = "all") -> None:
+                 candidates: str = "all", network=None) -> None:
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
-        super().__init__(weights, device, precision)
+        super().__init__(weights, device, precision, network)
         self.candidates = candidates
 
 

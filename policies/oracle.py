@@ -13,9 +13,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from harness.grasps import ImageGrasp, JawGeometry
-from harness.observation import GroundTruth, Observation, world_to_pixel
-from policies.base import Policy
+from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, Policy, world_to_pixel
 
 
 class OraclePolicy(Policy):

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 from importlib.metadata import entry_points
 
-from harness.errors import HarnessError
-from policies.base import Policy
+from harness.contract import HarnessError, Policy
 from policies.baselines import HeuristicPolicy, RandomPolicy
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 from policies.oracle import OraclePolicy

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.grasps import ImageGrasp
+from harness.contract import ImageGrasp
 
 TWO_PI = 2 * math.pi
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from harness import assets
-from harness.errors import AssetError, ObjectSetError
+from harness.contract import AssetError, ObjectSetError
 
 PAPER_A_MASS_LIMIT_KG = 0.200
 
@@ -147,8 +147,8 @@ def _sibling_set(user_home: Path) -> str:
 def test_training_data_refuses_a_set_sharing_a_family_with_unknown(tmp_path, user_home):
     import json
 
-    from harness import dataset
-    from harness.errors import HarnessError
+    from harness.contract import HarnessError
+    from harness.learning import dataset
 
     name = _sibling_set(user_home)
     refused = r"holds unknown objects or their YCB siblings \(families 063: 063-a_marbles\).*--evaluation-only"
@@ -163,7 +163,7 @@ def test_training_data_refuses_a_set_sharing_a_family_with_unknown(tmp_path, use
 
 
 def test_both_training_sets_are_accepted_for_training_data():
-    from harness import dataset
+    from harness.learning import dataset
 
     for name in ("train", "train_household"):
         dataset._check_spec(dataset.DatasetSpec(name, 2))

@@ -7,10 +7,10 @@ import pytest
 
 from harness import assets
 from harness.camera import OverheadCamera
+from harness.contract import HarnessError
 from harness.execution import Executor, Outcome
 from harness.grasps import WorldGrasp
 from harness.grippers import GRIPPERS, make_gripper
-from harness.errors import HarnessError
 from harness.scene import Scene
 from harness.trial import grasp_once, run_trial
 from policies.oracle import OraclePolicy

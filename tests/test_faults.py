@@ -17,11 +17,10 @@ import pytest
 
 from harness import protocols
 from harness.campaign import run_campaign
-from harness.execution import Executor, Outcome, PhysicsInvalid
-from harness.grasps import ImageGrasp
+from harness.contract import ImageGrasp, Policy
+from harness.execution import Executor, Outcome
 from harness.runner import TIMING_COLUMNS, SetSpec
 from policies import registry
-from policies.base import Policy
 from policies.oracle import OraclePolicy
 
 REPO = Path(__file__).resolve().parent.parent
@@ -153,7 +152,7 @@ def test_ten_random_kills_and_resumes_end_with_the_rows_of_an_uninterrupted_run(
 
 
 def test_a_full_disk_is_refused_at_start(tmp_path, monkeypatch):
-    from harness.errors import HarnessError
+    from harness.contract import HarnessError
 
     real_write = Path.write_bytes
 
@@ -168,7 +167,7 @@ def test_a_full_disk_is_refused_at_start(tmp_path, monkeypatch):
 
 
 def test_an_output_folder_that_cannot_be_made_is_refused_at_start(tmp_path):
-    from harness.errors import HarnessError
+    from harness.contract import HarnessError
 
     blocker = tmp_path / "results"
     blocker.write_text("a file where the run folder should go")

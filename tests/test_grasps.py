@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from harness.grasps import ConversionSettings, ImageGrasp, JawGeometry, image_to_world
-from harness.observation import CameraIntrinsics, Observation
+from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation
+from harness.grasps import ConversionSettings, image_to_world
 
 K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
 CAMERA_Z = 0.8

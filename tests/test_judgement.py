@@ -14,13 +14,13 @@ import pytest
 from harness import protocols
 from harness.camera import DepthNoise, OverheadCamera
 from harness.campaign import run_campaign
+from harness.contract import Policy
 from harness.execution import Executor, Outcome, held_between_jaws
 from harness.protocols import Protocol
 from harness.results import summarize
 from harness.runner import SetRunner, SetSpec
 from harness.trial import planned_target, run_trial
 from policies import registry
-from policies.base import Policy
 from policies.oracle import OraclePolicy
 from tests.test_execution import _placed
 

@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from harness.grasps import JawGeometry
-from harness.labelling import ANY, ONE_WAY, SYMMETRIC, GraspLabels, LabelSettings, angle_bin, label_observation
-from harness.observation import CameraIntrinsics, Observation
+from harness.contract import CameraIntrinsics, JawGeometry, Observation
+from harness.learning.labelling import ANY, ONE_WAY, SYMMETRIC, GraspLabels, LabelSettings, angle_bin, label_observation
 
 FLOOR_Z = 0.02
 CAMERA_Z = 0.85

@@ -11,7 +11,7 @@ import torch
 
 from harness import protocols
 from harness.campaign import run_campaign
-from harness.errors import HarnessError
+from harness.contract import HarnessError
 from harness.results import FAILURE_TYPES
 from harness.runner import SetSpec
 from policies.learned import build_network, load_checkpoint

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.observation import (
+from harness.contract import (
     CameraIntrinsics,
     Observation,
     depth_to_camera_points,

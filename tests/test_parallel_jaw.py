@@ -9,10 +9,10 @@ import pytest
 
 from harness import assets
 from harness.camera import OverheadCamera
+from harness.contract import CameraIntrinsics, HandPart, ImageGrasp, JawGeometry, Observation, world_to_pixel
 from harness.execution import Executor, Outcome
-from harness.grasps import HandPart, ImageGrasp, JawGeometry, eq11_screen, image_to_world
+from harness.grasps import eq11_screen, image_to_world
 from harness.grippers import make_gripper
-from harness.observation import CameraIntrinsics, Observation, world_to_pixel
 from harness.scene import Scene
 
 K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from harness.campaign import run_campaign
-from harness.results import FAILURE_TYPES
-from harness.errors import HarnessError
 from harness import protocols
+from harness.campaign import run_campaign
+from harness.contract import HarnessError
+from harness.results import FAILURE_TYPES
 from harness.runner import SetSpec
 from policies import registry
 

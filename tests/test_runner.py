@@ -14,13 +14,12 @@ import pytest
 
 from harness import protocols, runner
 from harness.campaign import rebuild, run_campaign
-from harness.errors import HarnessError
+from harness.contract import HarnessError, Policy
 from harness.execution import AttemptRecord, Outcome
 from harness.results import wilson_interval
 from harness.runner import TIMING_COLUMNS, SetSpec
 from harness.trial import TrialResult
 from policies import registry
-from policies.base import Policy
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from harness.camera import DepthNoise, OverheadCamera
-from harness.errors import ObjectSetError
-from harness.observation import world_to_pixel
+from harness.contract import ObjectSetError, world_to_pixel
 from harness.scene import Scene, sample_objects
 
 

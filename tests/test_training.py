@@ -8,12 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from harness import dataset
-from harness.errors import HarnessError
-from harness.grasps import ImageGrasp
-from harness.labelling import ANGLE_BINS, ONE_WAY, SYMMETRIC, GraspLabels, angle_bin
-from policies.metrics import grasp_correct, jaccard, rectangle_polygon
-from policies.training import Recipe, Warp, random_warp, train, warp_image, warp_labels
+from harness.contract import HarnessError, ImageGrasp
+from harness.learning import dataset
+from harness.learning.labelling import ANGLE_BINS, ONE_WAY, SYMMETRIC, GraspLabels, angle_bin
+from harness.learning.metrics import grasp_correct, jaccard, rectangle_polygon
+from harness.learning.training import Recipe, Warp, random_warp, train, warp_image, warp_labels
 
 
 def _labels(points, theta: float, width: float = 40.0, kind: int = ONE_WAY) -> GraspLabels:
@@ -142,8 +141,8 @@ def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_datas
 def test_heads_start_at_the_label_priors(kind):
     import torch
 
+    from harness.learning.training import set_output_priors
     from policies.learned import build_network
-    from policies.training import set_output_priors
 
     torch.manual_seed(0)
     network = build_network(kind, channels=16).eval()

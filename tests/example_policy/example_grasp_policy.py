@@ -7,8 +7,7 @@ import math
 
 import numpy as np
 
-from harness.grasps import ImageGrasp, surface_heights
-from policies.base import Policy
+from harness.contract import ImageGrasp, Policy, surface_heights
 
 
 class TallestPointPolicy(Policy):

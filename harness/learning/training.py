@@ -18,9 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.errors import HarnessError
-from harness.labelling import ANGLE_BINS, GraspLabels, bin_centres
-
+from harness.contract import ANGLE_BINS, HarnessError
+from harness.learning.labelling import GraspLabels, bin_centres
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 
 WIDTH_SCALE = {policy.kind: policy.width_scale for policy in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}
@@ -185,7 +184,7 @@ class SceneCrops:
     def __getitem__(self, item: int):
         import torch
 
-        from harness.dataset import load_sample
+        from harness.learning.dataset import load_sample
         from policies.learned import depth_input, rgb_input
 
         sample = load_sample(self.files[item])
@@ -275,9 +274,8 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     from torch.utils.data import DataLoader
     from tqdm import tqdm
 
-    from harness.dataset import check_training_data, jaw_geometry, scene_files
+    from harness.learning.dataset import check_training_data, scene_files, stored_jaws
     from policies.learned import build_network
-    from policies.metrics import validate
 
     manifest = check_training_data(Path(data))
     out = Path(out)
@@ -324,7 +322,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     crops = SceneCrops(train_files, recipe, train=True)
     loader = DataLoader(crops, batch_size=recipe.batch_size, shuffle=True, num_workers=0, drop_last=True,
                         generator=torch.Generator().manual_seed(recipe.seed))
-    jaws = jaw_geometry(manifest["spec"].get("gripper", "three-finger"))
+    jaws = stored_jaws(data)
     for epoch in range(start, recipe.epochs):
         crops.epoch = epoch
         network.train()
@@ -370,6 +368,32 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     card["history"] = history.epochs
     (out / "card.json").write_text(json.dumps(card, indent=2))
     return card
+
+
+def validate(network, recipe, files, jaws, device, limit: int = 60) -> tuple[float, float]:
+    """Top-1 correct fraction and mean loss over (at most ``limit``) held-out scenes."""
+    import torch
+
+    from harness.learning.dataset import load_sample
+    from harness.learning.metrics import grasp_correct
+    from policies.learned import policy_for_network
+
+    files = list(files)[:limit]
+    policy = policy_for_network(recipe.network, network, device)
+    crops = SceneCrops(files, recipe, train=False)
+    correct, losses = 0, []
+    with torch.no_grad():
+        for item, path in enumerate(files):
+            inputs, target = crops[item]
+            outputs = network(inputs[None].to(device, memory_format=torch.channels_last))
+            terms = loss_terms(recipe.network, outputs, {k: v[None].to(device) for k, v in target.items()}, recipe)
+            losses.append(float(sum(terms.values())))
+            sample = load_sample(path)
+            candidates = policy.plan(sample.observation, jaws)
+            if candidates:
+                top = max(candidates, key=lambda c: c.confidence)
+                correct += grasp_correct(top, sample.labels, symmetric=recipe.network == "rectangle")
+    return correct / max(1, len(files)), float(np.mean(losses)) if losses else math.nan
 
 
 def set_output_priors(network, kind: str, confidence: float = 0.02, angle: float = 2 / ANGLE_BINS,

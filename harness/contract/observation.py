@@ -140,3 +140,10 @@ def invert_transform(transform: np.ndarray) -> np.ndarray:
 def world_to_pixel(points_world: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: np.ndarray) -> np.ndarray:
     """Pixel coordinates of world points seen by a camera at ``camera_pose``."""
     return project_camera_points(transform_points(invert_transform(camera_pose), points_world), intrinsics)
+
+
+def surface_heights(observation: Observation) -> np.ndarray:
+    """World height of the surface seen at every pixel (NaN where depth is missing)."""
+    heights = world_heights(observation.depth, observation.intrinsics, observation.camera_pose)
+    heights[~(observation.depth > 0)] = np.nan
+    return heights

@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from harness.grasps import ImageGrasp
-from harness.labelling import GraspLabels, bin_centres
+from harness.contract import ImageGrasp
+from harness.learning.labelling import GraspLabels, bin_centres
 
 
 def rectangle_polygon(u: float, v: float, theta: float, length: float, side: float) -> np.ndarray:
@@ -108,35 +108,9 @@ def grasp_correct(grasp: ImageGrasp, labels: GraspLabels, symmetric: bool = Fals
     return False
 
 
-def validate(network, recipe, files, jaws, device, limit: int = 60) -> tuple[float, float]:
-    """Top-1 correct fraction and mean loss over (at most ``limit``) held-out scenes."""
-    import torch
-
-    from harness.dataset import load_sample
-    from policies.learned import policy_for_network
-    from policies.training import SceneCrops, loss_terms
-
-    files = list(files)[:limit]
-    policy = policy_for_network(recipe.network, network, device)
-    crops = SceneCrops(files, recipe, train=False)
-    correct, losses = 0, []
-    with torch.no_grad():
-        for item, path in enumerate(files):
-            inputs, target = crops[item]
-            outputs = network(inputs[None].to(device, memory_format=torch.channels_last))
-            terms = loss_terms(recipe.network, outputs, {k: v[None].to(device) for k, v in target.items()}, recipe)
-            losses.append(float(sum(terms.values())))
-            sample = load_sample(path)
-            candidates = policy.plan(sample.observation, jaws)
-            if candidates:
-                top = max(candidates, key=lambda c: c.confidence)
-                correct += grasp_correct(top, sample.labels, symmetric=recipe.network == "rectangle")
-    return correct / max(1, len(files)), float(np.mean(losses)) if losses else math.nan
-
-
 def detection_metric(policy, files, jaws, symmetric: bool = False) -> dict:
     """Top-1 correct fraction of a policy over dataset scenes, with how many proposed nothing."""
-    from harness.dataset import load_sample
+    from harness.learning.dataset import load_sample
 
     correct = empty = 0
     for path in files:

@@ -23,14 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from harness import assets, seeding
-from harness.errors import HarnessError
-from harness.labelling import KIND_NAMES, GraspLabels, LabelSettings, label_observation
-from harness.observation import CameraIntrinsics, Observation
+from harness.contract import CameraIntrinsics, HarnessError, JawGeometry, Observation
+from harness.learning.labelling import KIND_NAMES, GraspLabels, LabelSettings, label_observation
 
 DEPTH_SCALE = 10000.0
 """Depth is stored as uint16 in units of 0.1 mm."""
 HELD_OUT_EVERY = 10
 MANIFEST = "dataset.json"
+JAWS = "jaws.npz"
+"""The jaw geometry the labels were made with, so training and evaluation never build a scene."""
 
 
 def is_held_out(index: int) -> bool:
@@ -194,6 +195,7 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "")
                 "held_out": f"scene index % {HELD_OUT_EVERY} == {HELD_OUT_EVERY - 1}",
                 "purpose": "evaluation" if spec.evaluation_only else "training"}
     manifest_path.write_text(json.dumps(manifest, indent=2))
+    np.savez(root / JAWS, **jaw_geometry(spec.gripper).to_arrays())
     todo = [k for k in range(spec.scenes) if not scene_path(root, k).exists()]
     failures = {}
     chunks = [todo[i:i + 10] for i in range(0, len(todo), 10)]
@@ -215,6 +217,16 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "")
     manifest["stored_scenes"] = len(list((root / "scenes").glob("scene_*.npz"))) if (root / "scenes").exists() else 0
     manifest_path.write_text(json.dumps(manifest, indent=2))
     return manifest
+
+
+def stored_jaws(root: Path) -> JawGeometry:
+    """The jaw geometry a dataset's labels were made with (stored when it was generated)."""
+    path = Path(root) / JAWS
+    if not path.is_file():
+        raise HarnessError(f"{root} has no {JAWS}: it was made before datasets kept their jaw geometry; run "
+                           "`python -m harness dataset generate` with the same arguments on the folder to add it")
+    with np.load(path) as arrays:
+        return JawGeometry.from_arrays(arrays)
 
 
 def read_manifest(root: Path) -> dict:

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from harness import assets, seeding
-from harness.labelling import KIND_NAMES, bin_centres
+from harness.learning.labelling import KIND_NAMES, bin_centres
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -25,11 +25,11 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
     from tqdm import tqdm
 
     from harness.camera import OverheadCamera
-    from harness.errors import SceneError
+    from harness.contract import ImageGrasp, SceneError, surface_heights
     from harness.execution import Executor
-    from harness.grasps import ImageGrasp, image_to_world, surface_heights
+    from harness.grasps import image_to_world
     from harness.grippers import make_gripper
-    from harness.labelling import label_observation
+    from harness.learning.labelling import label_observation
     from harness.scene import Scene, sample_objects
 
     known = {s.name for s in assets.load_object_set("known").objects}

@@ -21,3 +21,7 @@ class SceneError(HarnessError):
 
 class RenderingError(HarnessError):
     """No headless OpenGL backend works on this machine."""
+
+
+class PolicyError(HarnessError):
+    """A policy asked to do what it cannot (e.g. an oracle without ground truth, a map of the wrong shape)."""

@@ -22,11 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.grasps import ConversionSettings, ImageGrasp, JawGeometry, image_to_world, surface_heights
-from harness.observation import Observation
+from harness.contract import ANGLE_BINS, ImageGrasp, JawGeometry, Observation, surface_heights
+from harness.grasps import ConversionSettings, image_to_world
 
-ANGLE_BINS = 120
-"""K = 120 bins over [0, 2 pi), 3 degrees each; bin k covers [k, k + 1) x 3 degrees."""
 ANY, ONE_WAY, SYMMETRIC = 0, 1, 2
 KIND_NAMES = {ANY: "any", ONE_WAY: "one-way", SYMMETRIC: "symmetric"}
 

@@ -1,0 +1,69 @@
+"""The policy interface: an observation in, ranked image-plane grasp candidates out.
+
+Everything a harness reads of a policy is declared here, so nothing is looked up by name: what
+it needs (``inputs``, ``needs_ground_truth``), which gripper its grasps are meant for
+(``plans_for``), where its weights came from (:meth:`provenance`) and its random generator
+(:meth:`reset`).
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from harness.contract.grasps import ImageGrasp, JawGeometry
+from harness.contract.observation import GroundTruth, Observation
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Where a policy's behaviour comes from, for a run's manifest."""
+
+    weights: str | None = None
+    """Path of the weights in use (learned policies)."""
+    weights_sha256: str = ""
+    precision: str = ""
+    """Inference precision (``fp32``, ``bf16``), where the policy chooses one."""
+    trained_on: str | None = None
+    """The object set the weights' training data was drawn from (their card says)."""
+
+
+class Policy(abc.ABC):
+    """A grasp policy. It never touches the simulator: the harness converts and executes.
+
+    ``needs_ground_truth`` is True only for privileged policies (oracles); the harness then passes
+    the scene's :class:`GroundTruth`, which no other policy receives, and marks every table.
+    """
+
+    name: ClassVar[str]
+    needs_ground_truth: ClassVar[bool] = False
+    representation: ClassVar[str] = "image grasp"
+    """The grasp representation the policy predicts in, for listings."""
+    inputs: ClassVar[str] = "rgb-d"
+    """What of the observation it uses, for listings; the harness renders colour only for ``rgb``."""
+    plans_for: ClassVar[str | None] = None
+    """The gripper whose grasps it plans (e.g. ``parallel`` for GG-CNN); None: any."""
+
+    rng: np.random.Generator = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Take the random generator for the coming step. The harness derives it from the set's seed
+        and the step, so a resumed run draws the same numbers without checkpointing the policy."""
+        self.rng = rng
+
+    @classmethod
+    def default_weights(cls) -> Path | None:
+        """The weights file a learned policy loads when it is given none (None: it has no weights)."""
+        return None
+
+    def provenance(self) -> Provenance:
+        """What the manifest records of the policy (nothing, for a policy without weights)."""
+        return Provenance()
+
+    @abc.abstractmethod
+    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        """Grasp candidates, best first, each with a confidence in [0, 1]."""
