@@ -32,8 +32,8 @@ def _rate(function, seconds: float = 2.0) -> float:
 
 
 def scene_figures(set_name: str = "known", objects: int = 10, seeds: range = range(5)) -> dict:
-    from harness.camera import OverheadCamera
-    from harness.scene import Scene, sample_objects
+    from harness.sim.camera import OverheadCamera
+    from harness.sim.scene import Scene, sample_objects
 
     builds, settles, sim_seconds = [], [], []
     scene = None
@@ -88,11 +88,11 @@ def scene_figures(set_name: str = "known", objects: int = 10, seeds: range = ran
 
 def grasp_figures(objects: int, attempts: int = 10, gripper: str = "three-finger", set_name: str = "known") -> dict:
     """Wall seconds per oracle attempt and simulated/real time, in scenes of ``objects`` objects."""
-    from harness.camera import OverheadCamera
-    from harness.execution import Executor
-    from harness.grippers import make_gripper
-    from harness.scene import Scene, sample_objects
-    from harness.trial import run_trial
+    from harness.sim.camera import OverheadCamera
+    from harness.sim.execution import Executor
+    from harness.sim.grippers import make_gripper
+    from harness.sim.scene import Scene, sample_objects
+    from harness.trials.trial import run_trial
     from policies.oracle import OraclePolicy
 
     walls, sims, outcomes = [], [], []
@@ -146,8 +146,8 @@ def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts:
 
     import pandas as pd
 
-    from harness import protocols
-    from harness.runner import TIMING_COLUMNS, SetRunner, SetSpec
+    from harness.trials import protocols
+    from harness.trials.runner import TIMING_COLUMNS, SetRunner, SetSpec
     from policies.registry import make_policy
 
     protocol = protocols.load(protocol_name, {"max_attempts": str(attempts)})
@@ -227,9 +227,9 @@ def scaling_figures(workers: tuple[int, ...] = (1, 2), backend: str = "ray") -> 
 
     import pandas as pd
 
-    from harness import protocols
-    from harness.campaign import run_campaign
-    from harness.runner import TIMING_COLUMNS, SetSpec
+    from harness.trials import protocols
+    from harness.trials.campaign import run_campaign
+    from harness.trials.runner import TIMING_COLUMNS, SetSpec
 
     protocol = protocols.load("smoke", {"successes_per_object": "4"})
     specs = [SetSpec(protocol, "oracle", g, "known", seed, run_id="bench") for g in ("three-finger", "parallel")
@@ -251,8 +251,8 @@ def scaling_figures(workers: tuple[int, ...] = (1, 2), backend: str = "ray") -> 
 
 def oracle_table(set_name: str, repeats: int, grippers: tuple[str, ...] = ("three-finger", "parallel")) -> list[dict]:
     """Every object of a set, ``repeats`` times at seeded random poses, per gripper: one row per attempt."""
-    from harness import assets
-    from harness.trial import grasp_once
+    from harness.sim import assets
+    from harness.trials.trial import grasp_once
     from policies.oracle import OraclePolicy
 
     rows = []

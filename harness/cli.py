@@ -12,8 +12,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import partial
 from pathlib import Path
 
-from harness import assets
 from harness.contract import HarnessError
+from harness.sim import assets
 
 DEFAULT_SETS = ("train", "known", "unknown", "common", "adversarial")
 
@@ -98,7 +98,7 @@ def cmd_assets_list(args: argparse.Namespace) -> int:
 
 
 def cmd_scene(args: argparse.Namespace) -> int:
-    from harness.scene import write_scene_files
+    from harness.sim.scene import write_scene_files
 
     out = write_scene_files(args.set, args.objects, args.seed, Path(args.out))
     print(f"scene written to {out}: rgb.png, depth.npy, segmentation.png, scene.json")
@@ -108,8 +108,8 @@ def cmd_scene(args: argparse.Namespace) -> int:
 def cmd_grasp(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from harness.recording import AttemptRecorder
-    from harness.trial import grasp_once
+    from harness.sim.recording import AttemptRecorder
+    from harness.trials.trial import grasp_once
     from policies.registry import make_policy
 
     policy = make_policy(args.policy)
@@ -158,10 +158,10 @@ def _print_summary(summary) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from harness import protocols
-    from harness.campaign import run_campaign
-    from harness.grippers import GRIPPERS
-    from harness.runner import SetSpec
+    from harness.sim.grippers import GRIPPERS
+    from harness.trials import protocols
+    from harness.trials.campaign import run_campaign
+    from harness.trials.runner import SetSpec
     from policies.registry import make_policy
 
     protocol = protocols.load(args.protocol, protocols.parse_overrides(args.override))
@@ -196,7 +196,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from harness.campaign import rebuild
+    from harness.trials.campaign import rebuild
 
     out = Path(args.dir)
     result = rebuild(out)
@@ -206,8 +206,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from harness import protocols
-    from harness.reproduce import reproduce
+    from harness.trials import protocols
+    from harness.trials.reproduce import reproduce
 
     out = Path(args.out or f"results/{args.table}-{args.policy}")
     layout, path = reproduce(args.table, args.policy, args.seed, out, args.workers, args.backend, args.resume,

@@ -19,14 +19,14 @@ import numpy as np
 TRAINING = "training"
 """Dataset scenes (``harness/learning/dataset.py``) and the label-precision check that rebuilds them: keys ``(seed, index)``."""
 EVALUATION = "evaluation"
-"""A protocol set of the runner (``harness/runner.py``): key ``(seed,)``."""
+"""A protocol set of the runner (``harness/trials/runner.py``): key ``(seed,)``."""
 SCENE = "scene"
-"""The ``scene`` command's one-off scene for a look at the setup (``harness/scene.py``): key ``(seed,)``."""
+"""The ``scene`` command's one-off scene for a look at the setup (``harness/sim/scene.py``): key ``(seed,)``."""
 
 POLICY = "policy"
 """A policy's random generator in one step of a set (``Policy.reset``): keys ``(seed, step)``."""
 DEPTH_NOISE = "depth-noise"
-"""The depth camera's noise in one step of a set (``harness/runner.py``): keys ``(seed, step)``."""
+"""The depth camera's noise in one step of a set (``harness/trials/runner.py``): keys ``(seed, step)``."""
 
 _TAGS: dict[str, int | None] = {TRAINING: None, EVALUATION: 1, SCENE: 2, DEPTH_NOISE: 3, POLICY: 4}
 """Spawn-key tag per purpose; ``None`` is the legacy untagged training entropy. Never reuse a tag."""

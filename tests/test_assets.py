@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import assets
 from harness.contract import AssetError, ObjectSetError
+from harness.sim import assets
 
 PAPER_A_MASS_LIMIT_KG = 0.200
 

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness import assets
-from harness.camera import OverheadCamera
 from harness.contract import HarnessError
-from harness.execution import Executor, Outcome
-from harness.grasps import WorldGrasp
-from harness.grippers import GRIPPERS, make_gripper
-from harness.scene import Scene
-from harness.trial import grasp_once, run_trial
+from harness.sim import assets
+from harness.sim.camera import OverheadCamera
+from harness.sim.execution import Executor, Outcome
+from harness.sim.grippers import GRIPPERS, make_gripper
+from harness.sim.scene import Scene
+from harness.trials.conversion import WorldGrasp
+from harness.trials.trial import grasp_once, run_trial
 from policies.oracle import OraclePolicy
 
 

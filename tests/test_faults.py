@@ -15,11 +15,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import protocols
-from harness.campaign import run_campaign
 from harness.contract import ImageGrasp, Policy
-from harness.execution import Executor, Outcome
-from harness.runner import TIMING_COLUMNS, SetSpec
+from harness.sim.execution import Executor, Outcome
+from harness.trials import protocols
+from harness.trials.campaign import run_campaign
+from harness.trials.runner import TIMING_COLUMNS, SetSpec
 from policies import registry
 from policies.oracle import OraclePolicy
 
@@ -104,7 +104,7 @@ def test_physics_divergence_mid_run_is_invalid_not_counted_and_the_scene_is_rebu
 def test_an_object_that_falls_through_the_bin_makes_the_attempt_invalid():
     from test_execution import _placed, _top
 
-    from harness.grasps import WorldGrasp
+    from harness.trials.conversion import WorldGrasp
 
     scene = _placed([("056_tennis_ball", 0.0, 0.0)])
     adr = scene.qpos_adr[0]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation
-from harness.grasps import ConversionSettings, image_to_world
+from harness.trials.conversion import ConversionSettings, image_to_world
 
 K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
 CAMERA_Z = 0.8
@@ -110,7 +110,7 @@ def test_bad_grasps_are_refused_with_the_reason(grasp, reason):
 def test_the_vectorised_eq11_screen_refuses_exactly_what_eq11_refuses():
     """Thousands of random candidates over boxes, a 6 mm step (eq. 11's 5 mm margin, nearly) and
     missing depth: the screen passes every grasp that gets past eq. 11 one by one, and no other."""
-    from harness.grasps import eq11_screen
+    from harness.trials.conversion import eq11_screen
 
     observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05), (0.02, 0.09, 0.03, 0.07, 0.02),
                           (0.045, 0.065, 0.03, 0.07, 0.026), (-0.09, -0.04, 0.02, 0.06, 0.11)])

@@ -11,15 +11,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness import protocols
-from harness.camera import DepthNoise, OverheadCamera
-from harness.campaign import run_campaign
 from harness.contract import Policy
-from harness.execution import Executor, Outcome, held_between_jaws
-from harness.protocols import Protocol
-from harness.results import summarize
-from harness.runner import SetRunner, SetSpec
-from harness.trial import planned_target, run_trial
+from harness.sim.camera import DepthNoise, OverheadCamera
+from harness.sim.execution import Executor, Outcome, held_between_jaws
+from harness.trials import protocols
+from harness.trials.campaign import run_campaign
+from harness.trials.protocols import Protocol
+from harness.trials.results import summarize
+from harness.trials.runner import SetRunner, SetSpec
+from harness.trials.trial import planned_target, run_trial
 from policies import registry
 from policies.oracle import OraclePolicy
 from tests.test_execution import _placed
@@ -221,7 +221,7 @@ def test_rows_record_the_target_the_hold_and_the_judged_object(tmp_path):
 
 
 def test_the_paper_layout_names_the_objects_short_of_quota_beside_both_rates():
-    from harness.reproduce import paper_layout
+    from harness.trials.reproduce import paper_layout
 
     summary = pd.DataFrame([{"protocol": "single", "gripper": "parallel", "group": "known", "steps": 50,
                              "success_rate": 0.4, "ci95_low": 0.3, "ci95_high": 0.5, "executed": 25,
@@ -235,7 +235,7 @@ def test_the_paper_layout_names_the_objects_short_of_quota_beside_both_rates():
 def test_the_depth_filter_is_a_separable_5_pixel_median_that_keeps_edges():
     from scipy.ndimage import median_filter
 
-    from harness.camera import denoise_depth
+    from harness.sim.camera import denoise_depth
 
     depth = np.random.default_rng(3).normal(0.85, 0.003, (60, 80)).astype(np.float32)
     expected = median_filter(median_filter(depth, (1, 5), mode="nearest"), (5, 1), mode="nearest")

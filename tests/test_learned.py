@@ -9,11 +9,11 @@ from __future__ import annotations
 import pytest
 import torch
 
-from harness import protocols
-from harness.campaign import run_campaign
 from harness.contract import HarnessError
-from harness.results import FAILURE_TYPES
-from harness.runner import SetSpec
+from harness.trials import protocols
+from harness.trials.campaign import run_campaign
+from harness.trials.results import FAILURE_TYPES
+from harness.trials.runner import SetSpec
 from policies.learned import build_network, load_checkpoint
 from policies.registry import make_policy
 

@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness import assets
-from harness.camera import OverheadCamera
 from harness.contract import CameraIntrinsics, HandPart, ImageGrasp, JawGeometry, Observation, world_to_pixel
-from harness.execution import Executor, Outcome
-from harness.grasps import eq11_screen, image_to_world
-from harness.grippers import make_gripper
-from harness.scene import Scene
+from harness.sim import assets
+from harness.sim.camera import OverheadCamera
+from harness.sim.execution import Executor, Outcome
+from harness.sim.grippers import make_gripper
+from harness.sim.scene import Scene
+from harness.trials.conversion import eq11_screen, image_to_world
 
 K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
 CAMERA_Z = 0.8

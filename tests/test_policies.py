@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from harness import protocols
-from harness.campaign import run_campaign
 from harness.contract import HarnessError
-from harness.results import FAILURE_TYPES
-from harness.runner import SetSpec
+from harness.trials import protocols
+from harness.trials.campaign import run_campaign
+from harness.trials.results import FAILURE_TYPES
+from harness.trials.runner import SetSpec
 from policies import registry
 
 EXAMPLE = Path(__file__).parent / "example_policy"

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from harness import protocols
-from harness.protocols import ProtocolError
-from harness.results import wilson_interval
+from harness.trials import protocols
+from harness.trials.protocols import ProtocolError
+from harness.trials.results import wilson_interval
 
 
 def test_every_shipped_protocol_loads_with_the_papers_defaults():

@@ -12,13 +12,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from harness import protocols, runner
-from harness.campaign import rebuild, run_campaign
 from harness.contract import HarnessError, Policy
-from harness.execution import AttemptRecord, Outcome
-from harness.results import wilson_interval
-from harness.runner import TIMING_COLUMNS, SetSpec
-from harness.trial import TrialResult
+from harness.sim.execution import AttemptRecord, Outcome
+from harness.trials import protocols, runner
+from harness.trials.campaign import rebuild, run_campaign
+from harness.trials.results import wilson_interval
+from harness.trials.runner import TIMING_COLUMNS, SetSpec
+from harness.trials.trial import TrialResult
 from policies import registry
 
 REPO = Path(__file__).resolve().parent.parent

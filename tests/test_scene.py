@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.camera import DepthNoise, OverheadCamera
 from harness.contract import ObjectSetError, world_to_pixel
-from harness.scene import Scene, sample_objects
+from harness.sim.camera import DepthNoise, OverheadCamera
+from harness.sim.scene import Scene, sample_objects
 
 
 def _dropped(seed: int, count: int = 3, set_name: str = "known") -> Scene:
@@ -49,7 +49,7 @@ def test_more_objects_than_the_set_has_is_refused():
 @pytest.fixture(scope="module")
 def lone_ball():
     """One tennis ball resting at a known spot off-centre in the bin."""
-    from harness import assets
+    from harness.sim import assets
 
     spec = next(s for s in assets.load_object_set("known").objects if s.name == "056_tennis_ball")
     scene = Scene([assets.load_object(spec)])

@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import assets, seeding
+from harness import seeding
 from harness.contract import CameraIntrinsics, HarnessError, JawGeometry, Observation
 from harness.learning.labelling import KIND_NAMES, GraspLabels, LabelSettings, label_observation
+from harness.sim import assets
 
 DEPTH_SCALE = 10000.0
 """Depth is stored as uint16 in units of 0.1 mm."""
@@ -103,8 +104,8 @@ _JAWS: dict = {}
 def jaw_geometry(gripper_name: str):
     """The gripper's jaw geometry, measured once per process from a compiled hand."""
     if gripper_name not in _JAWS:
-        from harness.grippers import make_gripper
-        from harness.scene import Scene
+        from harness.sim.grippers import make_gripper
+        from harness.sim.scene import Scene
 
         gripper = make_gripper(gripper_name)
         Scene([], gripper=gripper)
@@ -114,8 +115,8 @@ def jaw_geometry(gripper_name: str):
 
 def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = LabelSettings()) -> Sample:
     """Build, drop, photograph and label scene ``index`` of a dataset."""
-    from harness.camera import OverheadCamera
-    from harness.scene import Scene, sample_objects
+    from harness.sim.camera import OverheadCamera
+    from harness.sim.scene import Scene, sample_objects
 
     rng = seeding.stream(seeding.TRAINING, spec.seed, index)
     count = int(rng.integers(spec.min_objects, spec.max_objects + 1))

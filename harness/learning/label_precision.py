@@ -14,8 +14,9 @@ import math
 import mujoco
 import numpy as np
 
-from harness import assets, seeding
+from harness import seeding
 from harness.learning.labelling import KIND_NAMES, bin_centres
+from harness.sim import assets
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -24,13 +25,13 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
     import pandas as pd
     from tqdm import tqdm
 
-    from harness.camera import OverheadCamera
     from harness.contract import ImageGrasp, SceneError, surface_heights
-    from harness.execution import Executor
-    from harness.grasps import image_to_world
-    from harness.grippers import make_gripper
     from harness.learning.labelling import label_observation
-    from harness.scene import Scene, sample_objects
+    from harness.sim.camera import OverheadCamera
+    from harness.sim.execution import Executor
+    from harness.sim.grippers import make_gripper
+    from harness.sim.scene import Scene, sample_objects
+    from harness.trials.conversion import image_to_world
 
     known = {s.name for s in assets.load_object_set("known").objects}
     rows = []

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.contract import ANGLE_BINS, ImageGrasp, JawGeometry, Observation, surface_heights
-from harness.grasps import ConversionSettings, image_to_world
+from harness.trials.conversion import ConversionSettings, image_to_world
 
 ANY, ONE_WAY, SYMMETRIC = 0, 1, 2
 KIND_NAMES = {ANY: "any", ONE_WAY: "one-way", SYMMETRIC: "symmetric"}

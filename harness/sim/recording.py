@@ -7,8 +7,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness import gl
-from harness.scene import SIDE_CAMERA_NAME, Scene
+from harness.sim import gl
+from harness.sim.scene import SIDE_CAMERA_NAME, Scene
 
 
 class AttemptRecorder:

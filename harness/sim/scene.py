@@ -19,12 +19,12 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from harness import assets as asset_lib
 from harness.contract import CameraIntrinsics, GroundTruth, ObjectSetError, SceneError
-from harness.physics import DEFAULT_PHYSICS, PhysicsOptions
+from harness.sim import assets as asset_lib
+from harness.sim.physics import DEFAULT_PHYSICS, PhysicsOptions
 
 if TYPE_CHECKING:
-    from harness.grippers import Gripper
+    from harness.sim.grippers import Gripper
 
 CAMERA_NAME = "overhead"
 SIDE_CAMERA_NAME = "side"
@@ -358,7 +358,7 @@ def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
     from PIL import Image
 
     from harness import seeding
-    from harness.camera import OverheadCamera
+    from harness.sim.camera import OverheadCamera
 
     rng = seeding.stream(seeding.SCENE, seed)
     scene = Scene(sample_objects(set_name, count, rng))

@@ -21,16 +21,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness import assets
-from harness.camera import DepthNoise, OverheadCamera
 from harness.contract import HarnessError, Policy, SceneError
-from harness.execution import Executor, Outcome
-from harness.grasps import ConversionSettings
-from harness.grippers import make_gripper
-from harness.protocols import Protocol
-from harness.scene import Scene
 from harness.seeding import DEPTH_NOISE, POLICY, stream
-from harness.trial import NO_GRASP, TrialResult, run_trial
+from harness.sim import assets
+from harness.sim.camera import DepthNoise, OverheadCamera
+from harness.sim.execution import Executor, Outcome
+from harness.sim.grippers import make_gripper
+from harness.sim.scene import Scene
+from harness.trials.conversion import ConversionSettings
+from harness.trials.protocols import Protocol
+from harness.trials.trial import NO_GRASP, TrialResult, run_trial
 
 COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
@@ -339,7 +339,7 @@ class SetRunner:
         """``--snapshots failures|all``: what the policy saw, with the chosen grasp drawn on it."""
         if self.snapshots == "none" or (self.snapshots == "failures" and success) or result.observation is None:
             return
-        from harness.trial import draw_grasp
+        from harness.trials.trial import draw_grasp
 
         folder = self.out / "snapshots" / self.spec.set_id
         folder.mkdir(parents=True, exist_ok=True)

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from harness import results
 from harness.contract import HarnessError, Policy, Provenance
-from harness.protocols import Protocol
-from harness.runner import SetSpec, check_output_folder, run_set
+from harness.trials import results
+from harness.trials.protocols import Protocol
+from harness.trials.runner import SetSpec, check_output_folder, run_set
 from policies.registry import make_policy
 
 
@@ -33,7 +33,7 @@ class CampaignResult:
 
 def expected_attempts(spec: SetSpec) -> int:
     """A lower bound on a set's attempts, for the progress bar."""
-    from harness import assets
+    from harness.sim import assets
 
     protocol = spec.protocol
     objects = protocol.objects_used or len(assets.load_object_set(spec.group).objects)
@@ -57,7 +57,7 @@ def policy_notes(specs: list[SetSpec], policy: Policy) -> list[str]:
 def seen_in_training(name: str, provenance: Provenance, groups: list[str]) -> list[str]:
     """The evaluated groups that share YCB families with the set the policy's weights were trained on
     (their card says which), which makes those objects seen, not novel."""
-    from harness import assets
+    from harness.sim import assets
 
     if not provenance.trained_on:
         return []
@@ -175,7 +175,7 @@ def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: 
 
 def rebuild(out: Path) -> CampaignResult:
     """``report``: trials.csv and summary.csv again from the per-set rows, plus a chart."""
-    from harness import protocols as protocol_files
+    from harness.trials import protocols as protocol_files
 
     path = out / "manifest.json"
     if not path.exists():

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from harness import protocols as protocol_files
-from harness import results
-from harness.campaign import run_campaign
 from harness.contract import HarnessError
-from harness.runner import SetSpec
+from harness.trials import protocols as protocol_files
+from harness.trials import results
+from harness.trials.campaign import run_campaign
+from harness.trials.runner import SetSpec
 
 TABLES = {
     "table5": {"protocols": ("single", "clutter5", "clutter10"), "grippers": ("parallel", "three-finger"),

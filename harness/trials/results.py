@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from harness.contract import Provenance
-from harness.protocols import Protocol
+from harness.trials.protocols import Protocol
 
 FAILURE_TYPES = ("blocked", "pushed", "dropped", "empty", "unheld", "wrong_object", "multiple", "no_grasp",
                  "policy_error", "invalid")
@@ -109,7 +109,7 @@ def _short_list(counted: pd.DataFrame, credited: pd.Series, protocol: Protocol) 
 
 def _never_credited(cell: pd.DataFrame, credited: pd.Series, protocol: Protocol) -> int:
     """Objects a set used but never grasped (they have no credited row at all)."""
-    from harness import assets
+    from harness.sim import assets
 
     missing = 0
     for set_id, rows in cell.groupby("set_id"):

@@ -16,22 +16,22 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from harness.camera import OverheadCamera, denoise_depth
 from harness.contract import ImageGrasp, Observation, Policy, surface_heights
-from harness.execution import AttemptRecord, Executor
-from harness.grasps import Conversion, ConversionSettings, eq11_screen, image_to_world
+from harness.sim.camera import OverheadCamera, denoise_depth
+from harness.sim.execution import AttemptRecord, Executor
+from harness.trials.conversion import Conversion, ConversionSettings, eq11_screen, image_to_world
 
 NO_GRASP = "no_grasp"
 FLOOR_BAND_M = 0.004
 """Heights this close above the bin floor are the floor: four times the D435i's error at the camera's
-height after :func:`harness.camera.denoise_depth` (3.4 mm RMS filtered to about 1 mm)."""
+height after :func:`harness.sim.camera.denoise_depth` (3.4 mm RMS filtered to about 1 mm)."""
 POLICY_ERROR = "policy_error"
 
 
 @dataclass
 class TrialResult:
     outcome: str
-    """An :class:`harness.execution.Outcome` value, ``no_grasp`` or ``policy_error``."""
+    """An :class:`harness.sim.execution.Outcome` value, ``no_grasp`` or ``policy_error``."""
     candidate: ImageGrasp | None = None
     conversion: Conversion | None = None
     attempt: AttemptRecord | None = None
@@ -49,7 +49,7 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
                  screen=None, reasons: int = 10) -> tuple[int | None, Conversion | None, list[str]]:
     """The first candidate above the threshold (by confidence) that converts.
 
-    ``screen`` (candidates -> bool array, e.g. :func:`harness.grasps.eq11_screen`) skips the
+    ``screen`` (candidates -> bool array, e.g. :func:`harness.trials.conversion.eq11_screen`) skips the
     candidates that cannot convert without converting them one by one; the first ``reasons``
     refusals are still explained exactly.
     """
@@ -186,10 +186,10 @@ def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: st
 
     Returns the result, the scene and the recorder (if ``recorder_factory`` made one).
     """
-    from harness import assets
     from harness.contract import ObjectSetError
-    from harness.grippers import make_gripper
-    from harness.scene import Scene
+    from harness.sim import assets
+    from harness.sim.grippers import make_gripper
+    from harness.sim.scene import Scene
 
     object_set = assets.load_object_set(set_name)
     specs = {spec.name: spec for spec in object_set.objects}

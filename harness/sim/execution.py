@@ -16,8 +16,8 @@ from enum import Enum
 import mujoco
 import numpy as np
 
-from harness.grasps import WorldGrasp
-from harness.scene import Scene
+from harness.sim.scene import Scene
+from harness.trials.conversion import WorldGrasp
 
 
 class Outcome(str, Enum):

@@ -16,7 +16,7 @@ from typing import Any
 
 from harness.contract import HarnessError
 
-PROTOCOLS_DIR = Path(__file__).resolve().parent.parent / "protocols"
+PROTOCOLS_DIR = Path(__file__).resolve().parents[2] / "protocols"
 KINDS = ("quota", "attempts", "clear")
 PLACEMENTS = ("pile", "packed")
 
@@ -61,7 +61,7 @@ class Protocol:
     any object removed, so its protocols turn this off."""
     depth_noise: bool = True
     """The policy and the grasp conversion see depth with a D435i's stereo error
-    (:class:`harness.camera.DepthNoise`); false gives them perfect depth."""
+    (:class:`harness.sim.camera.DepthNoise`); false gives them perfect depth."""
     rounds: int = 20
     """Clear-the-bin: rounds per set."""
     placement: str = "pile"

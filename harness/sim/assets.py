@@ -31,9 +31,9 @@ from harness.contract import AssetError, ObjectSetError
 if TYPE_CHECKING:
     from dm_control import mjcf
 
-    from harness.physics import PhysicsOptions
+    from harness.sim.physics import PhysicsOptions
 
-ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
+ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
 SHIPPED_OBJECTS_DIR = ASSETS_DIR / "objects"
 BUILTIN_SETS_DIR = ASSETS_DIR / "sets"
 CATALOG_PATH = ASSETS_DIR / "catalog.toml"
