@@ -32,26 +32,27 @@ def _rate(function, seconds: float = 2.0) -> float:
 
 
 def scene_figures(set_name: str = "known", objects: int = 10, seeds: range = range(5)) -> dict:
-    from harness.sim.camera import OverheadCamera
-    from harness.sim.scene import Scene, sample_objects
+    from harness.sim import assets
+    from harness.sim.scene import sample_specs
+    from harness.sim.world import World, build_world
 
     builds, settles, sim_seconds = [], [], []
-    scene = None
+    world: World | None = None
     for seed in seeds:
         rng = np.random.default_rng(seed)
-        chosen = sample_objects(set_name, objects, rng)
+        chosen = [assets.load_object(spec) for spec in sample_specs(set_name, objects, rng)]
         start = time.perf_counter()
-        scene = Scene(chosen)
+        world = build_world(chosen)  # dropped below, so that building and settling are timed apart
         built = time.perf_counter()
-        sim_seconds.append(scene.drop(rng))
+        sim_seconds.append(world.scene.drop(rng))
         settles.append(time.perf_counter() - built)
         builds.append(built - start)
-    assert scene is not None
-    camera = OverheadCamera(scene)
-    rgb_fps = _rate(camera.rgb)
-    depth_fps = _rate(camera.depth)
-    observe_fps = _rate(camera.observe)
-    camera.close()
+    assert world is not None
+    scene = world.scene
+    with world:
+        rgb_fps = _rate(world.camera.rgb)
+        depth_fps = _rate(world.camera.depth)
+        observe_fps = _rate(world.camera.observe)
     steps = 2000
     start = time.perf_counter()
     scene.step(steps)
@@ -88,21 +89,17 @@ def scene_figures(set_name: str = "known", objects: int = 10, seeds: range = ran
 
 def grasp_figures(objects: int, attempts: int = 10, gripper: str = "three-finger", set_name: str = "known") -> dict:
     """Wall seconds per oracle attempt and simulated/real time, in scenes of ``objects`` objects."""
-    from harness.sim.camera import OverheadCamera
-    from harness.sim.execution import Executor
-    from harness.sim.grippers import make_gripper
-    from harness.sim.scene import Scene, sample_objects
+    from harness.sim.scene import sample_specs
+    from harness.sim.world import build_world
     from harness.trials.trial import run_trial
     from policies.oracle import OraclePolicy
 
     walls, sims, outcomes = [], [], []
     for seed in range(attempts):
         rng = np.random.default_rng(seed)
-        scene = Scene(sample_objects(set_name, objects, rng), gripper=make_gripper(gripper))
-        scene.drop(rng)
-        camera = OverheadCamera(scene)
-        result = run_trial(Executor(scene), camera, OraclePolicy(), target=0 if objects == 1 else None)
-        camera.close()
+        with build_world(sample_specs(set_name, objects, rng), gripper, rng=rng) as world:
+            assert world.executor is not None  # a world built with a gripper has one
+            result = run_trial(world.executor, world.camera, OraclePolicy(), target=0 if objects == 1 else None)
         outcomes.append(result.outcome)
         if result.attempt is not None:
             walls.append(result.attempt.wall_seconds)

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import shutil
 import sys
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from functools import partial
 from pathlib import Path
 
 from harness.contract import HarnessError
 from harness.sim import assets
+from harness.workers import worker_pool
 
 DEFAULT_SETS = ("train", "known", "unknown", "common", "adversarial")
 
@@ -54,8 +54,8 @@ def _build(specs: list[assets.ObjectSpec], ship: bool, jobs: int) -> tuple[int, 
             for spec in specs:
                 record(spec.name, partial(_build_one, spec, ship))
         else:
-            # CoACD starts OpenMP threads; a forked child of such a process can deadlock, so spawn.
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            # CoACD starts OpenMP threads: the pool spawns its workers, since a forked child can deadlock.
+            with worker_pool(jobs) as pool:
                 futures = {pool.submit(_build_one, spec, ship): spec.name for spec in specs}
                 for future in as_completed(futures):
                     record(futures[future], future.result)
@@ -97,9 +97,46 @@ def cmd_assets_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_scene(args: argparse.Namespace) -> int:
-    from harness.sim.scene import write_scene_files
+def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
+    """``scene``: build, drop and photograph a scene; write the images and a JSON description.
 
+    Its stream is tagged :data:`harness.seeding.SCENE`, so a look at seed S shows neither training
+    scene S nor evaluation set S by coincidence.
+    """
+    import numpy as np
+    from PIL import Image
+
+    from harness import seeding
+    from harness.sim.scene import sample_specs
+    from harness.sim.world import build_world
+
+    rng = seeding.stream(seeding.SCENE, seed)
+    with build_world(sample_specs(set_name, count, rng), rng=rng) as world:
+        scene = world.scene
+        observation = world.camera.observe()
+        segmentation = world.camera.segmentation()
+    out.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(observation.rgb).save(out / "rgb.png")
+    np.save(out / "depth.npy", observation.depth.astype(np.float32))
+    Image.fromarray((segmentation + 1).astype(np.uint8)).save(out / "segmentation.png")
+    description = {
+        "set": set_name,
+        "seed": seed,
+        "settle_sim_seconds": world.settle_seconds,
+        "segmentation": "pixel value = object index + 1; 0 = table, bin and receptacle",
+        "intrinsics": {k: getattr(scene.camera_intrinsics, k) for k in ("width", "height", "fx", "fy", "cx", "cy")},
+        "camera_pose_world_from_camera_opencv": observation.camera_pose.tolist(),
+        "objects": [
+            {"index": i, "name": s.name, "position": s.position.tolist(), "quaternion_wxyz": s.quaternion.tolist(),
+             "in_bin": s.in_bin, "mass_kg": scene.objects[i].mass_kg}
+            for i, s in enumerate(scene.states())
+        ],
+    }
+    (out / "scene.json").write_text(json.dumps(description, indent=2))
+    return out
+
+
+def cmd_scene(args: argparse.Namespace) -> int:
     out = write_scene_files(args.set, args.objects, args.seed, Path(args.out))
     print(f"scene written to {out}: rgb.png, depth.npy, segmentation.png, scene.json")
     return 0

@@ -1,6 +1,7 @@
 """The three networks, in torch alone (no torchvision): AFFGA-Net, the triangle DeeplabV3+ and GG-CNN.
 
-Shapes follow ``shared/spec/representations.md``. The ResNet backbone is written here so the
+Shapes follow paper A (AFFGA-Net: region, K = 120 angle classes and width heads), paper B (the
+improved DeeplabV3+) and the released GG-CNN. The ResNet backbone is written here so the
 depth (18/34/50/101) is a parameter and a compact network trains and runs on a CPU.
 """
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, Policy, world_to_pixel
+from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, Policy, PolicyError, world_to_pixel
 
 
 class OraclePolicy(Policy):
@@ -28,7 +28,8 @@ class OraclePolicy(Policy):
 
     def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         if ground_truth is None:
-            raise ValueError("the oracle needs ground truth")
+            raise PolicyError("the oracle needs ground truth; the harness passes it to policies that declare "
+                              "needs_ground_truth")
         order = ([ground_truth.target] if ground_truth.target is not None
                  else list(np.argsort([-v[:, 2].max() for v in ground_truth.collision_vertices])))
         candidates: list[ImageGrasp] = []

@@ -7,6 +7,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from harness.contract import PolicyError
 from policies.representations import OAR, Rectangle, Triangle
 
 
@@ -25,7 +26,7 @@ def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int,
         is_peak = (quality == ndimage.maximum_filter(quality, size=size, mode="constant", cval=-np.inf))
         rows, cols = np.nonzero(is_peak & (quality > threshold))
     else:
-        raise ValueError(f"mode must be all, peaks or max, got {mode!r}")
+        raise PolicyError(f"mode must be all, peaks or max, got {mode!r}")
     order = np.argsort(-quality[rows, cols], kind="stable")[:limit]
     return rows[order], cols[order]
 

@@ -28,3 +28,16 @@ def mesh_folder(tmp_path: Path) -> Path:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+@pytest.fixture(autouse=True)
+def physics_only_when_slow(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A test that builds a physics scene must be marked ``slow``, so ``pytest -m "not slow"`` stays fast."""
+    if request.node.get_closest_marker("slow") is not None:
+        return
+    from harness.sim.scene import Scene
+
+    def refuse(*args, **kwargs):
+        raise AssertionError(f"{request.node.nodeid} builds a physics scene: mark it @pytest.mark.slow")
+
+    monkeypatch.setattr(Scene, "__init__", refuse)

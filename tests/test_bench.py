@@ -7,6 +7,7 @@ import pytest
 from harness import bench
 
 
+@pytest.mark.slow
 def test_trial_figures_account_for_every_second_of_a_step():
     figures = bench.trial_figures("smoke", "oracle", "parallel", attempts=3, repeats=2)
     assert figures["steps"] == 3 and figures["repeats"] == 2

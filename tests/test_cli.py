@@ -3,11 +3,13 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from harness.cli import main
 
 
+@pytest.mark.slow
 def test_scene_command_writes_the_observation_and_says_where(tmp_path, capsys):
     out = tmp_path / "scene"
     assert main(["scene", "--objects", "2", "--set", "known", "--seed", "3", "--out", str(out)]) == 0

@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.contract import HarnessError
+from harness.contract import HarnessError, WorldGrasp
 from harness.sim import assets
 from harness.sim.camera import OverheadCamera
 from harness.sim.execution import Executor, Outcome
 from harness.sim.grippers import GRIPPERS, make_gripper
 from harness.sim.scene import Scene
-from harness.trials.conversion import WorldGrasp
 from harness.trials.trial import grasp_once, run_trial
 from policies.oracle import OraclePolicy
 
@@ -34,6 +33,7 @@ def _top(scene: Scene, index: int) -> float:
     return float(scene.ground_truth().vertices[index][:, 2].max())
 
 
+@pytest.mark.slow
 def test_a_grasp_3_cm_beside_the_object_is_judged_empty():
     scene = _placed([("061_foam_brick", 0.0, 0.0)])
     gripper = scene.gripper
@@ -45,6 +45,7 @@ def test_a_grasp_3_cm_beside_the_object_is_judged_empty():
     assert record.transported == [] and record.held_after_close == []
 
 
+@pytest.mark.slow
 def test_a_grasp_whose_jaw_comes_down_on_another_object_is_blocked():
     scene = _placed([("056_tennis_ball", 0.0, 0.0), ("077_rubiks_cube", 0.085, 0.0)])
     top = _top(scene, 0)
@@ -55,6 +56,7 @@ def test_a_grasp_whose_jaw_comes_down_on_another_object_is_blocked():
     assert "077_rubiks_cube" in record.detail
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper", sorted(GRIPPERS))
 @pytest.mark.parametrize("name", ["011_banana", "025_mug", "073-a_lego_duplo"])
 def test_the_oracle_transports_objects_to_the_receptacle(gripper, name):
@@ -67,12 +69,14 @@ def test_the_oracle_transports_objects_to_the_receptacle(gripper, name):
     assert abs(x - rx) < scene.arena.receptacle_inner / 2 and abs(y - ry) < scene.arena.receptacle_inner / 2
 
 
+@pytest.mark.slow
 def test_a_held_object_does_not_creep_during_a_5_s_hold():
     result, _, _ = grasp_once("known", "055_baseball", OraclePolicy(), "three-finger", seed=2, hold_seconds=5.0)
     assert result.outcome == Outcome.SUCCESS.value
     assert result.attempt.hold_slip_m is not None and result.attempt.hold_slip_m < 0.005
 
 
+@pytest.mark.slow
 def test_physics_divergence_is_judged_invalid():
     scene = _placed([("056_tennis_ball", 0.0, 0.0)])
     ball_dof = scene.dof_adr[0]
@@ -87,6 +91,7 @@ def test_physics_divergence_is_judged_invalid():
     assert "non-finite" in record.detail or "mjWARN_BAD" in record.detail
 
 
+@pytest.mark.slow
 def test_the_oracle_goes_through_image_plane_conversion():
     scene = _placed([("013_apple", 0.05, -0.04)])
     result = run_trial(Executor(scene), OverheadCamera(scene), OraclePolicy(), target=0)
@@ -95,6 +100,7 @@ def test_the_oracle_goes_through_image_plane_conversion():
     assert result.attempt.target == "013_apple"
 
 
+@pytest.mark.slow
 def test_both_grippers_report_their_jaws_and_openings():
     for name in GRIPPERS:
         gripper = make_gripper(name)

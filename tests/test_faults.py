@@ -60,6 +60,7 @@ def _rows(path: Path) -> pd.DataFrame:
     return pd.read_csv(path, dtype=str, keep_default_na=False).drop(columns=list(TIMING_COLUMNS))
 
 
+@pytest.mark.slow
 def test_a_misbehaving_policy_is_recorded_with_the_reason_and_the_run_goes_on(tmp_path, monkeypatch):
     monkeypatch.setitem(registry.BUILTIN, Misbehaves.name, Misbehaves)
     started = time.time()
@@ -77,6 +78,7 @@ def test_a_misbehaving_policy_is_recorded_with_the_reason_and_the_run_goes_on(tm
     assert sorted(rows.loc[rows["credited"] != "", "credited"].value_counts().tolist()) == [2, 2]
 
 
+@pytest.mark.slow
 def test_physics_divergence_mid_run_is_invalid_not_counted_and_the_scene_is_rebuilt(tmp_path, monkeypatch):
     original = Executor._tick
     state = {"ticks": 0}
@@ -101,10 +103,11 @@ def test_physics_divergence_mid_run_is_invalid_not_counted_and_the_scene_is_rebu
     assert result.summary.loc[0, "steps"] == int((rows["counted"].astype(str) == "True").sum())
 
 
+@pytest.mark.slow
 def test_an_object_that_falls_through_the_bin_makes_the_attempt_invalid():
     from test_execution import _placed, _top
 
-    from harness.trials.conversion import WorldGrasp
+    from harness.contract import WorldGrasp
 
     scene = _placed([("056_tennis_ball", 0.0, 0.0)])
     adr = scene.qpos_adr[0]
@@ -123,6 +126,7 @@ def _rows_written(out: Path) -> int:
     return sum(max(0, len(path.read_text().splitlines()) - 1) for path in (out / "sets").glob("*.csv"))
 
 
+@pytest.mark.slow
 def test_ten_random_kills_and_resumes_end_with_the_rows_of_an_uninterrupted_run(tmp_path):
     command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", "oracle", "--gripper", "all",
                "--override", "successes_per_object=4"]

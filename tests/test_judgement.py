@@ -16,9 +16,10 @@ from harness.sim.camera import DepthNoise, OverheadCamera
 from harness.sim.execution import Executor, Outcome, held_between_jaws
 from harness.trials import protocols
 from harness.trials.campaign import run_campaign
-from harness.trials.protocols import Protocol
+from harness.trials.protocol import Protocol
 from harness.trials.results import summarize
-from harness.trials.runner import SetRunner, SetSpec
+from harness.trials.rules import QuotaRules
+from harness.trials.runner import SetSpec
 from harness.trials.trial import planned_target, run_trial
 from policies import registry
 from policies.oracle import OraclePolicy
@@ -117,11 +118,11 @@ def test_the_planned_target_reads_the_segmentation_at_the_grasp_pixel():
 
 
 def test_several_objects_credit_only_what_reached_the_receptacle():
-    runner = SimpleNamespace(protocol=Protocol(name="p"), rng=np.random.default_rng(0))
+    rules = QuotaRules(Protocol(name="p"), ["a", "b", "c"], np.random.default_rng(0))
     in_hand_only = SimpleNamespace(outcome="multiple", attempt=SimpleNamespace(transported=[], held_after_close=["a"]))
-    assert SetRunner._credit(runner, in_hand_only) is None
+    assert rules.credit(in_hand_only) is None
     both = SimpleNamespace(outcome="multiple", attempt=SimpleNamespace(transported=["a", "b"], held_after_close=["c"]))
-    assert SetRunner._credit(runner, both) in {"a", "b"}
+    assert rules.credit(both) in {"a", "b"}
 
 
 # ------------------------------------------------------------ accounting
@@ -175,6 +176,7 @@ class Spy(Policy):
         return []
 
 
+@pytest.mark.slow
 def test_a_policy_that_does_not_declare_ground_truth_receives_none():
     scene = _placed([("013_apple", 0.0, 0.0)])
     camera = OverheadCamera(scene)

@@ -42,6 +42,7 @@ def test_missing_wrong_or_mismatched_weights_are_explained(tmp_path):
         load_checkpoint(tmp_path / "mismatch.pt", "affga")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper", ["three-finger", "parallel"])
 @pytest.mark.parametrize("policy", ["affga", "triangle", "rectangle"])
 def test_each_network_policy_runs_end_to_end_in_smoke(tmp_path, policy, gripper):

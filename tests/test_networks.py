@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from harness.contract import PolicyError
 from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
 from policies.postprocess import bin_to_angle, oar_candidates, rectangle_candidates, triangle_candidates
 
@@ -69,7 +70,7 @@ def test_every_pixel_above_the_threshold_is_a_candidate_best_first():
     peaks = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, mode="peaks")
     assert [(c.x, c.y) for c in peaks] == [(4.0, 3.0), (8.0, 8.0)]
     assert len(oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, limit=2)) == 2
-    with pytest.raises(ValueError, match="mode"):
+    with pytest.raises(PolicyError, match="mode"):
         oar_candidates(confidence, angles, widths, 200.0, 8, 20, mode="best")
 
 

@@ -59,6 +59,7 @@ def test_a_neighbour_that_only_a_side_finger_lands_on_is_refused_naming_it():
     assert mirrored.ok, mirrored.reason
 
 
+@pytest.mark.slow
 def test_the_parts_are_measured_from_the_compiled_hands():
     for name in ("parallel", "three-finger"):
         fingers = {"finger 1", "finger 2", "finger 3"}
@@ -83,6 +84,7 @@ def _object(name: str) -> assets.ObjectAsset:
     return assets.load_object(assets.catalog()[name])
 
 
+@pytest.mark.slow
 def test_finger_3_on_a_neighbour_is_refused_and_blocks_the_hand_when_unchecked():
     # The can stands 65-125 mm to the side of the jaw line (beyond the d2 footprint), 18 mm taller than the ball.
     names_and_xy = [("056_tennis_ball", 0.0, 0.0), ("010_potted_meat_can", -0.03, -0.095)]

@@ -33,6 +33,7 @@ def test_builtin_policies_are_registered():
         registry.make_policy("affga-typo")
 
 
+@pytest.mark.slow
 def test_a_third_party_policy_runs_through_its_entry_point(installed_example, tmp_path):
     assert "tallest-point" in registry.available()
     protocol = protocols.load("smoke", {"max_attempts": "3"})
@@ -41,6 +42,7 @@ def test_a_third_party_policy_runs_through_its_entry_point(installed_example, tm
     assert len(result.trials) == 3 and set(result.trials["policy"]) == {"tallest-point"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gripper", ["three-finger", "parallel"])
 @pytest.mark.parametrize("policy", ["oracle", "random", "heuristic"])
 def test_every_policy_runs_end_to_end_in_smoke(tmp_path, policy, gripper):

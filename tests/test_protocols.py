@@ -5,7 +5,7 @@ import math
 import pytest
 
 from harness.trials import protocols
-from harness.trials.protocols import ProtocolError
+from harness.trials.protocol import ProtocolError
 from harness.trials.results import wilson_interval
 
 

@@ -45,6 +45,7 @@ def _without_timing(path: Path) -> pd.DataFrame:
     return pd.read_csv(path, dtype=str, keep_default_na=False).drop(columns=list(TIMING_COLUMNS))
 
 
+@pytest.mark.slow
 def test_smoke_with_the_oracle_and_a_summary_consistent_with_the_rows(tmp_path):
     result = run_campaign(_specs("smoke"), tmp_path / "run", show_progress=False, snapshots="all")
     trials = pd.read_csv(tmp_path / "run" / "trials.csv", keep_default_na=False)
@@ -70,6 +71,7 @@ def test_smoke_with_the_oracle_and_a_summary_consistent_with_the_rows(tmp_path):
     assert (tmp_path / "run" / "summary.png").exists()
 
 
+@pytest.mark.slow
 def test_five_failures_trigger_a_re_place_and_the_cap_ends_a_hopeless_set(tmp_path, scripted):
     specs = _specs("smoke", policy="nothing", overrides={"max_attempts": "11"})
     result = run_campaign(specs, tmp_path / "run", show_progress=False)
@@ -81,6 +83,7 @@ def test_five_failures_trigger_a_re_place_and_the_cap_ends_a_hopeless_set(tmp_pa
     assert result.summary.loc[0, "objects_short_of_quota"] == 2  # reported, not dropped silently
 
 
+@pytest.mark.slow
 def test_a_double_grasp_sends_exactly_one_object_to_the_receptacle(tmp_path, monkeypatch):
     real = runner.run_trial
     calls = []
@@ -115,6 +118,7 @@ def test_a_double_grasp_sends_exactly_one_object_to_the_receptacle(tmp_path, mon
     assert set_runner.names.index(row["credited"]) not in scene.active
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
     specs = _specs("smoke", grippers=("three-finger", "parallel"))
     run_campaign(specs, tmp_path / "one", workers=1, show_progress=False)
@@ -123,6 +127,7 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
                                   _without_timing(tmp_path / "two" / "trials.csv"))
 
 
+@pytest.mark.slow
 def test_a_run_killed_mid_set_and_resumed_equals_an_uninterrupted_run(tmp_path):
     command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", "oracle"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -164,6 +169,7 @@ def test_unknown_policy_lists_the_available_ones(capsys):
     assert "unknown policy 'nope'; available: affga, heuristic, oracle, random, rectangle, triangle" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_local_ray_cluster_gives_the_same_rows_as_local_workers(tmp_path):
     pytest.importorskip("ray")
     specs = _specs("smoke", grippers=("three-finger", "parallel"))

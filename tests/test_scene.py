@@ -21,6 +21,7 @@ def _poses(scene: Scene) -> np.ndarray:
     return np.array([np.concatenate([s.position, s.quaternion]) for s in scene.states()])
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_scene_and_other_seeds_differ():
     a, b, c = _dropped(7), _dropped(7), _dropped(8)
     assert [s.name for s in a.states()] == [s.name for s in b.states()]
@@ -28,10 +29,12 @@ def test_same_seed_gives_the_same_scene_and_other_seeds_differ():
     assert _poses(a).shape != _poses(c).shape or not np.allclose(_poses(a), _poses(c))
 
 
+@pytest.mark.slow
 def test_seed_zero_is_a_seed_like_any_other():
     np.testing.assert_array_equal(_poses(_dropped(0)), _poses(_dropped(0)))
 
 
+@pytest.mark.slow
 def test_after_settling_every_object_is_in_the_bin_and_at_rest():
     scene = _dropped(3, count=10)
     assert all(state.in_bin for state in scene.states())

@@ -9,7 +9,7 @@ from harness.contract.errors import (
     RenderingError,
     SceneError,
 )
-from harness.contract.grasps import ANGLE_BINS, HandPart, ImageGrasp, JawGeometry
+from harness.contract.grasps import ANGLE_BINS, HandPart, ImageGrasp, JawGeometry, WorldGrasp
 from harness.contract.observation import (
     CameraIntrinsics,
     GroundTruth,
@@ -29,5 +29,5 @@ __all__ = [
     "ANGLE_BINS", "AssetError", "CameraIntrinsics", "GroundTruth", "HandPart", "HarnessError", "ImageGrasp", "JawGeometry",
     "ObjectSetError", "Observation", "Policy", "PolicyError", "Provenance", "RenderingError", "SceneError",
     "depth_to_camera_points", "invert_transform", "pixel_to_camera_point", "project_camera_points",
-    "surface_heights", "transform_points", "world_heights", "world_to_pixel",
+    "surface_heights", "transform_points", "world_heights", "world_to_pixel", "WorldGrasp",
 ]

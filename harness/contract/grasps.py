@@ -31,6 +31,25 @@ class ImageGrasp:
     confidence: float = 1.0
 
 
+@dataclass(frozen=True)
+class WorldGrasp:
+    """A top-down grasp in the world frame.
+
+    ``yaw`` is the direction of the arrow, from the grasp point toward the d1 jaw, about +z
+    from world +x, in [0, 2 pi).
+    """
+
+    point: np.ndarray
+    """Grasp point: (x, y) midway between the jaws; z the surface height seen there."""
+    yaw: float
+    opening: float
+    """Pre-grasp pad gap, metres."""
+    depth: float
+    """Height of the TCP (the pads' centres) when the fingers close, metres."""
+    width: float = 0.0
+    """The grasp width the policy asked for, metres."""
+
+
 @dataclass(frozen=True, eq=False)  # arrays: compared and hashed by identity
 class HandPart:
     """The underside of one part of the hand below the palm, as the descending hand presents it.

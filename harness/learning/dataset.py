@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -24,8 +22,18 @@ import numpy as np
 
 from harness import seeding
 from harness.contract import CameraIntrinsics, HarnessError, JawGeometry, Observation
-from harness.learning.labelling import KIND_NAMES, GraspLabels, LabelSettings, label_observation
+from harness.files import atomic_write
+from harness.learning.labelling import (
+    ANY,
+    KIND_NAMES,
+    ONE_WAY,
+    SYMMETRIC,
+    GraspLabels,
+    LabelSettings,
+    label_observation,
+)
 from harness.sim import assets
+from harness.workers import worker_pool
 
 DEPTH_SCALE = 10000.0
 """Depth is stored as uint16 in units of 0.1 mm."""
@@ -104,41 +112,33 @@ _JAWS: dict = {}
 def jaw_geometry(gripper_name: str):
     """The gripper's jaw geometry, measured once per process from a compiled hand."""
     if gripper_name not in _JAWS:
-        from harness.sim.grippers import make_gripper
-        from harness.sim.scene import Scene
+        from harness.sim.world import build_world
 
-        gripper = make_gripper(gripper_name)
-        Scene([], gripper=gripper)
+        gripper = build_world([], gripper_name).gripper
+        assert gripper is not None  # a world built with a gripper has one
         _JAWS[gripper_name] = gripper.jaws()
     return _JAWS[gripper_name]
 
 
 def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = LabelSettings()) -> Sample:
     """Build, drop, photograph and label scene ``index`` of a dataset."""
-    from harness.sim.camera import OverheadCamera
-    from harness.sim.scene import Scene, sample_objects
+    from harness.sim.scene import sample_specs
+    from harness.sim.world import build_world
 
     rng = seeding.stream(seeding.TRAINING, spec.seed, index)
     count = int(rng.integers(spec.min_objects, spec.max_objects + 1))
-    scene = Scene(sample_objects(spec.set_name, count, rng))
-    scene.drop(rng)
-    camera = OverheadCamera(scene)
-    try:
-        observation = camera.observe()
-        segmentation = camera.segmentation()
-    finally:
-        camera.close()
+    with build_world(sample_specs(spec.set_name, count, rng), rng=rng) as world:
+        observation = world.camera.observe()
+        segmentation = world.camera.segmentation()
+    scene = world.scene
     labels = label_observation(observation, segmentation, jaw_geometry(spec.gripper), scene.arena.floor_z, settings)
     return Sample(observation, segmentation, labels, [a.name for a in scene.objects], index)
 
 
 def save_sample(sample: Sample, path: Path) -> None:
     """Write atomically, so an interrupted generation never leaves half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
     intrinsics = sample.observation.intrinsics
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez_compressed(
-        tmp,
+    arrays = dict(
         rgb=sample.observation.rgb,
         depth=np.clip(np.round(sample.observation.depth * DEPTH_SCALE), 0, 65535).astype(np.uint16),
         segmentation=sample.segmentation.astype(np.int8),
@@ -148,7 +148,7 @@ def save_sample(sample: Sample, path: Path) -> None:
         index=np.array(sample.index),
         **sample.labels.arrays(),
     )
-    os.replace(tmp, path)
+    atomic_write(path, lambda stream: np.savez_compressed(stream, **arrays))
 
 
 def load_sample(path: Path) -> Sample:
@@ -195,8 +195,9 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "")
     manifest = {"spec": asdict(spec), "labeller": asdict(LabelSettings()), "command": command,
                 "held_out": f"scene index % {HELD_OUT_EVERY} == {HELD_OUT_EVERY - 1}",
                 "purpose": "evaluation" if spec.evaluation_only else "training"}
-    manifest_path.write_text(json.dumps(manifest, indent=2))
-    np.savez(root / JAWS, **jaw_geometry(spec.gripper).to_arrays())
+    atomic_write(manifest_path, json.dumps(manifest, indent=2))
+    jaws = jaw_geometry(spec.gripper).to_arrays()
+    atomic_write(root / JAWS, lambda stream: np.savez(stream, **jaws))
     todo = [k for k in range(spec.scenes) if not scene_path(root, k).exists()]
     failures = {}
     chunks = [todo[i:i + 10] for i in range(0, len(todo), 10)]
@@ -211,12 +212,12 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "")
             for chunk in chunks:
                 record(_generate_chunk(spec, str(root), chunk))
         else:
-            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            with worker_pool(workers) as pool:
                 for future in as_completed([pool.submit(_generate_chunk, spec, str(root), c) for c in chunks if c]):
                     record(future.result())
     manifest["failed_scenes"] = {str(k): v for k, v in sorted(failures.items())}
     manifest["stored_scenes"] = len(list((root / "scenes").glob("scene_*.npz"))) if (root / "scenes").exists() else 0
-    manifest_path.write_text(json.dumps(manifest, indent=2))
+    atomic_write(manifest_path, json.dumps(manifest, indent=2))
     return manifest
 
 
@@ -272,18 +273,18 @@ def show(sample: Sample, every: int = 7):
     image[labels.rows, labels.cols] = (0.5 * image[labels.rows, labels.cols] + [0, 127, 0]).astype(np.uint8)
     picture = Image.fromarray(image)
     draw = ImageDraw.Draw(picture)
-    colours = {0: (255, 200, 0), 1: (255, 0, 0), 2: (0, 90, 255)}
+    colours = {ANY: (255, 200, 0), ONE_WAY: (255, 0, 0), SYMMETRIC: (0, 90, 255)}
     for i in range(0, len(labels), every):
         u, v, half = float(labels.cols[i]), float(labels.rows[i]), float(labels.width_px[i]) / 2
         colour = colours[int(labels.kind[i])]
-        if labels.kind[i] == 0:
+        if labels.kind[i] == ANY:
             draw.ellipse([u - half, v - half, u + half, v + half], outline=colour)
             continue
         theta = float(labels.theta[i])
         du, dv = math.cos(theta) * half, -math.sin(theta) * half
         draw.line([(u - du, v - dv), (u + du, v + dv)], fill=colour, width=1)
         draw.ellipse([u + du - 2, v + dv - 2, u + du + 2, v + dv + 2], fill=colour)
-        if labels.kind[i] == 2:
+        if labels.kind[i] == SYMMETRIC:
             draw.ellipse([u - du - 2, v - dv - 2, u - du + 2, v - dv + 2], fill=colour)
     kinds = ", ".join(f"{KIND_NAMES[k]} {int((labels.kind == k).sum())}" for k in KIND_NAMES)
     draw.text((8, 8), f"scene {sample.index}: {len(labels)} labelled pixels ({kinds})", fill=(0, 0, 0))

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from harness import seeding
-from harness.learning.labelling import KIND_NAMES, bin_centres
+from harness.learning.labelling import KIND_NAMES, SYMMETRIC, bin_centres
 from harness.sim import assets
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -27,10 +27,8 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
 
     from harness.contract import ImageGrasp, SceneError, surface_heights
     from harness.learning.labelling import label_observation
-    from harness.sim.camera import OverheadCamera
-    from harness.sim.execution import Executor
-    from harness.sim.grippers import make_gripper
-    from harness.sim.scene import Scene, sample_objects
+    from harness.sim.scene import sample_specs
+    from harness.sim.world import build_world
     from harness.trials.conversion import image_to_world
 
     known = {s.name for s in assets.load_object_set("known").objects}
@@ -38,16 +36,17 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
     for index in tqdm(range(scenes), desc="label precision", unit="scene"):
         rng = seeding.stream(seeding.TRAINING, seed, index)
         count = int(rng.integers(1, 11))
-        scene = Scene(sample_objects(set_name, count, rng), gripper=make_gripper(gripper_name))
-        try:
+        world = build_world(sample_specs(set_name, count, rng), gripper_name)
+        scene, executor = world.scene, world.executor
+        assert world.gripper is not None and executor is not None  # a world built with a gripper has both
+        try:  # dropped here, not by the factory: a scene that will not settle is skipped, not one that will not build
             scene.drop(rng)
         except SceneError:
             continue
-        camera = OverheadCamera(scene)
-        observation = camera.observe()
-        segmentation = camera.segmentation()
-        camera.close()
-        jaws = scene.gripper.jaws()
+        with world:
+            observation = world.camera.observe()
+            segmentation = world.camera.segmentation()
+        jaws = world.gripper.jaws()
         labels = label_observation(observation, segmentation, jaws, scene.arena.floor_z)
         state = np.empty(mujoco.mj_stateSize(scene.model, _STATE))
         mujoco.mj_getState(scene.model, scene.data, state, _STATE)
@@ -58,7 +57,7 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
             row = int(rng.choice(choices))
             thetas = bin_centres()[labels.angles[row]]
             theta = float(labels.theta[row]) if labels.kind[row] != 0 else float(rng.choice(thetas))
-            if labels.kind[row] == 2 and rng.random() < 0.5:
+            if labels.kind[row] == SYMMETRIC and rng.random() < 0.5:
                 theta = (theta + math.pi) % (2 * math.pi)
             grasp = ImageGrasp(float(labels.cols[row]), float(labels.rows[row]), theta, float(labels.width_px[row]))
             conversion = image_to_world(grasp, observation, jaws, scene.arena.floor_z, heights=heights)
@@ -71,7 +70,7 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
                 continue
             mujoco.mj_setState(scene.model, scene.data, state, _STATE)
             mujoco.mj_forward(scene.model, scene.data)
-            attempt = Executor(scene).attempt(conversion.grasp)
+            attempt = executor.attempt(conversion.grasp)
             success = attempt.outcome.value == "success" and attempt.transported == [name]
             rows.append(record | {"outcome": attempt.outcome.value, "success": success, "detail": attempt.detail})
     return pd.DataFrame(rows)

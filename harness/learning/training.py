@@ -14,11 +14,13 @@ import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from harness.contract import ANGLE_BINS, HarnessError
+from harness.files import atomic_write
 from harness.learning.labelling import GraspLabels, bin_centres
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 
@@ -357,16 +359,15 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         if history.best is record:
             card = _card(recipe, Path(data), manifest, history, record, command, len(train_files), len(val_files))
             save_policy_checkpoint(network, recipe, card, out / f"{recipe.network}.pt")
-        tmp = state_path.with_suffix(".tmp")
-        torch.save({"recipe": asdict(recipe), "network": network.state_dict(), "optimiser": optimiser.state_dict(),
-                    "scheduler": scheduler.state_dict(), "history": history.epochs, "epoch": epoch,
-                    "torch_rng": torch.get_rng_state()}, tmp)
-        tmp.replace(state_path)
+        state = {"recipe": asdict(recipe), "network": network.state_dict(), "optimiser": optimiser.state_dict(),
+                 "scheduler": scheduler.state_dict(), "history": history.epochs, "epoch": epoch,
+                 "torch_rng": torch.get_rng_state()}
+        atomic_write(state_path, partial(torch.save, state))
         plot_history(history, out / "training_curve.png", recipe.network)
     best = history.best
     card = _card(recipe, Path(data), manifest, history, best, command, len(train_files), len(val_files))
     card["history"] = history.epochs
-    (out / "card.json").write_text(json.dumps(card, indent=2))
+    atomic_write(out / "card.json", json.dumps(card, indent=2))
     return card
 
 
@@ -434,11 +435,10 @@ def save_policy_checkpoint(network, recipe: Recipe, card: dict, path: Path) -> N
 
     options = {} if recipe.network == "rectangle" else {"channels": recipe.channels}
     state = pack_state_dict(network.state_dict())
-    tmp = Path(path).with_suffix(".tmp")
-    torch.save({"network": recipe.network, "backbone": recipe.backbone, "options": options, "state_dict": state,
-                "card": card}, tmp)
-    tmp.replace(path)
-    Path(path).with_suffix(".card.json").write_text(json.dumps(card, indent=2))
+    checkpoint = {"network": recipe.network, "backbone": recipe.backbone, "options": options, "state_dict": state,
+                  "card": card}
+    atomic_write(path, partial(torch.save, checkpoint))
+    atomic_write(Path(path).with_suffix(".card.json"), json.dumps(card, indent=2))
 
 
 def plot_history(history: History, path: Path, title: str) -> None:

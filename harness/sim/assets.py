@@ -16,7 +16,6 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 import tomllib
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
@@ -27,13 +26,15 @@ import numpy as np
 import trimesh
 
 from harness.contract import AssetError, ObjectSetError
+from harness.files import atomic_write
+from harness.paths import shipped
 
 if TYPE_CHECKING:
     from dm_control import mjcf
 
     from harness.sim.physics import PhysicsOptions
 
-ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
+ASSETS_DIR = shipped("assets")
 SHIPPED_OBJECTS_DIR = ASSETS_DIR / "objects"
 BUILTIN_SETS_DIR = ASSETS_DIR / "sets"
 CATALOG_PATH = ASSETS_DIR / "catalog.toml"
@@ -266,30 +267,18 @@ def cache_key(spec: ObjectSpec, params: DecompositionParams) -> str:
     return digest.hexdigest()[:20]
 
 
-def _write_npz_atomic(path: Path, **arrays: np.ndarray) -> None:
-    """Write to a temporary file beside ``path`` and rename, so no reader sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp.npz")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            np.savez_compressed(stream, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_asset(asset: ObjectAsset, path: Path) -> None:
+    """Atomically: parallel builds and readers share the cache, and none may see half a file."""
     sizes = np.array([len(h) for h in asset.hulls], dtype=np.int32)
     meta = {"name": asset.name, "mass_kg": asset.mass_kg, "cache_key": asset.cache_key, "source": asset.source}
-    _write_npz_atomic(
-        path,
-        visual_vertices=asset.visual_vertices.astype(np.float32),
-        visual_faces=asset.visual_faces.astype(np.int32),
-        hull_vertices=np.concatenate(asset.hulls).astype(np.float32),
-        hull_sizes=sizes,
-        meta=np.array(json.dumps(meta)),
-    )
+    arrays = {
+        "visual_vertices": asset.visual_vertices.astype(np.float32),
+        "visual_faces": asset.visual_faces.astype(np.int32),
+        "hull_vertices": np.concatenate(asset.hulls).astype(np.float32),
+        "hull_sizes": sizes,
+        "meta": np.array(json.dumps(meta)),
+    }
+    atomic_write(path, lambda stream: np.savez_compressed(stream, **arrays))
 
 
 def load_asset(path: Path) -> ObjectAsset:
@@ -513,10 +502,7 @@ def write_set_file(object_set: ObjectSet, excluded: dict[str, str]) -> Path:
     if excluded:
         lines.append("[excluded]")
         lines += [f"{json.dumps(name)} = {json.dumps(reason)}" for name, reason in excluded.items()]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".toml.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, "\n".join(lines) + "\n")
     return path
 
 

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from harness import gl
 from harness.contract import Observation
-from harness.sim import gl
 from harness.sim.scene import CAMERA_NAME, Scene
 
 # MuJoCo cameras look along their -z axis with +y up; OpenCV cameras look along +z with +y down.

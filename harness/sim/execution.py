@@ -16,8 +16,8 @@ from enum import Enum
 import mujoco
 import numpy as np
 
+from harness.contract import SceneError, WorldGrasp
 from harness.sim.scene import Scene
-from harness.trials.conversion import WorldGrasp
 
 
 class Outcome(str, Enum):
@@ -136,7 +136,7 @@ class Executor:
     def __init__(self, scene: Scene, config: ExecutionConfig = ExecutionConfig(),
                  on_tick: Callable[[str], None] | None = None) -> None:
         if scene.gripper is None:
-            raise ValueError("the scene has no gripper")
+            raise SceneError("the scene has no gripper: build it with one to execute grasps")
         self.scene, self.gripper, self.config, self.on_tick = scene, scene.gripper, config, on_tick
         self.substeps = max(1, round(config.control_dt / scene.model.opt.timestep))
         ngeom = scene.model.ngeom

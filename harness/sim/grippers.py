@@ -8,7 +8,7 @@ Frames: the wrist frame has z up and the fingers hanging below it. The jaw axis 
 hand-frame direction from the d2 jaw (the finger pair) to the d1 jaw (the single finger);
 the tool centre point (TCP) is the midpoint between the pads.
 
-Contact settings that make the KG-3 hold objects (``shared/spec/simulation.md``): flat box
+Contact settings that make the KG-3 hold objects (measured on the development machine): flat box
 pads on the distal links (finger-tip mesh collision off), friction 1.5 with condim 4, the
 stiff contact defaults of dm_control's ``common.xml``, and the single finger's force limit
 at twice each paired finger's, so the pair does not push the object into the single finger.

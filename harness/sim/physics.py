@@ -1,7 +1,7 @@
 """Every MuJoCo setting that decides contact quality, in one documented place.
 
-The values come from what made the Kinova KG-3 hand hold objects on this machine
-(``shared/spec/simulation.md``): elliptic friction cones with a high ``impratio``
+The values come from what made the Kinova KG-3 hand hold objects in trials on the development
+machine: elliptic friction cones with a high ``impratio``
 stop slip, ``noslip_iterations`` removes residual creep, and condim 4 (torsional
 friction) keeps a pinched object from spinning about the contact normal.
 Scenes and grippers read these values; nothing else sets physics options.

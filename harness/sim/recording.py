@@ -7,7 +7,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness.sim import gl
+from harness import gl
 from harness.sim.scene import SIDE_CAMERA_NAME, Scene
 
 

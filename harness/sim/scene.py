@@ -8,11 +8,9 @@ same seed gives the same poses (seed 0 is a seed like any other).
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -336,8 +334,8 @@ class Scene:
             self.model.opt.noslip_iterations = self.options.noslip_iterations
 
 
-def sample_objects(set_name: str, count: int, rng: np.random.Generator) -> list[asset_lib.ObjectAsset]:
-    """``count`` different objects of a set, chosen at random, decomposed or from the cache."""
+def sample_specs(set_name: str, count: int, rng: np.random.Generator) -> list[asset_lib.ObjectSpec]:
+    """``count`` different objects of a set, chosen at random (one draw of ``rng``), in set order."""
     object_set = asset_lib.load_object_set(set_name)
     if count < 1:
         raise ObjectSetError(f"a scene needs at least one object, got {count}")
@@ -346,43 +344,9 @@ def sample_objects(set_name: str, count: int, rng: np.random.Generator) -> list[
             f"object set {set_name!r} has {len(object_set.objects)} objects; cannot place {count} different ones"
         )
     chosen = rng.choice(len(object_set.objects), size=count, replace=False)
-    return [asset_lib.load_object(object_set.objects[i]) for i in sorted(chosen)]
+    return [object_set.objects[i] for i in sorted(chosen)]
 
 
-def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
-    """Build, drop and photograph a scene; write the images and a JSON description.
-
-    Its stream is tagged :data:`harness.seeding.SCENE`, so a look at seed S shows neither training
-    scene S nor evaluation set S by coincidence.
-    """
-    from PIL import Image
-
-    from harness import seeding
-    from harness.sim.camera import OverheadCamera
-
-    rng = seeding.stream(seeding.SCENE, seed)
-    scene = Scene(sample_objects(set_name, count, rng))
-    settle_seconds = scene.drop(rng)
-    camera = OverheadCamera(scene)
-    observation = camera.observe()
-    segmentation = camera.segmentation()
-    out.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(observation.rgb).save(out / "rgb.png")
-    np.save(out / "depth.npy", observation.depth.astype(np.float32))
-    Image.fromarray((segmentation + 1).astype(np.uint8)).save(out / "segmentation.png")
-    description = {
-        "set": set_name,
-        "seed": seed,
-        "settle_sim_seconds": settle_seconds,
-        "segmentation": "pixel value = object index + 1; 0 = table, bin and receptacle",
-        "intrinsics": {k: getattr(scene.camera_intrinsics, k) for k in ("width", "height", "fx", "fy", "cx", "cy")},
-        "camera_pose_world_from_camera_opencv": observation.camera_pose.tolist(),
-        "objects": [
-            {"index": i, "name": s.name, "position": s.position.tolist(), "quaternion_wxyz": s.quaternion.tolist(),
-             "in_bin": s.in_bin, "mass_kg": scene.objects[i].mass_kg}
-            for i, s in enumerate(scene.states())
-        ],
-    }
-    (out / "scene.json").write_text(json.dumps(description, indent=2))
-    camera.close()
-    return out
+def sample_objects(set_name: str, count: int, rng: np.random.Generator) -> list[asset_lib.ObjectAsset]:
+    """:func:`sample_specs`, decomposed or from the cache."""
+    return [asset_lib.load_object(spec) for spec in sample_specs(set_name, count, rng)]

@@ -7,11 +7,9 @@ number of workers or the backend; ``trials.csv`` lists the sets in the run's own
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,8 +17,10 @@ import pandas as pd
 
 from harness.contract import HarnessError, Policy, Provenance
 from harness.trials import results
-from harness.trials.protocols import Protocol
+from harness.trials.protocol import Protocol
+from harness.trials.rules import rules_for
 from harness.trials.runner import SetSpec, check_output_folder, run_set
+from harness.workers import worker_pool
 from policies.registry import make_policy
 
 
@@ -32,16 +32,12 @@ class CampaignResult:
 
 
 def expected_attempts(spec: SetSpec) -> int:
-    """A lower bound on a set's attempts, for the progress bar."""
+    """A set's attempts as its rules estimate them before it starts, for the progress bar."""
     from harness.sim import assets
 
     protocol = spec.protocol
     objects = protocol.objects_used or len(assets.load_object_set(spec.group).objects)
-    if protocol.kind == "quota":
-        return min(protocol.max_attempts, objects * protocol.successes_per_object)
-    if protocol.kind == "attempts":
-        return min(protocol.max_attempts, objects * protocol.attempts_per_object)
-    return min(protocol.max_attempts, protocol.rounds)
+    return rules_for(protocol).planned(protocol, objects)
 
 
 def policy_notes(specs: list[SetSpec], policy: Policy) -> list[str]:
@@ -134,7 +130,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
             for spec in specs:
                 run_set(spec, out, on_row=lambda _row: refresh(), snapshots=snapshots)
         elif backend == "local":
-            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            with worker_pool(workers, keep_memory=True) as pool:
                 futures = [pool.submit(run_set, spec, out, None, snapshots, threads) for spec in specs]
                 while not all(f.done() for f in futures):
                     time.sleep(0.5)
@@ -175,7 +171,6 @@ def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: 
 
 def rebuild(out: Path) -> CampaignResult:
     """``report``: trials.csv and summary.csv again from the per-set rows, plus a chart."""
-    from harness.trials import protocols as protocol_files
 
     path = out / "manifest.json"
     if not path.exists():
@@ -184,7 +179,7 @@ def rebuild(out: Path) -> CampaignResult:
     protocols = {}
     for name, info in manifest["protocols"].items():
         effective = dict(info["effective"], groups=tuple(info["effective"]["groups"]))
-        protocols[name] = protocol_files.Protocol(**effective, text=info["text"], source=Path(info["file"]))
+        protocols[name] = Protocol(**effective, text=info["text"], source=Path(info["file"]))
     trials = results.assemble_trials(out, manifest["sets"])
     summary = results.summarize(trials, protocols)
     results.write_summary(out, summary)

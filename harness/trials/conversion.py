@@ -21,29 +21,11 @@ from harness.contract import (
     ImageGrasp,
     JawGeometry,
     Observation,
+    WorldGrasp,
     pixel_to_camera_point,
     surface_heights,
     transform_points,
 )
-
-
-@dataclass(frozen=True)
-class WorldGrasp:
-    """A top-down grasp in the world frame.
-
-    ``yaw`` is the direction of the arrow, from the grasp point toward the d1 jaw, about +z
-    from world +x, in [0, 2 pi).
-    """
-
-    point: np.ndarray
-    """Grasp point: (x, y) midway between the jaws; z the surface height seen there."""
-    yaw: float
-    opening: float
-    """Pre-grasp pad gap, metres."""
-    depth: float
-    """Height of the TCP (the pads' centres) when the fingers close, metres."""
-    width: float = 0.0
-    """The grasp width the policy asked for, metres."""
 
 
 @dataclass(frozen=True)

@@ -8,71 +8,16 @@ name the file, the field and what is allowed.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import tomllib
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from harness.contract import HarnessError
+from harness.paths import shipped
+from harness.trials.protocol import Protocol, ProtocolError
+from harness.trials.rules import RULES
 
-PROTOCOLS_DIR = Path(__file__).resolve().parents[2] / "protocols"
-KINDS = ("quota", "attempts", "clear")
+PROTOCOLS_DIR = shipped("protocols")
 PLACEMENTS = ("pile", "packed")
-
-
-class ProtocolError(HarnessError):
-    """A protocol file or override that breaks the rules of the format."""
-
-
-@dataclass(frozen=True)
-class Protocol:
-    name: str
-    kind: str = "quota"
-    """``quota``: paper A, grasp each object ``successes_per_object`` times; ``attempts``: paper B,
-    ``attempts_per_object`` single-object trials each; ``clear``: VGN / GIGA clear-the-bin rounds."""
-    description: str = ""
-    groups: tuple[str, ...] = ("known",)
-    """Object sets that make the protocol's cells (a run may pick one with --objects)."""
-    objects_per_scene: int = 1
-    """M: objects in the workspace at once."""
-    objects_used: int = 0
-    """How many objects of the group a set uses, chosen by its seed (0: all of them)."""
-    successes_per_object: int = 10
-    attempts_per_object: int = 10
-    max_consecutive_failures: int = 5
-    """Paper A: five failures in a row and the objects are placed again; clear-the-bin: 2 end a round."""
-    confidence_threshold: float = 0.5
-    jaw_clearance_m: float = 0.005
-    policy_timeout_s: float = 60.0
-    """A policy still planning after this long is stopped and the step recorded as a policy error
-    (0: no limit)."""
-    max_attempts: int = 600
-    """Hard cap on attempts per set: a policy that never succeeds still terminates."""
-    max_attempts_per_object: int = 40
-    """Quota protocols: an object tried this often without reaching its quota is retired and reported
-    short of quota, so one ungraspable object cannot use up the set's attempts."""
-    multiple_counts_as_success: bool = True
-    """Paper A: several objects in one grasp -> one, at random, of those that reached the receptacle is
-    credited; the rest go back."""
-    require_target: bool = True
-    """Paper A: success is the grasp transporting *the target* (the object under the grasp point) to
-    the receptacle; another object transported is a ``wrong_object`` failure. Clear-the-bin counts
-    any object removed, so its protocols turn this off."""
-    depth_noise: bool = True
-    """The policy and the grasp conversion see depth with a D435i's stereo error
-    (:class:`harness.sim.camera.DepthNoise`); false gives them perfect depth."""
-    rounds: int = 20
-    """Clear-the-bin: rounds per set."""
-    placement: str = "pile"
-    """Clear-the-bin: ``pile`` (dropped) or ``packed`` (set down upright)."""
-    paper_reference: dict[str, Any] = field(default_factory=dict)
-    source: Path | None = None
-    text: str = ""
-
-    @property
-    def sha256(self) -> str:
-        return hashlib.sha256(self.text.encode()).hexdigest()
 
 
 _TYPES = {f.name: f.type for f in dataclasses.fields(Protocol)}
@@ -83,8 +28,8 @@ def _check(protocol: Protocol, where: str) -> None:
     def fail(name: str, allowed: str) -> None:
         raise ProtocolError(f"{where}: field '{name}' = {getattr(protocol, name)!r} is not allowed; {allowed}")
 
-    if protocol.kind not in KINDS:
-        fail("kind", f"use one of {', '.join(KINDS)}")
+    if protocol.kind not in RULES:
+        fail("kind", f"use one of {', '.join(RULES)}")
     if protocol.placement not in PLACEMENTS:
         fail("placement", f"use one of {', '.join(PLACEMENTS)}")
     for name in ("objects_per_scene", "successes_per_object", "attempts_per_object", "max_attempts", "rounds",
@@ -103,8 +48,8 @@ def _check(protocol: Protocol, where: str) -> None:
         fail("policy_timeout_s", "it must be 0 (no limit) or a positive number of seconds")
     if not protocol.groups:
         fail("groups", "name at least one object set")
-    if protocol.kind == "attempts" and protocol.objects_per_scene != 1:
-        fail("objects_per_scene", "paper B's repeated trials are single-object: use 1 with kind = 'attempts'")
+    for name, allowed in RULES[protocol.kind].problems(protocol):
+        fail(name, allowed)
 
 
 def _coerce(name: str, value: Any, where: str) -> Any:

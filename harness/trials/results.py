@@ -19,7 +19,9 @@ import numpy as np
 import pandas as pd
 
 from harness.contract import Provenance
-from harness.trials.protocols import Protocol
+from harness.files import atomic_write
+from harness.trials.protocol import Protocol
+from harness.trials.rules import rules_for
 
 FAILURE_TYPES = ("blocked", "pushed", "dropped", "empty", "unheld", "wrong_object", "multiple", "no_grasp",
                  "policy_error", "invalid")
@@ -49,9 +51,7 @@ def assemble_trials(out: Path, set_ids: list[str]) -> pd.DataFrame:
     """All sets' rows in the run's canonical set order, written atomically to ``trials.csv``."""
     frames = [pd.read_csv(path, keep_default_na=False, dtype=str) for path in set_files(out, set_ids) if path.exists()]
     trials = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
-    tmp = out / ".trials.csv.tmp"
-    trials.to_csv(tmp, index=False)
-    os.replace(tmp, out / "trials.csv")
+    atomic_write(out / "trials.csv", trials.to_csv(index=False))
     return trials
 
 
@@ -84,47 +84,15 @@ def summarize(trials: pd.DataFrame, protocols: dict[str, Protocol]) -> pd.DataFr
         for failure in FAILURE_TYPES:
             row[f"failures_{failure}"] = int((cell["failure_type"] == failure).sum())
         protocol = protocols.get(row["protocol"])
-        if protocol is not None and protocol.kind == "quota":
-            credited = counted[counted["credited"] != ""].groupby(["set_id", "credited"]).size()
-            short = int((credited < protocol.successes_per_object).sum())
-            row["objects_short_of_quota"] = short + _never_credited(cell, credited, protocol)
-            row["short_of_quota"] = _short_list(counted, credited, protocol)
-        if protocol is not None and protocol.kind == "clear":
-            rounds = cell.groupby("set_id")["round"].apply(lambda r: r.astype(int).max()).sum()
-            row["percent_cleared"] = 100.0 * successes / max(1, rounds * protocol.objects_per_scene)
+        if protocol is not None:  # the kind's own columns: short of quota (paper A), percent cleared (VGN)
+            row.update(rules_for(protocol).summary_columns(protocol, cell))
         rows.append(row)
     return pd.DataFrame(rows)
 
 
-def _short_list(counted: pd.DataFrame, credited: pd.Series, protocol: Protocol) -> str:
-    """Objects below their quota with what they reached, e.g. ``051_large_clamp 7/10``, for tables."""
-    tried = counted[counted["object"] != ""].groupby(["set_id", "object"]).size()
-    short = []
-    for (set_id, name) in tried.index:
-        got = int(credited.get((set_id, name), 0))
-        if got < protocol.successes_per_object:
-            short.append(f"{name} {got}/{protocol.successes_per_object}")
-    return "; ".join(sorted(short))
-
-
-def _never_credited(cell: pd.DataFrame, credited: pd.Series, protocol: Protocol) -> int:
-    """Objects a set used but never grasped (they have no credited row at all)."""
-    from harness.sim import assets
-
-    missing = 0
-    for set_id, rows in cell.groupby("set_id"):
-        group = rows["group"].iloc[0]
-        used = protocol.objects_used or len(assets.load_object_set(group).objects)
-        got = credited.loc[set_id].index.nunique() if set_id in credited.index.get_level_values(0) else 0
-        missing += max(0, used - got)
-    return missing
-
-
 def write_summary(out: Path, summary: pd.DataFrame) -> Path:
     path = out / "summary.csv"
-    tmp = out / ".summary.csv.tmp"
-    summary.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+    atomic_write(path, summary.to_csv(index=False))
     return path
 
 
@@ -161,9 +129,7 @@ def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int
 
 def write_manifest(out: Path, data: dict) -> Path:
     path = out / "manifest.json"
-    tmp = out / ".manifest.json.tmp"
-    tmp.write_text(json.dumps(data, indent=2, default=str))
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(data, indent=2, default=str))
     return path
 
 

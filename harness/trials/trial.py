@@ -188,22 +188,20 @@ def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: st
     """
     from harness.contract import ObjectSetError
     from harness.sim import assets
-    from harness.sim.grippers import make_gripper
-    from harness.sim.scene import Scene
+    from harness.sim.world import build_world
 
     object_set = assets.load_object_set(set_name)
     specs = {spec.name: spec for spec in object_set.objects}
     if object_name not in specs:
         raise ObjectSetError(f"object set {set_name!r} has no object {object_name!r}; it has: {', '.join(sorted(specs))}")
-    scene = Scene([assets.load_object(specs[object_name])], gripper=make_gripper(gripper_name))
-    scene.drop(np.random.default_rng(seed))
-    camera = OverheadCamera(scene)
-    recorder = recorder_factory(scene) if recorder_factory else None
-    executor = Executor(scene, on_tick=recorder)
-    try:
-        result = run_trial(executor, camera, policy, target=0, hold_seconds=hold_seconds)
-    finally:
-        camera.close()
-        if recorder is not None:
-            recorder.finish()
-    return result, scene, recorder
+    with build_world([specs[object_name]], gripper_name, rng=np.random.default_rng(seed)) as world:
+        camera = world.camera  # opened before the recorder's renderer, as it always was
+        recorder = recorder_factory(world.scene) if recorder_factory else None
+        assert world.executor is not None  # a world built with a gripper has one
+        world.executor.on_tick = recorder
+        try:
+            result = run_trial(world.executor, camera, policy, target=0, hold_seconds=hold_seconds)
+        finally:
+            if recorder is not None:
+                recorder.finish()
+    return result, world.scene, recorder
