@@ -11,6 +11,7 @@ import os
 import platform
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -270,15 +271,16 @@ def network_figures(repeats: int = 10) -> dict:
     from policies.learned import COMPACT, cpu_has_bf16_matrix_units
     from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
 
-    compact = dict(COMPACT)
-    backbone = compact.pop("backbone")
-    cases = {"affga_compact": (lambda: AFFGANet(backbone, **compact), (1, 3, 320, 320)),
-             "triangle_compact": (lambda: TriangleNet(backbone, **compact), (1, 3, 320, 320)),
+    backbone, channels = COMPACT["backbone"], COMPACT["channels"]
+    cases = {"affga_compact": (lambda: AFFGANet(backbone, channels=channels), (1, 3, 320, 320)),
+             "triangle_compact": (lambda: TriangleNet(backbone, channels=channels), (1, 3, 320, 320)),
              "rectangle_ggcnn": (GGCNN, (1, 1, 300, 300)),
              "affga_resnet101_full": (lambda: AFFGANet("resnet101"), (1, 3, 320, 320))}
-    figures = {"torch_threads": torch.get_num_threads(), "compact": COMPACT, "memory_format": "channels_last"}
+    figures: dict[str, Any] = {"torch_threads": torch.get_num_threads(), "compact": COMPACT,
+                               "memory_format": "channels_last"}
     for name, (make, shape) in cases.items():
-        network = make().eval().to(memory_format=torch.channels_last)
+        # Module.to takes memory_format at run time; torch's stubs list no overload with it.
+        network = make().eval().to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         x = torch.zeros(shape).to(memory_format=torch.channels_last)
         figures[name] = {"parameters": parameter_count(network)}
         for precision in ("fp32", "bf16"):
@@ -295,7 +297,8 @@ def network_figures(repeats: int = 10) -> dict:
 
 
 def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
-    figures: dict = {"machine": {"platform": platform.platform(), "processor": platform.processor(), "cpus": os.cpu_count()}}
+    figures: dict = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
+                                 "cpus": os.cpu_count()}}
     if "networks" in parts:  # torch uses both cores, as a policy worker would
         figures["networks"] = network_figures()
     _pin_to_one_core()

@@ -66,7 +66,8 @@ def cmd_assets_build(args: argparse.Namespace) -> int:
     specs = _unique_specs(args.sets)
     decomposed, failures = _build(specs, ship=not args.cache_only, jobs=args.jobs)
     where = "the user cache" if args.cache_only else assets.SHIPPED_OBJECTS_DIR
-    print(f"{len(specs)} objects ready in {where}; {decomposed} decomposed now, {len(specs) - decomposed - len(failures)} from cache")
+    print(f"{len(specs)} objects ready in {where}; {decomposed} decomposed now, "
+          f"{len(specs) - decomposed - len(failures)} from cache")
     for name, reason in failures.items():
         print(f"FAILED {name}: {reason}", file=sys.stderr)
     return 1 if failures else 0
@@ -92,7 +93,8 @@ def cmd_assets_list(args: argparse.Namespace) -> int:
     table = Table("set", "objects", "left out", "file", "description")
     for name in assets.set_names():
         object_set = assets.load_object_set(name)
-        table.add_row(name, str(len(object_set.objects)), str(len(object_set.excluded)), str(object_set.path), object_set.description)
+        table.add_row(name, str(len(object_set.objects)), str(len(object_set.excluded)), str(object_set.path),
+                      object_set.description)
     Console().print(table)
     return 0
 
@@ -202,7 +204,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from policies.registry import make_policy
 
     protocol = protocols.load(args.protocol, protocols.parse_overrides(args.override))
-    options = (("weights", str(Path(args.weights).resolve())),) if args.weights else ()
+    options: tuple[tuple[str, str], ...] = (("weights", str(Path(args.weights).resolve())),) if args.weights else ()
     if args.precision:
         options += (("precision", args.precision),)
     for text in args.policy_option:
@@ -341,7 +343,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     files = dataset.scene_files(Path(args.data), args.split)
     jaws = dataset.stored_jaws(Path(args.data))
     result = detection_metric(policy, files, jaws, symmetric=policy.representation == "rectangle")
-    print(f"{args.policy} ({policy.provenance().precision}) on {args.data} ({args.split}, set {manifest['spec']['set_name']}): "
+    print(f"{args.policy} ({policy.provenance().precision}) on {args.data} "
+          f"({args.split}, set {manifest['spec']['set_name']}): "
           f"top-1 correct {100 * result['top1_correct']:.1f} % of {result['scenes']} scenes, "
           f"{result['no_candidate']} with no candidate above 0.5")
     return 0
@@ -470,7 +473,8 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--gripper", default="three-finger", help="the hand the labels are checked against")
     generate.add_argument("--evaluation-only", action="store_true",
                           help="allow a set with unknown objects; the training command refuses the result")
-    generate.add_argument("--text", action="store_true", help="also write each scene's labels in the released text format")
+    generate.add_argument("--text", action="store_true",
+                          help="also write each scene's labels in the released text format")
     generate.set_defaults(func=cmd_dataset_generate)
     show = data_commands.add_parser("show", help="draw a scene's labels over its image")
     show.add_argument("dir")
@@ -478,7 +482,8 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--every", type=int, default=7, help="draw every n-th labelled pixel's grasp")
     show.add_argument("--out", help="PNG path (default DIR/show_INDEX.png)")
     show.set_defaults(func=cmd_dataset_show)
-    precision = data_commands.add_parser("precision", help="execute sampled labels in physics: the labeller's precision")
+    precision = data_commands.add_parser("precision",
+                                         help="execute sampled labels in physics: the labeller's precision")
     precision.add_argument("--set", default="train")
     precision.add_argument("--scenes", type=int, default=20)
     precision.add_argument("--per-scene", type=int, default=4)
@@ -515,7 +520,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")
-    bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"], choices=["scene", "grasp", "networks", "trial", "scaling"],
+    bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"],
+                       choices=["scene", "grasp", "networks", "trial", "scaling"],
                        help="trial: where an attempt's time goes; scaling: Ray sets per minute at 1 and 2 workers")
     bench.add_argument("--oracle-table", action="store_true",
                        help="instead: every object of --set, --repeats times, with both grippers and the oracle")

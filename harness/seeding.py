@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 TRAINING = "training"
-"""Dataset scenes (``harness/learning/dataset.py``) and the label-precision check that rebuilds them: keys ``(seed, index)``."""
+"""Dataset scenes (``harness/learning/dataset.py``) and the label-precision check that rebuilds them:
+keys ``(seed, index)``."""
 EVALUATION = "evaluation"
 """A protocol set of the runner (``harness/trials/runner.py``): key ``(seed,)``."""
 SCENE = "scene"

@@ -48,7 +48,8 @@ class RandomPolicy(Policy):
         with a generator of the set's seed and the step: a resumed run draws the same grasps."""
         self.candidates = candidates
 
-    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         mask, _, _ = _object_mask(observation)
         rows, cols = np.nonzero(mask)
         if len(rows) == 0:
@@ -56,7 +57,8 @@ class RandomPolicy(Policy):
         metres_per_px = float(np.median(observation.depth[mask])) / observation.intrinsics.fx
         picks = self.rng.integers(0, len(rows), self.candidates)
         return [ImageGrasp(float(cols[i]), float(rows[i]), float(self.rng.uniform(0, 2 * math.pi)),
-                           float(self.rng.uniform(0.02, 0.09)) / metres_per_px, confidence=float(self.rng.uniform(0.5, 1)))
+                           float(self.rng.uniform(0.02, 0.09)) / metres_per_px,
+                           confidence=float(self.rng.uniform(0.5, 1)))
                 for i in picks]
 
 
@@ -69,7 +71,8 @@ class HeuristicPolicy(Policy):
     def __init__(self, min_pixels: int = 60) -> None:
         self.min_pixels = min_pixels
 
-    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         mask, heights, _ = _object_mask(observation)
         labels, count = ndimage.label(mask)
         segments = []
@@ -90,6 +93,7 @@ class HeuristicPolicy(Policy):
                 theta = math.atan2(-axis[1], axis[0]) % (2 * math.pi)
                 confidence = max(0.51, 0.99 - 0.05 * rank - 0.02 * turn)
                 for arrow in (theta, (theta + math.pi) % (2 * math.pi)):
-                    candidates.append(ImageGrasp(float(middle[0]), float(middle[1]), arrow, width, confidence=confidence))
+                    candidates.append(ImageGrasp(float(middle[0]), float(middle[1]), arrow, width,
+                                                 confidence=confidence))
                     confidence -= 0.001
         return candidates

@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, TypedDict
 
 import numpy as np
 
@@ -60,7 +60,12 @@ def resolve_precision(precision: str, device_type: str) -> str:
     return "bf16" if device_type == "cuda" or cpu_has_bf16_matrix_units() else "fp32"
 
 
-COMPACT = {"backbone": "resnet18", "channels": 64}
+class CompactSize(TypedDict):
+    backbone: str
+    channels: int
+
+
+COMPACT: CompactSize = {"backbone": "resnet18", "channels": 64}
 """The compact size that trains and runs on a CPU (ResNet-18, decoders and heads at 64 channels)."""
 
 
@@ -227,7 +232,8 @@ class AFFGAPolicy(_RegionPolicy):
     width_scale = 200.0
     """Predicted width = sigmoid x 200 px (the released code's normalisation; the paper says 400)."""
 
-    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         from policies.postprocess import oar_candidates
 
         tensor, top, left, metres_per_px = self._rgb_input(observation)
@@ -247,7 +253,8 @@ class TrianglePolicy(_RegionPolicy):
     input_size = 320
     width_scale = 200.0
 
-    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         from policies.postprocess import triangle_candidates
 
         tensor, top, left, metres_per_px = self._rgb_input(observation)
@@ -270,7 +277,8 @@ class RectanglePolicy(_NetworkPolicy):
     plans_for = "parallel"
     """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
 
-    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         import torch
 
         from policies.postprocess import rectangle_candidates

@@ -58,7 +58,8 @@ class _Bottleneck(nn.Module):
         return F.relu(self.bn3(self.conv3(out)) + self.down(x), inplace=True)
 
 
-_RESNETS = {"resnet18": (_Basic, (2, 2, 2, 2)), "resnet34": (_Basic, (3, 4, 6, 3)),
+_RESNETS: dict[str, tuple[type[_Basic] | type[_Bottleneck], tuple[int, int, int, int]]] = {
+    "resnet18": (_Basic, (2, 2, 2, 2)), "resnet34": (_Basic, (3, 4, 6, 3)),
             "resnet50": (_Bottleneck, (3, 4, 6, 3)), "resnet101": (_Bottleneck, (3, 4, 23, 3))}
 
 
@@ -144,7 +145,8 @@ class AFFGANet(nn.Module):
         confidence = torch.cat([confidence, up(big)], 1)
         shared = torch.cat([up(everything), low], 1)
         outputs = []
-        for head, features in ((self.confidence_head, confidence), (self.angle_head, shared), (self.width_head, shared)):
+        for head, features in ((self.confidence_head, confidence), (self.angle_head, shared),
+                               (self.width_head, shared)):
             outputs.append(F.interpolate(head(features), size=size, mode="bilinear", align_corners=False))
         return outputs[0], outputs[1], outputs[2]
 
@@ -180,8 +182,9 @@ class TriangleNet(nn.Module):
         features = self.project(torch.cat([branch(high) for branch in self.spp] + [pooled], 1))
         features = F.interpolate(features, size=low.shape[-2:], mode="bilinear", align_corners=False)
         features = self.predictor(self.decoder(torch.cat([features, self.low(low)], 1)))
-        return tuple(F.interpolate(head(features), size=size, mode="bilinear", align_corners=False)
-                     for head in (self.confidence, self.angle, self.width))
+        confidence, angle, width = (F.interpolate(head(features), size=size, mode="bilinear", align_corners=False)
+                                    for head in (self.confidence, self.angle, self.width))
+        return confidence, angle, width
 
 
 class SubPixelTransposedConv(nn.Module):
@@ -191,6 +194,8 @@ class SubPixelTransposedConv(nn.Module):
     the transposed convolution's output-padding row and column; a plain convolution runs about 3x faster on
     a CPU than the transposed one (measured, 16 -> 32 channels, 9 x 9, stride 3).
     """
+
+    taps: torch.Tensor  # a buffer, registered in __init__
 
     def __init__(self, cin: int, cout: int, stride: int) -> None:
         super().__init__()

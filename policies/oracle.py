@@ -26,7 +26,8 @@ class OraclePolicy(Policy):
         self.max_descent = max_descent
         self.per_object = per_object
 
-    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         if ground_truth is None:
             raise PolicyError("the oracle needs ground truth; the harness passes it to policies that declare "
                               "needs_ground_truth")
@@ -39,7 +40,8 @@ class OraclePolicy(Policy):
                                              confidence=max(0.51, 1.0 - 0.02 * rank - 0.001 * len(candidates))))
         return candidates
 
-    def _object_grasps(self, observation: Observation, jaws: JawGeometry, truth: GroundTruth, index: int) -> list[ImageGrasp]:
+    def _object_grasps(self, observation: Observation, jaws: JawGeometry, truth: GroundTruth,
+                       index: int) -> list[ImageGrasp]:
         vertices = truth.collision_vertices[index]  # the shape the fingers will actually meet
         top = float(vertices[:, 2].max())
         tcp_z = max(top - self.max_descent, truth.floor_z + jaws.reach_below_tcp + 0.003)
@@ -50,7 +52,7 @@ class OraclePolicy(Policy):
         com = truth.centres_of_mass[index][:2]
         others = np.concatenate([v[:, :2] for i, v in enumerate(truth.collision_vertices) if i != index]
                                 or [np.zeros((0, 2))])
-        others = cKDTree(others) if len(others) else None
+        neighbours = cKDTree(others) if len(others) else None
         options = []
         for angle in self.angles:
             direction = np.array([math.cos(angle), math.sin(angle)])
@@ -63,7 +65,7 @@ class OraclePolicy(Policy):
         options.sort(key=lambda option: option[0])
         grasps = []
         for width, angle, centre in options[: self.per_object]:
-            for yaw in self._arrow_order(angle, centre, width, others):
+            for yaw in self._arrow_order(angle, centre, width, neighbours):
                 grasps.append(self._to_image(observation, centre, yaw, width, top))
         return grasps
 
@@ -83,5 +85,5 @@ class OraclePolicy(Policy):
         pixels = world_to_pixel(np.stack([point, point + direction * width / 2, point - direction * width / 2]),
                                 observation.intrinsics, observation.camera_pose)
         du, dv = pixels[1] - pixels[2]
-        return ImageGrasp(u=float(pixels[0, 0]), v=float(pixels[0, 1]), theta=float(math.atan2(-dv, du) % (2 * math.pi)),
-                          width_px=float(math.hypot(du, dv)))
+        return ImageGrasp(u=float(pixels[0, 0]), v=float(pixels[0, 1]),
+                          theta=float(math.atan2(-dv, du) % (2 * math.pi)), width_px=float(math.hypot(du, dv)))

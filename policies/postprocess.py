@@ -54,7 +54,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     widths, scores = width[rows, cols] * width_scale, confidence[rows, cols]
     return [OAR(float(col), float(row), float(w), d1_px, d2_px, bin_to_angle(int(b), bins), float(q))
             for row, col, b, w, q in zip(rows.tolist(), cols.tolist(), best_bins.tolist(), widths.tolist(),
-                                         scores.tolist())]
+                                         scores.tolist(), strict=True)]
 
 
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
@@ -81,7 +81,7 @@ def rectangle_candidates(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray
         quality = ndimage.gaussian_filter(quality, sigma)
     result = []
     rows, cols = _peaks(quality, threshold, "peaks", min_distance, limit)
-    for row, col in zip(rows.tolist(), cols.tolist()):
+    for row, col in zip(rows.tolist(), cols.tolist(), strict=True):
         theta = math.atan2(float(sin2[row, col]), float(cos2[row, col])) / 2
         result.append(Rectangle(float(col), float(row), float(width[row, col] * width_scale), jaw_px, theta,
                                 float(min(1.0, quality[row, col]))))

@@ -66,7 +66,8 @@ class OAR:
         draw.line([tuple(self.d2_jaw), tuple(self.d1_jaw)], fill=(255, 0, 0), width=2)
         for centre, size in ((self.d1_jaw, self.d1), (self.d2_jaw, self.d2)):
             draw.line([tuple(centre - normal * size / 2), tuple(centre + normal * size / 2)], fill=(0, 0, 255), width=3)
-        draw.ellipse([self.d1_jaw[0] - 3, self.d1_jaw[1] - 3, self.d1_jaw[0] + 3, self.d1_jaw[1] + 3], fill=(255, 255, 0))
+        draw.ellipse([self.d1_jaw[0] - 3, self.d1_jaw[1] - 3, self.d1_jaw[0] + 3, self.d1_jaw[1] + 3],
+                     fill=(255, 255, 0))
         return image
 
 

@@ -55,7 +55,7 @@ def test_built_object_is_centred_in_metres_with_mass_from_density(mesh_folder):
 def test_corrupt_or_empty_mesh_names_the_file_and_leaves_no_cache(tmp_path, user_home, content):
     path = tmp_path / "broken.stl"
     path.write_bytes(content)
-    with pytest.raises(AssetError, match="broken.stl"):
+    with pytest.raises(AssetError, match=r"broken.stl"):
         assets.build_object(_spec(path))
     assert not list(user_home.rglob("*.npz")) and not list(user_home.rglob("*.tmp*"))
 
@@ -65,7 +65,7 @@ def test_millimetre_mesh_is_refused_with_the_fix(tmp_path):
 
     path = tmp_path / "big.stl"
     trimesh.creation.box(extents=(50, 40, 30)).export(path)
-    with pytest.raises(AssetError, match="--scale 0.001"):
+    with pytest.raises(AssetError, match=r"--scale 0.001"):
         assets.build_object(_spec(path))
     asset, _ = assets.build_object(replace(_spec(path), scale=0.001))
     np.testing.assert_allclose(asset.extents, [0.05, 0.04, 0.03], atol=1e-6)
@@ -86,7 +86,7 @@ def test_import_folder_makes_a_loadable_set_and_reports_broken_files(mesh_folder
 
 
 def test_unknown_set_lists_the_available_ones():
-    with pytest.raises(ObjectSetError, match="no_such_set.*available: .*known"):
+    with pytest.raises(ObjectSetError, match=r"no_such_set.*available: .*known"):
         assets.load_object_set("no_such_set")
 
 
@@ -158,7 +158,7 @@ def test_training_data_refuses_a_set_sharing_a_family_with_unknown(tmp_path, use
     sneaky = tmp_path / "sneaky"
     sneaky.mkdir()
     (sneaky / dataset.MANIFEST).write_text(json.dumps({"spec": {"set_name": name}, "purpose": "training"}))
-    with pytest.raises(HarnessError, match="YCB siblings.*063-a_marbles.*refusing to train"):
+    with pytest.raises(HarnessError, match=r"YCB siblings.*063-a_marbles.*refusing to train"):
         dataset.check_training_data(sneaky)
 
 

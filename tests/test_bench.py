@@ -29,4 +29,5 @@ def test_the_trial_table_checks_each_target():
     assert not bench.trial_table({"trial_a": case})[0]["targets met"]  # 10 % is not under 10 %
     row = bench.trial_table({"trial_a": {**case, "overhead_fraction": 0.099}, "machine": {}})
     assert len(row) == 1 and row[0]["targets met"] and row[0]["overhead %"] == 9.9
-    assert not bench.trial_table({"trial_a": {**case, "overhead_fraction": 0.05, "peak_rss_mb": 2000.0}})[0]["targets met"]
+    heavy = {**case, "overhead_fraction": 0.05, "peak_rss_mb": 2000.0}
+    assert not bench.trial_table({"trial_a": heavy})[0]["targets met"]

@@ -135,7 +135,7 @@ def test_ten_random_kills_and_resumes_end_with_the_rows_of_an_uninterrupted_run(
     out = tmp_path / "killed"
     chance = random.Random(7)
     kills = 0
-    for round_ in range(10):
+    for _ in range(10):
         resume = ["--resume"] if out.exists() else []
         before = _rows_written(out) if out.exists() else 0
         process = subprocess.Popen([*command, "--out", str(out), *resume], cwd=REPO, env=env,
@@ -166,7 +166,7 @@ def test_a_full_disk_is_refused_at_start(tmp_path, monkeypatch):
         return real_write(self, data)
 
     monkeypatch.setattr(Path, "write_bytes", full)
-    with pytest.raises(HarnessError, match="cannot write results to .*No space left on device"):
+    with pytest.raises(HarnessError, match=r"cannot write results to .*No space left on device"):
         run_campaign(_specs("oracle"), tmp_path / "run", show_progress=False)
 
 
@@ -175,7 +175,7 @@ def test_an_output_folder_that_cannot_be_made_is_refused_at_start(tmp_path):
 
     blocker = tmp_path / "results"
     blocker.write_text("a file where the run folder should go")
-    with pytest.raises(HarnessError, match="cannot write results to .*run"):
+    with pytest.raises(HarnessError, match=r"cannot write results to .*run"):
         run_campaign(_specs("oracle"), blocker / "run", show_progress=False)
     assert blocker.read_text() == "a file where the run folder should go"
 

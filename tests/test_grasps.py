@@ -120,7 +120,7 @@ def test_the_vectorised_eq11_screen_refuses_exactly_what_eq11_refuses():
     def around(u, v, spread, widths, count):
         return [ImageGrasp(float(a), float(b), float(t), float(w)) for a, b, t, w in
                 zip(rng.normal(u, spread, count), rng.normal(v, spread, count), rng.uniform(0, 2 * math.pi, count),
-                    rng.uniform(*widths, count))]
+                    rng.uniform(*widths, count), strict=True)]
 
     scale = K.fx / (CAMERA_Z - 0.026)
     grasps = (around(K.cx, K.cy, 80, (-5, 120), 3000) + around(K.cx, K.cy, 4, (20, 70), 1000)
@@ -133,6 +133,7 @@ def test_the_vectorised_eq11_screen_refuses_exactly_what_eq11_refuses():
     refused_by_eq11 = np.array(["eq. 11" in c.reason for c in conversions])
     assert not (past_eq11 & ~screen).any()
     assert not (refused_by_eq11 & screen).any()
-    margins = [c.heights["D_xy"] - max(c.heights["D_1"], c.heights["D_2"]) for c, p in zip(conversions, past_eq11) if p]
+    margins = [c.heights["D_xy"] - max(c.heights["D_1"], c.heights["D_2"])
+               for c, p in zip(conversions, past_eq11, strict=True) if p]
     assert sum(c.ok for c in conversions) > 50 and refused_by_eq11.sum() > 500
     assert min(margins) < 0.0065  # some pass eq. 11 by little more than its 5 mm

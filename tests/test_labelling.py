@@ -28,7 +28,7 @@ def _world(scene_boxes, discs=()):
     segmentation = np.full(x.shape, -1, np.int32)
     shapes = [(lambda b: (x >= b[0]) & (x <= b[1]) & (y >= b[2]) & (y <= b[3]), b[4]) for b in scene_boxes]
     shapes += [(lambda d: np.hypot(x - d[0], y - d[1]) <= d[2], d[3]) for d in discs]
-    for index, (box, _) in enumerate(zip(list(scene_boxes) + list(discs), shapes)):
+    for index, (box, _) in enumerate(zip(list(scene_boxes) + list(discs), shapes, strict=True)):
         inside = shapes[index][0](box)
         height[inside] = shapes[index][1]
         segmentation[inside] = index

@@ -28,7 +28,7 @@ def _checkpoint(path, kind: str, backbone: str = "resnet18"):
 
 
 def test_missing_wrong_or_mismatched_weights_are_explained(tmp_path):
-    with pytest.raises(HarnessError, match="no weights at .*nowhere.pt: pass --weights"):
+    with pytest.raises(HarnessError, match=r"no weights at .*nowhere.pt: pass --weights"):
         make_policy("affga", weights=str(tmp_path / "nowhere.pt"))
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(HarnessError, match="not a readable checkpoint"):
@@ -68,10 +68,10 @@ def test_packed_weights_and_bf16_inference_stay_close_to_the_float_network(tmp_p
     x = torch.randn(1, 1, 300, 300)
     with torch.no_grad():
         reference = network(x)
-        for a, b in zip(reference, restored(x)):
+        for a, b in zip(reference, restored(x), strict=True):
             assert float((a - b).abs().max()) < 0.02 * float(a.abs().max()) + 1e-4
         with torch.autocast("cpu", dtype=torch.bfloat16):
-            for a, b in zip(reference, network(x)):
+            for a, b in zip(reference, network(x), strict=True):
                 assert np.allclose(a.numpy(), b.float().numpy(), atol=0.02 * float(a.abs().max()) + 1e-3)
     assert resolve_precision("fp32", "cpu") == "fp32" and resolve_precision("auto", "cuda") == "bf16"
     with pytest.raises(HarnessError, match="precision must be"):

@@ -21,7 +21,8 @@ def test_ggcnn_has_62420_parameters():
     assert parameter_count(GGCNN()) == 62_420
 
 
-@pytest.mark.parametrize("network", [lambda: AFFGANet("resnet18", channels=64), lambda: TriangleNet("resnet18", channels=64)])
+@pytest.mark.parametrize("network", [lambda: AFFGANet("resnet18", channels=64),
+                                     lambda: TriangleNet("resnet18", channels=64)])
 def test_compact_networks_give_maps_at_input_resolution(network):
     net = network().eval()
     with torch.no_grad():

@@ -30,7 +30,8 @@ def _boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation
     pose = np.eye(4)
     pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
     pose[:3, 3] = [0.0, 0.0, CAMERA_Z]
-    return Observation(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32), K, pose, 0.0)
+    return Observation(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32), K, pose,
+                       0.0)
 
 
 def _side_finger(across: tuple[float, float], along: tuple[float, float], z: float) -> HandPart:
@@ -90,7 +91,8 @@ def test_finger_3_on_a_neighbour_is_refused_and_blocks_the_hand_when_unchecked()
     names_and_xy = [("056_tennis_ball", 0.0, 0.0), ("010_potted_meat_can", -0.03, -0.095)]
     scene = Scene([_object(name) for name, _, _ in names_and_xy], gripper=make_gripper("parallel"))
     for index, (_, x, y) in enumerate(names_and_xy):
-        scene.set_object_pose(index, [x, y, scene.arena.floor_z + scene.objects[index].extents[2] / 2 + 0.002], [1, 0, 0, 0])
+        scene.set_object_pose(index, [x, y, scene.arena.floor_z + scene.objects[index].extents[2] / 2 + 0.002],
+                              [1, 0, 0, 0])
     scene.settle()
     camera = OverheadCamera(scene)
     try:

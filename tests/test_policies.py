@@ -22,14 +22,15 @@ def installed_example(tmp_path, monkeypatch):
     dist = tmp_path / "example_grasp_policy-0.1.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: example-grasp-policy\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text("[harness.policies]\ntallest-point = example_grasp_policy:TallestPointPolicy\n")
+    (dist / "entry_points.txt").write_text("[harness.policies]\n"
+                                           "tallest-point = example_grasp_policy:TallestPointPolicy\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.syspath_prepend(str(EXAMPLE))
 
 
 def test_builtin_policies_are_registered():
     assert {"oracle", "random", "heuristic"} <= set(registry.available())
-    with pytest.raises(HarnessError, match="unknown policy 'affga-typo'; available: .*heuristic"):
+    with pytest.raises(HarnessError, match=r"unknown policy 'affga-typo'; available: .*heuristic"):
         registry.make_policy("affga-typo")
 
 

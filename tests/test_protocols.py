@@ -21,7 +21,8 @@ def test_every_shipped_protocol_loads_with_the_papers_defaults():
 
 
 def test_override_changes_one_rule():
-    protocol = protocols.load("clutter10", protocols.parse_overrides(["successes_per_object=2", "confidence_threshold=0.3"]))
+    protocol = protocols.load("clutter10",
+                              protocols.parse_overrides(["successes_per_object=2", "confidence_threshold=0.3"]))
     assert protocol.successes_per_object == 2 and protocol.confidence_threshold == 0.3
     assert protocol.objects_per_scene == 10
 
@@ -51,11 +52,11 @@ def test_malformed_protocol_files_name_the_file_and_the_field(tmp_path, text, me
 def test_bad_overrides_and_unknown_protocols_are_explained():
     with pytest.raises(ProtocolError, match="--override colour: no such field"):
         protocols.load("smoke", {"colour": "red"})
-    with pytest.raises(ProtocolError, match="--override max_attempts.*must be int"):
+    with pytest.raises(ProtocolError, match=r"--override max_attempts.*must be int"):
         protocols.load("smoke", {"max_attempts": "lots"})
     with pytest.raises(ProtocolError, match="write it as field=value"):
         protocols.parse_overrides(["max_attempts"])
-    with pytest.raises(ProtocolError, match="no protocol 'nope'.*available: .*clutter10"):
+    with pytest.raises(ProtocolError, match=r"no protocol 'nope'.*available: .*clutter10"):
         protocols.load("nope")
 
 

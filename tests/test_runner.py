@@ -166,7 +166,8 @@ def test_unknown_policy_lists_the_available_ones(capsys):
     from harness.cli import main
 
     assert main(["run", "--protocol", "smoke", "--policy", "nope"]) == 2
-    assert "unknown policy 'nope'; available: affga, heuristic, oracle, random, rectangle, triangle" in capsys.readouterr().err
+    expected = "unknown policy 'nope'; available: affga, heuristic, oracle, random, rectangle, triangle"
+    assert expected in capsys.readouterr().err
 
 
 @pytest.mark.slow

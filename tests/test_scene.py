@@ -67,7 +67,7 @@ def lone_ball():
 def test_a_known_point_projects_to_the_expected_pixel_with_its_depth(lone_ball):
     scene, camera, observation, radius = lone_ball
     centre = scene.object_position(0)
-    top = centre + [0, 0, radius]
+    top = centre + np.array([0, 0, radius])
     # The ball's image is a disc around its projected centre; the depth under its top is the top's distance.
     uc, vc = world_to_pixel(centre, observation.intrinsics, observation.camera_pose)
     rows, cols = np.nonzero(camera.segmentation() == 0)

@@ -27,7 +27,8 @@ def _labels(points, theta: float, width: float = 40.0, kind: int = ONE_WAY) -> G
                        np.full(n, theta, np.float32), np.zeros(n, np.int16))
 
 
-@pytest.mark.parametrize("rotation_deg, flip, scale", [(0, False, 1.0), (30, False, 1.0), (-20, True, 1.1), (90, True, 0.9)])
+@pytest.mark.parametrize("rotation_deg, flip, scale",
+                         [(0, False, 1.0), (30, False, 1.0), (-20, True, 1.1), (90, True, 0.9)])
 def test_a_warp_moves_labels_with_the_image_and_turns_their_arrows(rotation_deg, flip, scale):
     shape = (120, 160)
     image = np.zeros(shape, np.float32)
@@ -35,7 +36,7 @@ def test_a_warp_moves_labels_with_the_image_and_turns_their_arrows(rotation_deg,
     theta = math.radians(20)
     # A bright dot where the label's arrow points, 15 px from the grasp point.
     tip = (source[0] + 15 * math.cos(theta), source[1] - 15 * math.sin(theta))
-    image[int(round(tip[1])) - 1:int(round(tip[1])) + 2, int(round(tip[0])) - 1:int(round(tip[0])) + 2] = 1.0
+    image[round(tip[1]) - 1:round(tip[1]) + 2, round(tip[0]) - 1:round(tip[0]) + 2] = 1.0
     warp = Warp((80.0, 60.0), 101, math.radians(rotation_deg), scale, flip)
     targets = warp_labels(_labels([source], theta), shape, warp)
     warped = warp_image(image, warp)
@@ -77,7 +78,7 @@ def test_a_grasp_is_correct_only_near_a_label_and_at_an_admissible_angle():
 
 
 def test_training_data_never_comes_from_unknown_objects(tmp_path):
-    with pytest.raises(HarnessError, match="holds unknown objects.*--evaluation-only"):
+    with pytest.raises(HarnessError, match=r"holds unknown objects.*--evaluation-only"):
         dataset.generate(dataset.DatasetSpec("unknown", 2), tmp_path / "d")
     evaluation = tmp_path / "eval"
     evaluation.mkdir()
@@ -118,9 +119,17 @@ def test_generated_scenes_are_stored_reproducibly_and_labelled(tiny_dataset, tmp
 
 
 @pytest.mark.slow
-def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_dataset, tmp_path):
+def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_dataset, tmp_path, monkeypatch):
+    from harness.sim.scene import Scene
     from policies.registry import make_policy
 
+    assert dataset.read_manifest(tiny_dataset)["jaws"]["file"] == dataset.JAWS
+    assert dataset.stored_jaws(tiny_dataset).parts  # the hand parts the labels were converted with
+
+    def no_scene(*args, **kwargs):
+        raise AssertionError("training built a physics scene; it must read the dataset's stored jaws")
+
+    monkeypatch.setattr(Scene, "__init__", no_scene)
     recipe = Recipe("rectangle", epochs=1, batch_size=2, crop=96, threads=1)
     out = tmp_path / "run"
     card = train(recipe, tiny_dataset, out, command="python -m harness train ...", progress=False)

@@ -94,11 +94,12 @@ class JawGeometry:
     parts: tuple[HandPart, ...] = ()
     """Every other part of the hand that reaches below the palm, measured from the compiled model."""
 
-    _SCALARS: ClassVar[tuple[str, ...]] = ("d1", "d2", "jaw_thickness", "max_opening", "reach_below_tcp", "palm_clearance", "opening_margin")
+    SCALAR_FIELDS: ClassVar[tuple[str, ...]] = ("d1", "d2", "jaw_thickness", "max_opening", "reach_below_tcp",
+                                                "palm_clearance", "opening_margin")
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Arrays for ``np.savez``, so a dataset can keep the geometry its labels were made with."""
-        arrays = {name: np.asarray(getattr(self, name), float) for name in self._SCALARS}
+        arrays = {name: np.asarray(getattr(self, name), float) for name in self.SCALAR_FIELDS}
         arrays["part_names"] = np.array([part.name for part in self.parts])
         for index, part in enumerate(self.parts):
             arrays[f"part_{index}_openings"], arrays[f"part_{index}_cells"] = part.openings, part.cells
@@ -109,4 +110,4 @@ class JawGeometry:
         parts = tuple(HandPart(str(name), np.asarray(arrays[f"part_{index}_openings"]),
                                np.asarray(arrays[f"part_{index}_cells"]))
                       for index, name in enumerate(arrays["part_names"]))
-        return cls(**{name: float(arrays[name]) for name in cls._SCALARS}, parts=parts)
+        return cls(**{name: float(arrays[name]) for name in cls.SCALAR_FIELDS}, parts=parts)

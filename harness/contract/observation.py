@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -113,15 +114,17 @@ def world_heights(depth: np.ndarray, intrinsics: CameraIntrinsics, camera_pose: 
 def _ray_slopes(intrinsics: CameraIntrinsics, shape: tuple[int, int], row: tuple[float, float, float]) -> np.ndarray:
     """World dz per metre of depth along each pixel's ray (one camera: computed once)."""
     height, width = shape
-    slopes = (row[0] * (np.arange(width) - intrinsics.cx) / intrinsics.fx)[None, :] \
-        + (row[1] * (np.arange(height) - intrinsics.cy) / intrinsics.fy)[:, None] + row[2]
+    cx, cy = cast(float, intrinsics.cx), cast(float, intrinsics.cy)  # set by CameraIntrinsics.__post_init__
+    slopes = (row[0] * (np.arange(width) - cx) / intrinsics.fx)[None, :] \
+        + (row[1] * (np.arange(height) - cy) / intrinsics.fy)[:, None] + row[2]
     slopes.flags.writeable = False
     return slopes
 
 
 def pixel_to_camera_point(u: float, v: float, depth_m: float, intrinsics: CameraIntrinsics) -> np.ndarray:
     """The camera-frame point seen at pixel (u, v) at the given depth."""
-    return np.array([(u - intrinsics.cx) * depth_m / intrinsics.fx, (v - intrinsics.cy) * depth_m / intrinsics.fy, depth_m])
+    cx, cy = cast(float, intrinsics.cx), cast(float, intrinsics.cy)  # set by CameraIntrinsics.__post_init__
+    return np.array([(u - cx) * depth_m / intrinsics.fx, (v - cy) * depth_m / intrinsics.fy, depth_m])
 
 
 def transform_points(transform: np.ndarray, points: np.ndarray) -> np.ndarray:

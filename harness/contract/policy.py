@@ -65,5 +65,6 @@ class Policy(abc.ABC):
         return Provenance()
 
     @abc.abstractmethod
-    def plan(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         """Grasp candidates, best first, each with a confidence in [0, 1]."""

@@ -17,6 +17,7 @@ import math
 from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -99,9 +100,11 @@ def _check_spec(spec: DatasetSpec) -> None:
                            "family with 'unknown' (use train, or train_household for paper B). "
                            "Pass --evaluation-only to make a test set.")
     if not 1 <= spec.min_objects <= spec.max_objects:
-        raise HarnessError(f"objects per scene must satisfy 1 <= min <= max, got {spec.min_objects}..{spec.max_objects}")
+        raise HarnessError(f"objects per scene must satisfy 1 <= min <= max, "
+                           f"got {spec.min_objects}..{spec.max_objects}")
     if spec.max_objects > len(names):
-        raise HarnessError(f"object set {spec.set_name!r} has {len(names)} objects, fewer than --max-objects {spec.max_objects}")
+        raise HarnessError(f"object set {spec.set_name!r} has {len(names)} objects, "
+                           f"fewer than --max-objects {spec.max_objects}")
     if spec.scenes < 1:
         raise HarnessError(f"--scenes must be at least 1, got {spec.scenes}")
 
@@ -138,12 +141,14 @@ def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = L
 def save_sample(sample: Sample, path: Path) -> None:
     """Write atomically, so an interrupted generation never leaves half a file."""
     intrinsics = sample.observation.intrinsics
-    arrays = dict(
+    # Any: numpy's stubs would match the arrays against savez_compressed's allow_pickle: bool.
+    arrays: dict[str, Any] = dict(
         rgb=sample.observation.rgb,
         depth=np.clip(np.round(sample.observation.depth * DEPTH_SCALE), 0, 65535).astype(np.uint16),
         segmentation=sample.segmentation.astype(np.int8),
         camera_pose=sample.observation.camera_pose,
-        intrinsics=np.array([intrinsics.width, intrinsics.height, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy]),
+        intrinsics=np.array([intrinsics.width, intrinsics.height, intrinsics.fx, intrinsics.fy,
+                             intrinsics.cx, intrinsics.cy]),
         objects=np.array(sample.objects),
         index=np.array(sample.index),
         **sample.labels.arrays(),
@@ -192,18 +197,21 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "")
             raise HarnessError(f"{root} holds a dataset made with other settings ({previous.get('spec')}, labeller "
                                f"{previous.get('labeller')}); use a new --out folder")
     root.mkdir(parents=True, exist_ok=True)
-    manifest = {"spec": asdict(spec), "labeller": asdict(LabelSettings()), "command": command,
+    jaws = jaw_geometry(spec.gripper)
+    manifest: dict[str, Any] = {"spec": asdict(spec), "labeller": asdict(LabelSettings()), "command": command,
                 "held_out": f"scene index % {HELD_OUT_EVERY} == {HELD_OUT_EVERY - 1}",
-                "purpose": "evaluation" if spec.evaluation_only else "training"}
+                "purpose": "evaluation" if spec.evaluation_only else "training",
+                "jaws": {"file": JAWS, **{name: getattr(jaws, name) for name in JawGeometry.SCALAR_FIELDS},
+                         "parts": [part.name for part in jaws.parts]}}
     atomic_write(manifest_path, json.dumps(manifest, indent=2))
-    jaws = jaw_geometry(spec.gripper).to_arrays()
-    atomic_write(root / JAWS, lambda stream: np.savez(stream, **jaws))
+    arrays = jaws.to_arrays()
+    atomic_write(root / JAWS, lambda stream: np.savez(stream, **arrays))
     todo = [k for k in range(spec.scenes) if not scene_path(root, k).exists()]
     failures = {}
     chunks = [todo[i:i + 10] for i in range(0, len(todo), 10)]
     with tqdm(total=len(todo), desc="scenes", unit="scene") as bar:
         def record(results):
-            for index, count, error in results:
+            for index, _count, error in results:
                 if error:
                     failures[index] = error
                 bar.update()
@@ -234,7 +242,8 @@ def stored_jaws(root: Path) -> JawGeometry:
 def read_manifest(root: Path) -> dict:
     path = Path(root) / MANIFEST
     if not path.is_file():
-        raise HarnessError(f"{root} is not a dataset folder (no {MANIFEST}); make one with `python -m harness dataset generate`")
+        raise HarnessError(f"{root} is not a dataset folder (no {MANIFEST}); "
+                           "make one with `python -m harness dataset generate`")
     return json.loads(path.read_text())
 
 
@@ -243,9 +252,9 @@ def scene_files(root: Path, split: str = "all") -> list[Path]:
     files = sorted((Path(root) / "scenes").glob("scene_*[0-9].npz"))
     index = [int(f.stem.split("_")[1]) for f in files]
     if split == "train":
-        return [f for f, k in zip(files, index) if not is_held_out(k)]
+        return [f for f, k in zip(files, index, strict=True) if not is_held_out(k)]
     if split == "val":
-        return [f for f, k in zip(files, index) if is_held_out(k)]
+        return [f for f, k in zip(files, index, strict=True) if is_held_out(k)]
     if split == "all":
         return files
     raise HarnessError(f"split must be train, val or all, got {split!r}")

@@ -65,7 +65,7 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
             record = {"scene": index, "object": name, "group": "known" if name in known else "train-only",
                       "kind": KIND_NAMES[int(labels.kind[row])], "u": grasp.u, "v": grasp.v, "theta": theta,
                       "width_px": grasp.width_px}
-            if not conversion.ok:
+            if conversion.grasp is None:  # not conversion.ok
                 rows.append(record | {"outcome": "not_convertible", "success": False, "detail": conversion.reason})
                 continue
             mujoco.mj_setState(scene.model, scene.data, state, _STATE)
@@ -88,7 +88,7 @@ def summarize(rows):
         table.index = [f"{column}: {v}" for v in table.index]
         tables.append(table)
     total = pd.DataFrame({"labels": [len(rows)], "precision": [rows["success"].mean()]}, index=["all"])
-    summary = pd.concat(tables + [total])
+    summary = pd.concat([*tables, total])
     failures = rows[~rows["success"]].groupby("outcome").size()
     summary["failures"] = ""
     summary.loc["all", "failures"] = ", ".join(f"{k} {v}" for k, v in failures.items())

@@ -52,8 +52,8 @@ class LabelSettings:
     min_part_px: int = 30
 
 
-def angle_bin(theta: float, bins: int = ANGLE_BINS) -> int:
-    return int(math.floor((theta % (2 * math.pi)) / (2 * math.pi) * bins)) % bins
+def angle_bin(theta: float | np.floating, bins: int = ANGLE_BINS) -> int:
+    return math.floor((theta % (2 * math.pi)) / (2 * math.pi) * bins) % bins
 
 
 def bin_centres(bins: int = ANGLE_BINS) -> np.ndarray:
@@ -228,7 +228,7 @@ def _walk_axis(points, rows, cols, centre, angle, index, metres_per_px, half_reg
     kind = np.repeat(np.array(kinds, np.int8), counts)
     theta = np.repeat(np.array(thetas_out, np.float32), counts)
     bins = np.zeros((len(members), ANGLE_BINS), bool)
-    for row, (k, th) in enumerate(zip(kind, theta)):
+    for row, (k, th) in enumerate(zip(kind, theta, strict=True)):
         bins[row, angle_bin(th)] = True
         if k == SYMMETRIC:
             bins[row, angle_bin(th + np.pi)] = True

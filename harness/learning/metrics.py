@@ -22,7 +22,8 @@ def rectangle_polygon(u: float, v: float, theta: float, length: float, side: flo
     along = np.array([math.cos(theta), -math.sin(theta)]) * length / 2
     across = np.array([-along[1], along[0]]) / max(length / 2, 1e-9) * side / 2
     centre = np.array([u, v])
-    return np.array([centre + along + across, centre + along - across, centre - along - across, centre - along + across])
+    return np.array([centre + along + across, centre + along - across,
+                     centre - along - across, centre - along + across])
 
 
 def polygon_area(polygon: np.ndarray) -> float:
@@ -46,7 +47,7 @@ def _clip(subject: np.ndarray, clipper: np.ndarray) -> np.ndarray:
         if not inputs:
             break
 
-        def inside(p):
+        def inside(p, a=a, b=b):
             return orientation * _cross(b - a, p - a) >= -1e-9
 
         for j in range(len(inputs)):

@@ -16,6 +16,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -235,13 +236,15 @@ def loss_terms(network: str, outputs, target, recipe: Recipe) -> dict:
         a, b, c = recipe.loss_weights
         pos = torch.tensor(recipe.confidence_pos_weight, device=confidence.device)
         return {"confidence": a * F.binary_cross_entropy_with_logits(confidence, labelled, pos_weight=pos),
-                "angle": b * geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(), reduction="none")),
+                "angle": b * geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(),
+                                                                         reduction="none")),
                 "width": c * geometry(F.binary_cross_entropy_with_logits(width, target["width"], reduction="none"))}
     if network == "triangle":
         confidence, angles, width = outputs
         weight = torch.tensor([1.0, recipe.confidence_pos_weight], device=confidence.device)
         return {"confidence": F.cross_entropy(confidence, labelled[:, 0].long(), weight=weight),
-                "angle": geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(), reduction="none")),
+                "angle": geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(),
+                                                                     reduction="none")),
                 "width": geometry((width - target["width"]) ** 2)}
     quality, cos2, sin2, width = outputs
     weight = 1 + (recipe.confidence_pos_weight - 1) * labelled
@@ -266,14 +269,17 @@ def _card(recipe: Recipe, data: Path, manifest: dict, history: History, epoch: d
     return {"network": recipe.network, "recipe": asdict(recipe), "training_command": command,
             "data": str(data), "data_command": manifest.get("command", ""), "data_spec": manifest.get("spec", {}),
             "train_scenes": train_scenes, "val_scenes": val_scenes, "epoch": epoch["epoch"],
-            "val_metric": epoch["val_metric"], "val_metric_name": "top-1 grasp correct (Cornell-style: angle <= 30 deg, "
-            "Jaccard >= 0.25) on held-out scenes", "history": history.epochs}
+            "val_metric": epoch["val_metric"],
+            "val_metric_name": "top-1 grasp correct (Cornell-style: angle <= 30 deg, "
+                               "Jaccard >= 0.25) on held-out scenes",
+            "history": history.epochs}
 
 
-def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: str = "", progress: bool = True) -> dict:
+def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: str = "",
+          progress: bool = True) -> dict:
     """Train, validate every epoch, keep the best; return the card of the best epoch."""
     import torch
-    from torch.utils.data import DataLoader
+    from torch.utils.data import DataLoader, Dataset
     from tqdm import tqdm
 
     from harness.learning.dataset import check_training_data, scene_files, stored_jaws
@@ -322,14 +328,17 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         history, start = History(state["history"]), state["epoch"] + 1
         torch.set_rng_state(state["torch_rng"])
     crops = SceneCrops(train_files, recipe, train=True)
-    loader = DataLoader(crops, batch_size=recipe.batch_size, shuffle=True, num_workers=0, drop_last=True,
-                        generator=torch.Generator().manual_seed(recipe.seed))
+    # SceneCrops is a map-style dataset (__len__, __getitem__) without subclassing torch's Dataset.
+    loader: DataLoader = DataLoader(cast(Dataset, crops), batch_size=recipe.batch_size, shuffle=True, num_workers=0,
+                                    drop_last=True, generator=torch.Generator().manual_seed(recipe.seed))
     jaws = stored_jaws(data)
     for epoch in range(start, recipe.epochs):
         crops.epoch = epoch
         network.train()
-        began, totals, batches = time.perf_counter(), {}, 0
-        bar = tqdm(loader, desc=f"{recipe.network} epoch {epoch + 1}/{recipe.epochs}", unit="batch", disable=not progress)
+        totals: dict[str, float] = {}
+        began, batches = time.perf_counter(), 0
+        bar = tqdm(loader, desc=f"{recipe.network} epoch {epoch + 1}/{recipe.epochs}", unit="batch",
+                   disable=not progress)
         for inputs, target in bar:
             inputs = inputs.to(device, memory_format=torch.channels_last)
             target = {k: v.to(device) for k, v in target.items()}
@@ -365,6 +374,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         atomic_write(state_path, partial(torch.save, state))
         plot_history(history, out / "training_curve.png", recipe.network)
     best = history.best
+    assert best is not None  # Recipe requires epochs >= 1, so an epoch is recorded
     card = _card(recipe, Path(data), manifest, history, best, command, len(train_files), len(val_files))
     card["history"] = history.epochs
     atomic_write(out / "card.json", json.dumps(card, indent=2))

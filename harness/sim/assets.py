@@ -20,7 +20,7 @@ import tomllib
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import trimesh
@@ -131,12 +131,19 @@ def adversarial_mesh(name: str) -> trimesh.Trimesh:
     dents make it concave, which is what defeats single-hull and symmetric grasps.
     """
     # (radii of the base ellipsoid, [(+1 protrusion / -1 dent, direction, depth, sharpness)])
-    recipes = {
-        "adv_dented_egg": ((0.030, 0.024, 0.022), [(-1, (0, 1, 0), 0.6, 8), (-1, (-1, -0.3, 0), 0.6, 8), (+1, (1, 0, 0.2), 0.6, 12)]),
-        "adv_lumpy_bar": ((0.050, 0.016, 0.018), [(+1, (0, 1, 0), 0.9, 16), (+1, (0.6, -1, 0), 0.8, 16), (-1, (-0.5, 1, 0.3), 0.5, 3)]),
-        "adv_pinched_peanut": ((0.045, 0.024, 0.020), [(-1, (0, 1, 0), 0.7, 10), (-1, (0, -1, 0), 0.7, 10), (+1, (1, 0, 0), 0.3, 8)]),
-        "adv_horned_puck": ((0.030, 0.030, 0.015), [(+1, (1, 0, 0), 0.9, 20), (+1, (-0.5, 0.87, 0), 0.9, 20), (+1, (-0.5, -0.87, 0), 0.9, 20)]),
-        "adv_dimpled_block": ((0.034, 0.026, 0.024), [(-1, (0, 0, 1), 0.5, 3), (-1, (1, 0, 0), 0.45, 3), (+1, (0, -1, 0.4), 0.7, 14), (-1, (-1, 0.5, 0), 0.4, 3)]),
+    recipes: dict[str, tuple[tuple[float, float, float], list[tuple[int, tuple[float, float, float], float, int]]]] = {
+        "adv_dented_egg": ((0.030, 0.024, 0.022),
+                           [(-1, (0, 1, 0), 0.6, 8), (-1, (-1, -0.3, 0), 0.6, 8), (+1, (1, 0, 0.2), 0.6, 12)]),
+        "adv_lumpy_bar": ((0.050, 0.016, 0.018),
+                          [(+1, (0, 1, 0), 0.9, 16), (+1, (0.6, -1, 0), 0.8, 16), (-1, (-0.5, 1, 0.3), 0.5, 3)]),
+        "adv_pinched_peanut": ((0.045, 0.024, 0.020),
+                               [(-1, (0, 1, 0), 0.7, 10), (-1, (0, -1, 0), 0.7, 10), (+1, (1, 0, 0), 0.3, 8)]),
+        "adv_horned_puck": ((0.030, 0.030, 0.015),
+                            [(+1, (1, 0, 0), 0.9, 20), (+1, (-0.5, 0.87, 0), 0.9, 20),
+                             (+1, (-0.5, -0.87, 0), 0.9, 20)]),
+        "adv_dimpled_block": ((0.034, 0.026, 0.024),
+                              [(-1, (0, 0, 1), 0.5, 3), (-1, (1, 0, 0), 0.45, 3), (+1, (0, -1, 0.4), 0.7, 14),
+                               (-1, (-1, 0.5, 0), 0.4, 3)]),
     }
     if name not in recipes:
         raise AssetError(f"no procedural object {name!r}; known: {', '.join(sorted(recipes))}")
@@ -271,7 +278,8 @@ def save_asset(asset: ObjectAsset, path: Path) -> None:
     """Atomically: parallel builds and readers share the cache, and none may see half a file."""
     sizes = np.array([len(h) for h in asset.hulls], dtype=np.int32)
     meta = {"name": asset.name, "mass_kg": asset.mass_kg, "cache_key": asset.cache_key, "source": asset.source}
-    arrays = {
+    # Any: numpy's stubs would match the arrays against savez_compressed's allow_pickle: bool.
+    arrays: dict[str, Any] = {
         "visual_vertices": asset.visual_vertices.astype(np.float32),
         "visual_faces": asset.visual_faces.astype(np.int32),
         "hull_vertices": np.concatenate(asset.hulls).astype(np.float32),
@@ -399,7 +407,8 @@ def _spec_from_table(name: str, table: dict, where: Path) -> ObjectSpec:
     allowed = {"source", "mass_kg", "density_kg_m3", "scale", "note"}
     unknown = set(table) - allowed
     if unknown:
-        raise ObjectSetError(f"{where}: object {name!r} has unknown field(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+        raise ObjectSetError(f"{where}: object {name!r} has unknown field(s) {sorted(unknown)}; "
+                             f"allowed: {sorted(allowed)}")
     if "source" not in table:
         raise ObjectSetError(f"{where}: object {name!r} has no 'source'")
     return ObjectSpec(name=name, **table)
@@ -528,7 +537,7 @@ def msh_bytes(vertices: np.ndarray, faces: np.ndarray | None = None) -> bytes:
     return header.tobytes() + np.asarray(vertices, np.float32).tobytes() + np.asarray(faces, np.int32).tobytes()
 
 
-def object_model(asset: ObjectAsset, options: "PhysicsOptions") -> "mjcf.RootElement":
+def object_model(asset: ObjectAsset, options: PhysicsOptions) -> mjcf.RootElement:
     """An MJCF model of one object: a visual mesh plus one collision geom per convex hull.
 
     Mass and inertia come from the hulls: each hull geom gets the density that makes

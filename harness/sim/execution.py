@@ -20,7 +20,8 @@ from harness.contract import SceneError, WorldGrasp
 from harness.sim.scene import Scene
 
 
-class Outcome(str, Enum):
+# Not StrEnum: that would change str(Outcome.X) from 'Outcome.X' to its value.
+class Outcome(str, Enum):  # noqa: UP042
     SUCCESS = "success"
     BLOCKED = "blocked"
     """The hand hit another object or the bin before reaching grasp depth."""
@@ -125,7 +126,7 @@ def held_between_jaws(pairs: np.ndarray, geom_object: np.ndarray, geom_finger: n
         fingers, others = pairs[:, finger_side], pairs[:, 1 - finger_side]
         objects = geom_object[others]
         hit = (geom_finger[fingers] > 0) & (objects >= 0)
-        for obj, finger in zip(objects[hit].tolist(), geom_finger[fingers[hit]].tolist()):
+        for obj, finger in zip(objects[hit].tolist(), geom_finger[fingers[hit]].tolist(), strict=True):
             touches.setdefault(obj, set()).add(finger)
     return {index: fingers for index, fingers in touches.items() if 1 in fingers and fingers & {2, 3}}
 
@@ -187,7 +188,7 @@ class Executor:
         if not fresh.any():
             return
         seen[others[fresh], parts[fresh]] = True
-        for other, part in sorted(set(zip(others[fresh].tolist(), parts[fresh].tolist()))):
+        for other, part in sorted(set(zip(others[fresh].tolist(), parts[fresh].tolist(), strict=True))):
             entry = (phase, self._geom_label(other), self._parts[part])
             if entry not in self._seen:
                 self._seen.add(entry)
@@ -212,7 +213,10 @@ class Executor:
         distance = math.dist((gx, gy, gz), (x, y, z))
         cap = max(distance / speed, abs(gyaw - yaw) / self.config.turn_speed) + self.config.phase_slack
         step_linear, step_turn = speed * self.config.control_dt, self.config.turn_speed * self.config.control_dt
-        close = (lambda a, b: abs(a - b) <= 1e-8 + 1e-5 * abs(b))
+
+        def close(a: float, b: float) -> bool:
+            return abs(a - b) <= 1e-8 + 1e-5 * abs(b)
+
         start = self.scene.time
         while self.scene.time - start < cap:
             dx, dy, dz = gx - x, gy - y, gz - z
@@ -276,7 +280,8 @@ class Executor:
         origin = np.array([point[0], point[1], 1.0])
         # Furniture (group 0) and visual meshes (group 1): rays do not see vertex-only hull meshes.
         groups = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
-        distance = mujoco.mj_ray(self.scene.model, self.scene.data, origin, np.array([0.0, 0.0, -1.0]), groups, 1, -1, geom)
+        distance = mujoco.mj_ray(self.scene.model, self.scene.data, origin, np.array([0.0, 0.0, -1.0]), groups, 1, -1,
+                                 geom)
         if distance < 0:
             return None
         index = int(self.scene.geom_object[geom[0]])
@@ -311,7 +316,7 @@ class Executor:
             self.gripper.park(self.scene.data)
             mujoco.mj_forward(self.scene.model, self.scene.data)
         end_positions = np.array([self.scene.object_position(i) for i in range(len(self.scene.objects))])
-        for index, (a, b) in enumerate(zip(start_positions, end_positions)):
+        for index, (a, b) in enumerate(zip(start_positions, end_positions, strict=True)):
             if np.linalg.norm(b - a) > 0.01:
                 self.record.moved[self.scene.objects[index].name] = (a.round(4).tolist(), b.round(4).tolist())
         self.record.sim_seconds = self.scene.time - sim_start
@@ -329,7 +334,9 @@ class Executor:
         names = [o.name for o in scene.objects]
         hand_yaw = float(grasp.yaw - gripper.jaw_axis_yaw)
         hand_yaw = (hand_yaw + np.pi) % (2 * np.pi) - np.pi
-        rotation = np.array([[np.cos(hand_yaw), -np.sin(hand_yaw), 0], [np.sin(hand_yaw), np.cos(hand_yaw), 0], [0, 0, 1]])
+        rotation = np.array([[np.cos(hand_yaw), -np.sin(hand_yaw), 0],
+                             [np.sin(hand_yaw), np.cos(hand_yaw), 0],
+                             [0, 0, 1]])
         offset = rotation @ gripper.tcp_offset(grasp.opening)
         grasp_wrist = np.array([grasp.point[0], grasp.point[1], grasp.depth]) - offset
         safe_tcp = max(grasp.point[2], scene.arena.bin_wall_height) + config.approach_clearance
@@ -348,7 +355,8 @@ class Executor:
             self.record.reached_depth = False
             self.record.outcome = Outcome.BLOCKED
             hit = sorted({f"{what} with {part}" for phase, what, part in self.record.contacts if phase == "descend"})
-            self.record.detail = f"stopped {tcp_error * 1000:.0f} mm above grasp depth; touched {', '.join(hit) or 'nothing'}"
+            self.record.detail = (f"stopped {tcp_error * 1000:.0f} mm above grasp depth; "
+                                  f"touched {', '.join(hit) or 'nothing'}")
             self._move("retreat", above, config.lift_speed, grasp.opening)
             return
 

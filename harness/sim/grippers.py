@@ -72,9 +72,9 @@ class Gripper(abc.ABC):
         """Add the wrist (six servoed joints, gravity compensated) and the hand to a scene."""
         base = root.worldbody.add("body", name="wrist", gravcomp=1)
         base.add("inertial", pos=[0, 0, 0], mass=0.5, diaginertia=[0.002, 0.002, 0.002])
-        for axis, name in zip(("1 0 0", "0 1 0", "0 0 1"), ("x", "y", "z")):
+        for axis, name in zip(("1 0 0", "0 1 0", "0 0 1"), ("x", "y", "z"), strict=True):
             base.add("joint", name=f"wrist_{name}", type="slide", axis=axis, damping=5.0, armature=0.1)
-        for axis, name in zip(("0 0 1", "0 1 0", "1 0 0"), ("yaw", "pitch", "roll")):
+        for axis, name in zip(("0 0 1", "0 1 0", "1 0 0"), ("yaw", "pitch", "roll"), strict=True):
             base.add("joint", name=f"wrist_{name}", type="hinge", axis=axis, damping=0.5, armature=0.01)
         for name in WRIST_JOINTS:
             linear = name in ("x", "y", "z")
@@ -129,7 +129,7 @@ class Gripper(abc.ABC):
         data.qvel[self.wrist_dof] = 0.0
         data.ctrl[self.wrist_actuators] = pose
 
-    def command_wrist(self, data: mujoco.MjData, pose: Sequence[float]) -> None:
+    def command_wrist(self, data: mujoco.MjData, pose: Sequence[float] | np.ndarray) -> None:
         data.ctrl[self.wrist_actuators] = pose
 
     @abc.abstractmethod
@@ -181,7 +181,7 @@ class Gripper(abc.ABC):
     def finger_speed(self, data: mujoco.MjData) -> float:
         """Fastest finger joint speed, rad/s (near 0 when stalled)."""
 
-    def set_open(self, data: mujoco.MjData) -> None:
+    def set_open(self, data: mujoco.MjData) -> None:  # noqa: B027 -- an optional hook, a no-op by default
         """Put the fingers fully open at rest (with the wrist, only in free space)."""
 
     palm_clearance: float = 0.04
@@ -334,7 +334,8 @@ class KinovaKG3(Gripper):
                 ctrlrange=[-self.finger_speed_limit, self.finger_speed_limit], forcerange=[-limit, limit],
             )
         for finger in self.frozen_fingers:
-            hand.equality.add("joint", name=f"freeze_{finger}", joint1=f"finger_{finger}", polycoef=[self.frozen_angle, 0, 0, 0, 0])
+            hand.equality.add("joint", name=f"freeze_{finger}", joint1=f"finger_{finger}",
+                              polycoef=[self.frozen_angle, 0, 0, 0, 0])
         return hand
 
     def _pad_placements(self, hand: mjcf.RootElement) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -397,7 +398,7 @@ class KinovaKG3(Gripper):
 
     def _pad_faces(self, model: mujoco.MjModel, data: mujoco.MjData) -> dict[int, np.ndarray]:
         faces = {}
-        for finger, geom in zip((1, 2, 3), self._pads):
+        for finger, geom in zip((1, 2, 3), self._pads, strict=True):
             rotation = data.geom_xmat[geom].reshape(3, 3)
             faces[finger] = data.geom_xpos[geom] + rotation[:, 2] * self.pad_size[2] / 2
         return faces
@@ -425,7 +426,8 @@ class KinovaKG3(Gripper):
         undersides: dict[int, list[np.ndarray]] = {finger: [] for finger in self._part_samples}
         yaw = self.jaw_axis_yaw  # the wrist is at yaw 0 here, so world axes rotated by it are the jaw frame's
         to_jaw = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [-np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * np.array(self.pad_size) / 2
+        corners = (np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+                   * np.array(self.pad_size) / 2)
         for angle in angles:
             for finger in (1, 2, 3):
                 data.qpos[self.finger_qpos[finger]] = self.frozen_angle if finger in self.frozen_fingers else angle
@@ -433,7 +435,8 @@ class KinovaKG3(Gripper):
             gaps.append(self._gap(model, data))
             tcp = self.tcp(data)
             offsets.append(tcp - data.xpos[self.wrist_body])
-            lowest = min((data.geom_xpos[g] + corners @ data.geom_xmat[g].reshape(3, 3).T)[:, 2].min() for g in self._pads)
+            lowest = min((data.geom_xpos[g] + corners @ data.geom_xmat[g].reshape(3, 3).T)[:, 2].min()
+                         for g in self._pads)
             reach.append(tcp[2] - lowest)
             clearance.append(self._lowest_non_pad(model, data) - tcp[2])
             for finger, samples in self._part_samples.items():
@@ -461,7 +464,8 @@ class KinovaKG3(Gripper):
                 continue
             mesh = model.geom_dataid[geom]
             local = model.mesh_vert[model.mesh_vertadr[mesh]:model.mesh_vertadr[mesh] + model.mesh_vertnum[mesh]]
-            lowest = min(lowest, float((data.geom_xpos[geom] + local @ data.geom_xmat[geom].reshape(3, 3).T)[:, 2].min()))
+            lowest = min(lowest,
+                         float((data.geom_xpos[geom] + local @ data.geom_xmat[geom].reshape(3, 3).T)[:, 2].min()))
         return lowest
 
     def hand_parts(self) -> tuple[HandPart, ...]:

@@ -77,7 +77,7 @@ class PhysicsOptions:
         root.default.geom.solref = self.contact_solref
         root.default.geom.solimp = self.contact_solimp
 
-    def configure(self, model: "mujoco.MjModel") -> None:
+    def configure(self, model: mujoco.MjModel) -> None:
         """Set the options that the MJCF schema of dm_control does not know, on a compiled model."""
         import mujoco
 

@@ -98,8 +98,8 @@ def build_arena(config: ArenaConfig, camera: CameraIntrinsics, options: PhysicsO
               [0.25, 0.45, 0.75, 1])
     root.worldbody.add("camera", name=CAMERA_NAME, pos=[0, 0, config.camera_height], xyaxes=[1, 0, 0, 0, 1, 0],
                        fovy=camera.fovy_degrees)
-    root.worldbody.add("camera", name=SIDE_CAMERA_NAME, pos=SIDE_CAMERA_POS, xyaxes=_look_at_axes(SIDE_CAMERA_POS, SIDE_CAMERA_TARGET),
-                       fovy=50)
+    root.worldbody.add("camera", name=SIDE_CAMERA_NAME, pos=SIDE_CAMERA_POS,
+                       xyaxes=_look_at_axes(SIDE_CAMERA_POS, SIDE_CAMERA_TARGET), fovy=50)
     return root
 
 
@@ -144,7 +144,7 @@ class Scene:
         arena: ArenaConfig = ArenaConfig(),
         camera: CameraIntrinsics = CameraIntrinsics(),
         options: PhysicsOptions = DEFAULT_PHYSICS,
-        gripper: "Gripper | None" = None,
+        gripper: Gripper | None = None,
     ) -> None:
         self.arena, self.camera_intrinsics, self.options = arena, camera, options
         self.gripper = gripper
@@ -202,7 +202,8 @@ class Scene:
         self.physics_seconds += time.perf_counter() - start
         self.physics_steps += count
 
-    def set_object_pose(self, index: int, position: Sequence[float], quaternion: Sequence[float]) -> None:
+    def set_object_pose(self, index: int, position: Sequence[float] | np.ndarray,
+                        quaternion: Sequence[float] | np.ndarray) -> None:
         adr, dof = self.qpos_adr[index], self.dof_adr[index]
         self.data.qpos[adr:adr + 3] = position
         self.data.qpos[adr + 3:adr + 7] = np.asarray(quaternion) / np.linalg.norm(quaternion)
@@ -294,7 +295,8 @@ class Scene:
             if not pending:
                 return self.time - start
         names = ", ".join(self.objects[i].name for i in pending)
-        raise SceneError(f"{names} left the bin or kept moving {max_redrops + 1} drops in a row; use fewer or smaller objects")
+        raise SceneError(f"{names} left the bin or kept moving {max_redrops + 1} drops in a row; "
+                         "use fewer or smaller objects")
 
     def _place_in_column(self, indices: Sequence[int], rng: np.random.Generator) -> None:
         """Stack the objects' bounding spheres above the bin centre, each with a random pose."""

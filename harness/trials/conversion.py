@@ -53,7 +53,7 @@ class Conversion:
 
 def _median_depth(depth: np.ndarray, u: float, v: float, radius: int = 2) -> float:
     height, width = depth.shape
-    iu, iv = int(round(u)), int(round(v))
+    iu, iv = int(np.rint(u)), int(np.rint(v))
     window = depth[max(0, iv - radius):min(height, iv + radius + 1), max(0, iu - radius):min(width, iu + radius + 1)]
     valid = window[(window > 0) & np.isfinite(window)]
     return float(np.median(valid)) if valid.size else float("nan")
@@ -149,7 +149,8 @@ def image_to_world(
         return Conversion(None, f"not a number in the grasp {numbers}")
     intrinsics = observation.intrinsics
     if not (0 <= grasp.u <= intrinsics.width - 1 and 0 <= grasp.v <= intrinsics.height - 1):
-        return Conversion(None, f"grasp point ({grasp.u:.1f}, {grasp.v:.1f}) is outside the {intrinsics.width}x{intrinsics.height} image")
+        return Conversion(None, f"grasp point ({grasp.u:.1f}, {grasp.v:.1f}) is outside the "
+                                f"{intrinsics.width}x{intrinsics.height} image")
     if grasp.width_px <= 0:
         return Conversion(None, f"grasp width {grasp.width_px} px is not positive")
     depth = _median_depth(observation.depth, grasp.u, grasp.v)
@@ -159,21 +160,22 @@ def image_to_world(
     axis = np.array([math.cos(grasp.theta), -math.sin(grasp.theta)])
     half = grasp.width_px / 2
     jaw1_px, jaw2_px = np.array([grasp.u, grasp.v]) + half * axis, np.array([grasp.u, grasp.v]) - half * axis
-    jaw1_world = _world_point(observation, *jaw1_px, depth)
-    jaw2_world = _world_point(observation, *jaw2_px, depth)
+    jaw1_world = _world_point(observation, jaw1_px[0], jaw1_px[1], depth)
+    jaw2_world = _world_point(observation, jaw2_px[0], jaw2_px[1], depth)
     width = float(np.linalg.norm((jaw1_world - jaw2_world)[:2]))
     direction = jaw1_world - jaw2_world
     yaw = float(math.atan2(direction[1], direction[0]) % (2 * math.pi))
     centre = (jaw1_world + jaw2_world) / 2
     if width > jaws.max_opening:
-        return Conversion(None, f"grasp width {width * 1000:.0f} mm is more than the gripper opens ({jaws.max_opening * 1000:.0f} mm)")
+        return Conversion(None, f"grasp width {width * 1000:.0f} mm is more than the gripper opens "
+                                f"({jaws.max_opening * 1000:.0f} mm)")
 
     heights = surface_heights(observation) if heights is None else heights
     metres_per_px = depth / intrinsics.fx
     d_xy = point[2] - floor_z
     record = {"D_xy": d_xy}
     for name, jaw_px in (("D_1", jaw1_px), ("D_2", jaw2_px)):
-        iu, iv = int(round(jaw_px[0])), int(round(jaw_px[1]))
+        iu, iv = int(np.rint(jaw_px[0])), int(np.rint(jaw_px[1]))
         if not (0 <= iu < intrinsics.width and 0 <= iv < intrinsics.height):
             return Conversion(None, f"jaw {name[-1]} falls outside the image", record)
         jaw_height = heights[iv, iu]
@@ -208,7 +210,8 @@ def image_to_world(
         return Conversion(None, "a jaw's footprint is blocked at the grasp point's height", record)
     steps = int(settings.max_descent_m / settings.depth_step_m + 1e-9)
     for _ in range(steps):
-        if tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9 or not free(tcp_z - settings.depth_step_m):
+        if (tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9
+                or not free(tcp_z - settings.depth_step_m)):
             break
         tcp_z -= settings.depth_step_m
     # The palm comes down over the whole opening: it must stay above what is under it.

@@ -116,7 +116,8 @@ def load(name_or_path: str, overrides: dict[str, str] | None = None) -> Protocol
     if not path.suffix:
         path = PROTOCOLS_DIR / f"{name_or_path}.toml"
     if not path.is_file():
-        raise ProtocolError(f"no protocol {name_or_path!r} ({path} does not exist); available: {', '.join(available())}")
+        raise ProtocolError(f"no protocol {name_or_path!r} ({path} does not exist); "
+                            f"available: {', '.join(available())}")
     return parse(path.read_text(), str(path), path.stem, overrides)
 
 

@@ -73,7 +73,7 @@ def summarize(trials: pd.DataFrame, protocols: dict[str, Protocol]) -> pd.DataFr
         successes = int((counted["outcome"] == "success").sum())
         steps, attempts = len(counted), len(executed)
         low, high = wilson_interval(successes, steps)
-        row = dict(zip(CELL, key))
+        row = dict(zip(CELL, key, strict=True))
         privileged = cell["privileged"].astype(str).str.lower() == "true" if "privileged" in cell else None
         row.update(privileged=bool(privileged.any()) if privileged is not None else False,
                    steps=steps, successes=successes,
@@ -151,7 +151,8 @@ def chart(summary: pd.DataFrame, path: Path) -> Path:
     labels = [f"{r.gripper}\nM={r.objects_per_scene} {r.group}" + short_of_quota_note(r, "\n")
               for r in summary.itertuples()]
     rates = summary["success_rate"].to_numpy() * 100
-    errors = np.clip([rates - summary["ci95_low"].to_numpy() * 100, summary["ci95_high"].to_numpy() * 100 - rates], 0, None)
+    errors = np.clip([rates - summary["ci95_low"].to_numpy() * 100, summary["ci95_high"].to_numpy() * 100 - rates],
+                     0, None)
     figure, axis = plt.subplots(figsize=(max(4, 1.2 * len(labels)), 3.6))
     axis.bar(range(len(labels)), rates, yerr=errors, capsize=4, color="#4c78a8")
     axis.set_xticks(range(len(labels)), labels, fontsize=7)

@@ -59,7 +59,8 @@ class SetSpec:
 
     @property
     def set_id(self) -> str:
-        return f"{self.protocol.name}-{self.policy}-{self.gripper}-{self.group}-m{self.protocol.objects_per_scene}-s{self.seed}"
+        return (f"{self.protocol.name}-{self.policy}-{self.gripper}-{self.group}"
+                f"-m{self.protocol.objects_per_scene}-s{self.seed}")
 
 
 def _atomic_write(path: Path, data: bytes) -> None:

@@ -57,7 +57,7 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
     confidence = np.array([c.confidence for c in candidates], dtype=float)
     ranked = np.argsort(-confidence, kind="stable").tolist()  # NaN last
     above = [i for i in ranked if confidence[i] > confidence_threshold]
-    possible = dict(zip(above, screen([candidates[i] for i in above]))) if screen is not None else {}
+    possible = dict(zip(above, screen([candidates[i] for i in above]), strict=True)) if screen is not None else {}
     for index in ranked:
         candidate = candidates[index]
         if not confidence[index] > confidence_threshold:
@@ -103,7 +103,7 @@ def planned_target(segmentation: np.ndarray, u: float, v: float, radius: int = 2
     """The object under an image grasp point: the segmentation at the pixel, else the most common
     object within ``radius`` pixels (a grasp point on an object's very edge), else None."""
     height, width = segmentation.shape
-    iu, iv = int(round(u)), int(round(v))
+    iu, iv = int(np.rint(u)), int(np.rint(v))
     if not (0 <= iu < width and 0 <= iv < height):
         return None
     if segmentation[iv, iu] >= 0:
@@ -193,7 +193,8 @@ def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: st
     object_set = assets.load_object_set(set_name)
     specs = {spec.name: spec for spec in object_set.objects}
     if object_name not in specs:
-        raise ObjectSetError(f"object set {set_name!r} has no object {object_name!r}; it has: {', '.join(sorted(specs))}")
+        raise ObjectSetError(f"object set {set_name!r} has no object {object_name!r}; "
+                             f"it has: {', '.join(sorted(specs))}")
     with build_world([specs[object_name]], gripper_name, rng=np.random.default_rng(seed)) as world:
         camera = world.camera  # opened before the recorder's renderer, as it always was
         recorder = recorder_factory(world.scene) if recorder_factory else None
