@@ -1,89 +1,222 @@
-"""The oracle: grasps chosen from ground truth, to prove that execution works.
+"""The oracle: grasps chosen from ground truth, the cheap reference every table can be read against.
 
-For each object (the trial's target, else highest first) it looks at the part of the mesh
-that the descending fingers pass (everything above the pads' lowest point at the grasp depth
-the harness will choose), and grasps across its narrowest direction, through the centre of
-mass. The candidates go through the same image-plane conversion as any policy's.
+Candidates span the space the hand allows, for every object in view (or the trial's target):
+points over the object's top surface near its centre of mass, jaw directions every 15 degrees,
+and for each the chord across the object that the descending jaws must straddle, measured at three
+depths below the point (the rim of a cup, the shoulders of a box, a ball's widest circle), plus a
+wider opening. Every candidate is ranked by how far it grasps from the centre of mass, how wide it
+opens, how much room both jaws have to come down (the wider d2 jaw is put on the side with more
+room) and how high its object lies in the pile; ties are broken with the step's generator, so a
+grasp that was blocked is not repeated unchanged. The harness's image-to-world conversion (paper A,
+eq. 11, and the jaw footprints) then takes the first that it can execute, as for every policy.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy import ndimage
 
 from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, Policy, PolicyError, world_to_pixel
+
+
+@dataclass(frozen=True)
+class CandidateSpace:
+    """Where ground-truth candidates are looked for (metres, degrees)."""
+
+    angle_step_deg: float = 15.0
+    point_spacing_m: float = 0.01
+    points_per_object: int = 24
+    """The grasp points nearest the centre of mass that are kept."""
+    reach_from_com_m: float = 0.05
+    chord_depths_m: tuple[float, ...] = (0.045, 0.015, 0.006)
+    """Below the grasp point's surface, what of the object the jaws must straddle, in order of
+    preference: all the pads pass on their deepest descent (3 cm plus their reach), halfway, and
+    just under the point (a cup's rim)."""
+    jaw_gap_m: float = 0.004
+    """Added beside the chord on each side, so that each jaw lands clear of the object."""
+    wider_m: float = 0.012
+    """The wider opening tried for each chord."""
+    band_m: float = 0.0105
+    """Half the d1 jaw's width: chords are measured on three lines this far apart."""
+
+
+@dataclass
+class Candidates:
+    """Candidates as arrays (image-plane grasps), with the cost they are ranked by (lower is better)."""
+
+    u: np.ndarray
+    v: np.ndarray
+    theta: np.ndarray
+    width_px: np.ndarray
+    obj: np.ndarray
+    cost: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.u)
+
+    def grasp(self, index: int, confidence: float = 1.0) -> ImageGrasp:
+        return ImageGrasp(float(self.u[index]), float(self.v[index]), float(self.theta[index]),
+                          float(self.width_px[index]), confidence=confidence)
+
+    def ranked(self, jitter: np.ndarray | None = None) -> np.ndarray:
+        """Indices best first; ``jitter`` (one value per candidate) breaks near-ties."""
+        return np.argsort(self.cost if jitter is None else self.cost + jitter, kind="stable")
+
+    @classmethod
+    def concatenate(cls, parts: list[Candidates]) -> Candidates:
+        if not parts:
+            empty = np.zeros(0)
+            return cls(empty, empty, empty, empty, np.zeros(0, int), empty)
+        return cls(*(np.concatenate([getattr(p, name) for p in parts])
+                     for name in ("u", "v", "theta", "width_px", "obj", "cost")))
+
+
+def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: GroundTruth,
+                            space: CandidateSpace = CandidateSpace()) -> Candidates:
+    """Every candidate of :class:`CandidateSpace` over the objects in view (the target only, if set)."""
+    if truth.segmentation is None or truth.heights is None:
+        raise PolicyError("ground-truth candidates need the truth's segmentation and heights; the harness "
+                          "passes them to policies that declare needs_ground_truth")
+    segmentation, heights = truth.segmentation, np.nan_to_num(truth.heights, nan=truth.floor_z)
+    present = [int(k) for k in np.unique(segmentation[segmentation >= 0])]
+    objects = [truth.target] if truth.target is not None else present
+    tops = {k: float(np.percentile(heights[segmentation == k], 98)) for k in present}
+    highest = max(tops.values(), default=truth.floor_z)
+    com_pixels = world_to_pixel(truth.centres_of_mass, observation.intrinsics, observation.camera_pose) \
+        if len(truth.centres_of_mass) else np.zeros((0, 2))
+    parts = []
+    for k in objects:
+        if k not in tops:
+            continue
+        metres_per_px = float(np.median(observation.depth[segmentation == k])) / observation.intrinsics.fx
+        if not math.isfinite(metres_per_px) or metres_per_px <= 0:
+            metres_per_px = float(observation.camera_pose[2, 3] - tops[k]) / observation.intrinsics.fx
+        found = _object_candidates(k, segmentation, heights, com_pixels[k], metres_per_px, jaws, truth.floor_z,
+                                   space)
+        if found is not None:
+            found.cost += (highest - tops[k]) / 0.02  # in a pile, the objects on top first
+            parts.append(found)
+    return Candidates.concatenate(parts)
+
+
+def _object_candidates(k: int, segmentation: np.ndarray, heights: np.ndarray, com_px: np.ndarray, mpp: float,
+                       jaws: JawGeometry, floor_z: float, space: CandidateSpace) -> Candidates | None:
+    mask = segmentation == k
+    rows, cols = np.nonzero(mask)
+    if not len(rows):
+        return None
+    step = max(2, round(space.point_spacing_m / mpp))
+    grid = (rows % step == 0) & (cols % step == 0)
+    points = np.stack([cols[grid], rows[grid]], 1).astype(float)
+    nearest = np.stack([cols, rows], 1)[np.argmin(np.hypot(cols - com_px[0], rows - com_px[1]))].astype(float)
+    points = np.vstack([nearest, points])
+    distance = np.hypot(*(points - com_px).T)
+    keep = distance <= max(space.reach_from_com_m / mpp, float(distance.min()) + 2 * step)
+    points = points[keep][np.argsort(distance[keep], kind="stable")[: space.points_per_object]]
+
+    half_reach = math.ceil(jaws.max_opening / mpp / 2) + 2
+    t = np.arange(-half_reach, half_reach + 1, dtype=float)
+    angles = np.deg2rad(np.arange(0.0, 180.0, space.angle_step_deg))
+    along = np.stack([np.cos(angles), -np.sin(angles)], 1)  # image direction of each angle
+    normal = np.stack([np.sin(angles), np.cos(angles)], 1)
+    band = space.band_m / mpp
+    offsets = np.array([0.0, -band, band])
+    # Sample positions (point, angle, line, t) -> pixel.
+    base = points[:, None, None, None, :] + offsets[None, None, :, None, None] * normal[None, :, None, None, :]
+    samples = base + t[None, None, None, :, None] * along[None, :, None, None, :]
+    su, sv = np.rint(samples[..., 0]).astype(int), np.rint(samples[..., 1]).astype(int)
+    height_px, width_px = segmentation.shape
+    inside = (su >= 0) & (su < width_px) & (sv >= 0) & (sv < height_px)
+    su, sv = np.clip(su, 0, width_px - 1), np.clip(sv, 0, height_px - 1)
+    on_object = mask[sv, su] & inside
+    sample_heights = heights[sv, su]
+    point_heights = heights[points[:, 1].astype(int), points[:, 0].astype(int)]
+
+    room = _room(segmentation, heights, k, floor_z) * mpp
+    centre = half_reach
+    results = []
+    for level, depth in enumerate(space.chord_depths_m):
+        occupied = on_object & (sample_heights >= (point_heights - depth)[:, None, None, None])
+        low, high = _chord(occupied, centre)
+        chord = high - low + 1
+        middle = (low + high) / 2
+        for extra in (0.0, space.wider_m):
+            width = chord + 2 * space.jaw_gap_m / mpp + extra / mpp
+            for flip in (0, 1):
+                sign = 1.0 - 2.0 * flip
+                u = points[:, None, 0] + middle * along[None, :, 0]
+                v = points[:, None, 1] + middle * along[None, :, 1]
+                d1u, d1v = u + sign * along[None, :, 0] * width / 2, v + sign * along[None, :, 1] * width / 2
+                d2u, d2v = u - sign * along[None, :, 0] * width / 2, v - sign * along[None, :, 1] * width / 2
+                margin = np.minimum(_read(room, d1u, d1v) - jaws.d1 / 2, _read(room, d2u, d2v) - jaws.d2 / 2)
+                offset = np.hypot(u - com_px[0], v - com_px[1]) * mpp
+                # Straddling all the pads pass is safest: shallower chords and wider openings come after.
+                cost = (offset / 0.01 + 0.3 * width * mpp / 0.01 - np.clip(margin, -0.03, 0.02) / 0.01
+                        + level + 0.5 * (extra > 0))
+                theta = np.broadcast_to((angles + math.pi * flip)[None, :], u.shape)
+                fits = (width * mpp <= jaws.max_opening) & (chord > 0)
+                results.append(Candidates(u[fits], v[fits], theta[fits] % (2 * math.pi), width[fits],
+                                          np.full(int(fits.sum()), k), cost[fits]))
+    return Candidates.concatenate(results)
+
+
+def _chord(occupied: np.ndarray, centre: int) -> tuple[np.ndarray, np.ndarray]:
+    """(point, angle) extents, in samples from the point, of what the jaws must straddle: the run of
+    occupied samples through the point on the centre line, widened by whatever of the side lines
+    touches it (one sample of gap allowed)."""
+    line = occupied[:, :, 0]
+    n = line.shape[-1]
+    stop = np.zeros((*line.shape[:2], 1), bool)  # the first empty sample is found even on a full line
+    right = np.argmin(np.concatenate([line[..., centre:], stop], -1), -1) - 1
+    left = np.argmin(np.concatenate([line[..., :centre + 1][..., ::-1], stop], -1), -1) - 1
+    low, high = (-left).astype(float), right.astype(float)
+    index = np.arange(n) - centre
+    for side in range(1, occupied.shape[2]):
+        near = occupied[:, :, side] & (index >= low[..., None] - 2) & (index <= high[..., None] + 2)
+        any_near = near.any(-1)
+        low = np.where(any_near, np.minimum(low, np.where(near, index, n).min(-1)), low)
+        high = np.where(any_near, np.maximum(high, np.where(near, index, -n).max(-1)), high)
+    return low, high
+
+
+def _room(segmentation: np.ndarray, heights: np.ndarray, k: int, floor_z: float) -> np.ndarray:
+    """Distance in pixels from every pixel to the nearest thing a jaw could hit: another object or
+    the bin's walls (anything but object ``k`` standing clear of the floor)."""
+    obstacle = (segmentation != k) & (heights > floor_z + 0.01)
+    return ndimage.distance_transform_edt(~obstacle) if obstacle.any() else np.full(segmentation.shape, 1e3)
+
+
+def _read(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    height, width = image.shape
+    iu, iv = np.rint(u).astype(int), np.rint(v).astype(int)
+    inside = (iu >= 0) & (iu < width) & (iv >= 0) & (iv < height)
+    return np.where(inside, image[np.clip(iv, 0, height - 1), np.clip(iu, 0, width - 1)], 0.0)
 
 
 class OraclePolicy(Policy):
     name = "oracle"
     needs_ground_truth = True
-    inputs = "ground truth (meshes and poses)"
+    inputs = "ground truth (segmentation, heights, centres of mass)"
 
-    def __init__(self, angle_step_deg: float = 5.0, max_descent: float = 0.03, per_object: int = 36) -> None:
-        self.angles = np.deg2rad(np.arange(0.0, 180.0, angle_step_deg))
-        self.max_descent = max_descent
-        self.per_object = per_object
+    def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0) -> None:
+        self.space = CandidateSpace(angle_step_deg=float(angle_step_deg))
+        self.jitter = float(jitter)
+        """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
 
-    def plan(self, observation: Observation, jaws: JawGeometry,
-             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def candidates(self, observation: Observation, jaws: JawGeometry,
+                   ground_truth: GroundTruth | None) -> tuple[Candidates, np.ndarray]:
+        """The candidates and their order, best first."""
         if ground_truth is None:
             raise PolicyError("the oracle needs ground truth; the harness passes it to policies that declare "
                               "needs_ground_truth")
-        order = ([ground_truth.target] if ground_truth.target is not None
-                 else list(np.argsort([-v[:, 2].max() for v in ground_truth.collision_vertices])))
-        candidates: list[ImageGrasp] = []
-        for rank, index in enumerate(order):
-            for grasp in self._object_grasps(observation, jaws, ground_truth, int(index)):
-                candidates.append(ImageGrasp(grasp.u, grasp.v, grasp.theta, grasp.width_px,
-                                             confidence=max(0.51, 1.0 - 0.02 * rank - 0.001 * len(candidates))))
-        return candidates
+        found = ground_truth_candidates(observation, jaws, ground_truth, self.space)
+        return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
-    def _object_grasps(self, observation: Observation, jaws: JawGeometry, truth: GroundTruth,
-                       index: int) -> list[ImageGrasp]:
-        vertices = truth.collision_vertices[index]  # the shape the fingers will actually meet
-        top = float(vertices[:, 2].max())
-        tcp_z = max(top - self.max_descent, truth.floor_z + jaws.reach_below_tcp + 0.003)
-        # Everything above the pads' lowest point: the fingers come down past all of it.
-        slab = vertices[vertices[:, 2] >= tcp_z - jaws.reach_below_tcp][:, :2]
-        if len(slab) < 3:
-            slab = vertices[:, :2]
-        com = truth.centres_of_mass[index][:2]
-        others = np.concatenate([v[:, :2] for i, v in enumerate(truth.collision_vertices) if i != index]
-                                or [np.zeros((0, 2))])
-        neighbours = cKDTree(others) if len(others) else None
-        options = []
-        for angle in self.angles:
-            direction = np.array([math.cos(angle), math.sin(angle)])
-            along = slab @ direction
-            width = float(np.ptp(along))
-            if width + jaws.opening_margin / 2 > jaws.max_opening:
-                continue
-            centre = com + direction * ((along.max() + along.min()) / 2 - com @ direction)
-            options.append((width, angle, centre))
-        options.sort(key=lambda option: option[0])
-        grasps = []
-        for width, angle, centre in options[: self.per_object]:
-            for yaw in self._arrow_order(angle, centre, width, neighbours):
-                grasps.append(self._to_image(observation, centre, yaw, width, top))
-        return grasps
-
-    @staticmethod
-    def _arrow_order(angle: float, centre: np.ndarray, width: float, others: cKDTree | None) -> list[float]:
-        """Both arrow directions, the one whose d2 jaw (the wider pair) has more room first."""
-        def room(yaw: float) -> float:
-            d2_jaw = centre - np.array([math.cos(yaw), math.sin(yaw)]) * width / 2
-            return float(others.query(d2_jaw)[0]) if others is not None else math.inf
-        yaws = [angle, angle + math.pi]
-        return sorted(yaws, key=room, reverse=True)
-
-    @staticmethod
-    def _to_image(observation: Observation, centre: np.ndarray, yaw: float, width: float, top: float) -> ImageGrasp:
-        direction = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        point = np.array([centre[0], centre[1], top])
-        pixels = world_to_pixel(np.stack([point, point + direction * width / 2, point - direction * width / 2]),
-                                observation.intrinsics, observation.camera_pose)
-        du, dv = pixels[1] - pixels[2]
-        return ImageGrasp(u=float(pixels[0, 0]), v=float(pixels[0, 1]),
-                          theta=float(math.atan2(-dv, du) % (2 * math.pi)), width_px=float(math.hypot(du, dv)))
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        found, order = self.candidates(observation, jaws, ground_truth)
+        confidence = np.linspace(1.0, 0.51, max(len(order), 1))
+        return [found.grasp(int(i), float(c)) for i, c in zip(order, confidence, strict=False)]

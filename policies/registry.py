@@ -7,11 +7,13 @@ from importlib.metadata import entry_points
 
 from harness.contract import HarnessError, Policy
 from policies.baselines import HeuristicPolicy, RandomPolicy
+from policies.ceiling import CeilingPolicy
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 from policies.oracle import OraclePolicy
 
 BUILTIN: dict[str, type[Policy]] = {
-    cls.name: cls for cls in (OraclePolicy, RandomPolicy, HeuristicPolicy, AFFGAPolicy, TrianglePolicy, RectanglePolicy)
+    cls.name: cls for cls in (OraclePolicy, CeilingPolicy, RandomPolicy, HeuristicPolicy, AFFGAPolicy, TrianglePolicy,
+                              RectanglePolicy)
 }
 ENTRY_POINT_GROUP = "harness.policies"
 

@@ -20,7 +20,8 @@ from harness.trials.protocol import Protocol
 from harness.trials.results import summarize
 from harness.trials.rules import QuotaRules
 from harness.trials.runner import SetSpec
-from harness.trials.trial import planned_target, run_trial
+from harness.trials.rehearsal import planned_target
+from harness.trials.trial import run_trial
 from policies import registry
 from policies.oracle import OraclePolicy
 from tests.test_execution import _placed

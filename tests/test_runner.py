@@ -128,14 +128,15 @@ def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_run_killed_mid_set_and_resumed_equals_an_uninterrupted_run(tmp_path):
-    command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", "oracle"]
+@pytest.mark.parametrize("policy", ["oracle", "ceiling"])
+def test_a_run_killed_mid_set_and_resumed_equals_an_uninterrupted_run(tmp_path, policy):
+    command = [sys.executable, "-m", "harness", "run", "--protocol", "smoke", "--policy", policy]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     subprocess.run([*command, "--out", str(tmp_path / "whole")], check=True, capture_output=True, cwd=REPO, env=env)
     interrupted = tmp_path / "killed"
     process = subprocess.Popen([*command, "--out", str(interrupted)], cwd=REPO, env=env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    rows = interrupted / "sets" / "smoke-oracle-three-finger-known-m1-s0.csv"
+    rows = interrupted / "sets" / f"smoke-{policy}-three-finger-known-m1-s0.csv"
     deadline = time.time() + 120
     while time.time() < deadline and (not rows.exists() or len(rows.read_text().splitlines()) < 3):
         time.sleep(0.05)
@@ -166,7 +167,7 @@ def test_unknown_policy_lists_the_available_ones(capsys):
     from harness.cli import main
 
     assert main(["run", "--protocol", "smoke", "--policy", "nope"]) == 2
-    expected = "unknown policy 'nope'; available: affga, heuristic, oracle, random, rectangle, triangle"
+    expected = "unknown policy 'nope'; available: affga, ceiling, heuristic, oracle, random, rectangle, triangle"
     assert expected in capsys.readouterr().err
 
 

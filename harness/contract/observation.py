@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
+
+from harness.contract.grasps import ImageGrasp
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,29 @@ class GroundTruth:
     floor_z: float
     target: int | None = None
     """The object a single-object trial is about, if any."""
+    segmentation: np.ndarray | None = None
+    """(H, W) index into :attr:`names` of the object seen at every pixel of the observation, -1 elsewhere."""
+    heights: np.ndarray | None = None
+    """(H, W) world height of the surface seen at every pixel, without the depth camera's noise."""
+    screen: Callable[[Sequence[ImageGrasp]], np.ndarray] | None = None
+    """The harness's own image-to-world conversion (eq. 11, jaw footprints, palm and hand parts) over
+    candidates: True where a candidate would be executed if chosen."""
+    rehearse: Callable[[ImageGrasp], Rehearsal] | None = None
+    """Run the whole attempt of a candidate in a copy of the current physics state and say how it went;
+    the real scene is untouched. The harness's code, handed to privileged policies only."""
+
+
+@dataclass(frozen=True)
+class Rehearsal:
+    """How a rehearsed grasp went, as :attr:`GroundTruth.rehearse` reports it."""
+
+    outcome: str
+    """An attempt outcome (``success``, ``blocked``, ``dropped``...) or ``refused`` (it does not convert)."""
+    success: bool
+    stopped_early: bool = False
+    """The rehearsal stopped at the first sign of failure; the outcome is the failure it saw."""
+    detail: str = ""
+    sim_seconds: float = 0.0
 
 
 def project_camera_points(points_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:

@@ -11,14 +11,11 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 
 from harness import seeding
 from harness.learning.labelling import KIND_NAMES, SYMMETRIC, bin_centres
 from harness.sim import assets
-
-_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "three-finger", seed: int = 0):
@@ -48,8 +45,7 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
             segmentation = world.camera.segmentation()
         jaws = world.gripper.jaws()
         labels = label_observation(observation, segmentation, jaws, scene.arena.floor_z)
-        state = np.empty(mujoco.mj_stateSize(scene.model, _STATE))
-        mujoco.mj_getState(scene.model, scene.data, state, _STATE)
+        state = scene.save_state()
         heights = surface_heights(observation)
         objects = np.unique(labels.object_index)
         for obj in rng.permutation(objects)[:per_scene]:
@@ -68,8 +64,7 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
             if conversion.grasp is None:  # not conversion.ok
                 rows.append(record | {"outcome": "not_convertible", "success": False, "detail": conversion.reason})
                 continue
-            mujoco.mj_setState(scene.model, scene.data, state, _STATE)
-            mujoco.mj_forward(scene.model, scene.data)
+            scene.restore_state(state)
             attempt = executor.attempt(conversion.grasp)
             success = attempt.outcome.value == "success" and attempt.transported == [name]
             rows.append(record | {"outcome": attempt.outcome.value, "success": success, "detail": attempt.detail})

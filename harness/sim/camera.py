@@ -110,11 +110,12 @@ class OverheadCamera:
     def rgb(self) -> np.ndarray:
         return self._render()
 
-    def depth(self, rng: np.random.Generator | None = None) -> np.ndarray:
+    def depth(self, rng: np.random.Generator | None = None, clean: bool = False) -> np.ndarray:
         """Metres along the optical axis (the renderer linearises the depth buffer), with the noise
-        model's error drawn from ``rng`` (default: the camera's own generator)."""
+        model's error drawn from ``rng`` (default: the camera's own generator); ``clean``: without
+        noise (ground truth only)."""
         depth = self._render(depth=True).astype(np.float32)
-        return self.noise.apply(depth, self.rng if rng is None else rng) if self.noise else depth
+        return self.noise.apply(depth, self.rng if rng is None else rng) if self.noise and not clean else depth
 
     def observe(self, rgb: bool = True, rng: np.random.Generator | None = None) -> Observation:
         """What a policy receives. ``rgb=False`` skips the colour render for depth-only policies;

@@ -100,6 +100,8 @@ class AttemptRecord:
     reached_depth: bool = True
     hold_slip_m: float | None = None
     """With a hold after the lift: how far the object moved relative to the TCP during it."""
+    stopped_early: str = ""
+    """A rehearsal's attempt stopped at the first sign of failure: the phase after which it stopped."""
     detail: str = ""
 
 
@@ -109,6 +111,10 @@ _INSTABILITY_WARNINGS = np.array([int(mujoco.mjtWarning.mjWARN_BADQACC), int(muj
 
 class PhysicsInvalid(Exception):
     pass
+
+
+class _StoppedEarly(Exception):
+    """A rehearsal saw its attempt fail: the rest need not be simulated."""
 
 
 def held_between_jaws(pairs: np.ndarray, geom_object: np.ndarray, geom_finger: np.ndarray) -> dict[int, set[int]]:
@@ -290,15 +296,18 @@ class Executor:
     # ------------------------------------------------------------ the attempt
 
     def attempt(self, grasp: WorldGrasp, hold_seconds: float = 0.0, target: int | None = None,
-                require_target: bool = True) -> AttemptRecord:
+                require_target: bool = True, stop_early: bool = False) -> AttemptRecord:
         """Execute one grasp and judge it.
 
         ``target``: the object the grasp was planned on (the trial reads it from the segmentation at
         the grasp pixel); None casts a ray down onto the grasp point instead. With ``require_target``
         a grasp that transports another object is a ``wrong_object`` failure, not a success.
-        ``hold_seconds`` > 0 holds still after the lift and measures slip.
+        ``hold_seconds`` > 0 holds still after the lift and measures slip. ``stop_early`` (rehearsals)
+        ends the attempt at the first sign of failure: nothing between the jaws after the close, the
+        object to transport no longer held after the lift or over the receptacle. Success is only
+        ever judged on a whole attempt, so a stopped attempt never says success where a whole one would not.
         """
-        self.hold_seconds = hold_seconds
+        self.hold_seconds, self.stop_early = hold_seconds, stop_early
         wall_start, sim_start = time.perf_counter(), self.scene.time
         if target is None:
             target = self.target_under(grasp.point)
@@ -312,6 +321,8 @@ class Executor:
             self._run(grasp, target, start_positions, require_target)
         except PhysicsInvalid as exc:
             self.record.outcome, self.record.detail = Outcome.INVALID, str(exc)
+        except _StoppedEarly:
+            pass
         finally:
             self.gripper.park(self.scene.data)
             mujoco.mj_forward(self.scene.model, self.scene.data)
@@ -358,6 +369,10 @@ class Executor:
             self.record.detail = (f"stopped {tcp_error * 1000:.0f} mm above grasp depth; "
                                   f"touched {', '.join(hit) or 'nothing'}")
             self._move("retreat", above, config.lift_speed, grasp.opening)
+            self._stop_if_early("descend", Outcome.BLOCKED, self.record.detail)
+            # What the hand disturbed comes to rest before the next observation, as after every attempt.
+            gripper.park(data)
+            self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
             return
 
         closing_started = moving_at = scene.time
@@ -372,11 +387,15 @@ class Executor:
         self._phase("close", lambda: self._move_for("close", hold, config.close_timeout, until=stalled))
         held = self._held()
         self.record.held_after_close = [names[i] for i in sorted(held)]
+        if not held:
+            self._stop_if_early("close", Outcome.PUSHED if self._moved(target, start_positions) else Outcome.EMPTY,
+                                "nothing between the jaws after the close")
 
         lift = np.array([*grasp_wrist[:2], config.lift_height - offset[2], hand_yaw])
         self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
         lifted = self._held()
         self.record.held_after_lift = {names[i]: self._touching(i) for i in sorted(lifted)}
+        self._stop_unless_carrying("lift", set(lifted), target, require_target, "at the end of the lift")
         if self.hold_seconds > 0 and lifted:
             self._phase("hold", lambda: self._hold(lift, min(lifted)))
         receptacle = scene.arena.receptacle_centre
@@ -386,6 +405,7 @@ class Executor:
         self._phase("lower", lambda: self._move("lower", lower, config.lift_speed, None))
         in_hand = set(self._held())
         self.record.held_at_receptacle = [names[i] for i in sorted(in_hand)]
+        self._stop_unless_carrying("lower", in_hand, target, require_target, "over the receptacle")
 
         def released() -> bool:
             gripper.command_opening(data, gripper.max_opening)
@@ -403,9 +423,27 @@ class Executor:
         sunk = [names[i] for i in sorted(scene.active) if scene.object_position(i)[2] < -0.02]
         if sunk:  # below the table top: it went through the bin floor or the table, which solid bodies cannot
             raise PhysicsInvalid(f"{', '.join(sunk)} fell through the bin floor")
-        moved_target = bool(target is not None and np.linalg.norm(
-            scene.object_position(target)[:2] - start_positions[target][:2]) > config.moved_threshold)
-        self._judge(target, held, lifted, in_hand, moved_target, require_target)
+        self._judge(target, held, lifted, in_hand, self._moved(target, start_positions), require_target)
+
+    def _moved(self, target: int | None, start_positions: np.ndarray) -> bool:
+        return bool(target is not None and np.linalg.norm(
+            self.scene.object_position(target)[:2] - start_positions[target][:2]) > self.config.moved_threshold)
+
+    def _stop_if_early(self, phase: str, outcome: Outcome, detail: str) -> None:
+        if self.stop_early:
+            self.record.outcome, self.record.detail, self.record.stopped_early = outcome, detail, phase
+            raise _StoppedEarly
+
+    def _stop_unless_carrying(self, phase: str, held: set[int], target: int | None, require_target: bool,
+                              when: str) -> None:
+        """Stop a rehearsal whose hand no longer holds what a success needs it to carry."""
+        wanted = {target} if require_target and target is not None else held
+        if not held & wanted:
+            names = [o.name for o in self.scene.objects]
+            if held:
+                self._stop_if_early(phase, Outcome.WRONG_OBJECT,
+                                    f"holding {', '.join(names[i] for i in sorted(held))} {when}, not the target")
+            self._stop_if_early(phase, Outcome.DROPPED, f"nothing held between the jaws {when}")
 
     def _judge(self, target: int | None, held: dict[int, set[int]], lifted: dict[int, set[int]], in_hand: set[int],
                moved_target: bool, require_target: bool) -> None:

@@ -189,6 +189,26 @@ class Scene:
     def time(self) -> float:
         return float(self.data.time)
 
+    STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+    """What :meth:`save_state` keeps: everything the next step depends on (time, positions,
+    velocities, controls, the solver's warm start), not derived quantities or sleep."""
+
+    def save_state(self) -> np.ndarray:
+        state = np.empty(mujoco.mj_stateSize(self.model, self.STATE))
+        mujoco.mj_getState(self.model, self.data, state, self.STATE)
+        return state
+
+    def restore_state(self, state: np.ndarray) -> None:
+        """Go back to a saved state in a freshly reset ``MjData``, poses up to date.
+
+        Sleep is not part of the state, so every body is awake afterwards; a run that passes every
+        attempt's start through a save and a restore (checkpoints, rehearsals) is therefore the same
+        run whether or not it was interrupted, and however many rehearsals came before an attempt.
+        """
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_setState(self.model, self.data, state, self.STATE)
+        self.update_positions()
+
     def update_positions(self) -> None:
         """Bring body, geom and camera poses up to date with ``qpos`` (what rendering, ray casts and
         bin checks read) without the rest of ``mj_forward``; the next step computes everything."""

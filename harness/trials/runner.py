@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 
 from harness.contract import HarnessError, Policy, SceneError
@@ -39,11 +38,10 @@ COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
     "object", "target", "consecutive_failures", "grasp_u", "grasp_v", "grasp_theta", "grasp_width_px", "confidence",
     "world_x", "world_y", "world_z", "world_yaw", "opening_m", "depth_m", "outcome", "failure_type", "counted",
-    "credited", "judged", "held_after_lift", "transported", "replaced", "retired", "privileged", "detail",
+    "credited", "judged", "held_after_lift", "transported", "replaced", "retired", "privileged", "rehearsals", "detail",
     "sim_seconds", "planning_seconds", "wall_seconds",
 ]
 TIMING_COLUMNS = ("planning_seconds", "wall_seconds")
-_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 @dataclass(frozen=True)
@@ -166,34 +164,26 @@ class SetRunner:
         self.names = [s.name for s in self.specs]
         self.workspace = _Workspace(self.scene, self.rng)
         self.rules = rules_for(self.protocol)(self.protocol, self.names, self.rng)
-        self._state = np.empty(mujoco.mj_stateSize(self.scene.model, _STATE_SPEC))
 
     # ------------------------------------------------------------ checkpoint
 
     def _checkpoint(self, pending_row: dict | None) -> None:
         """Pass the state through what a checkpoint keeps, so an uninterrupted run continues exactly
         as a resumed one does, and write the checkpoint (with the row about to be appended)."""
-        mujoco.mj_getState(self.scene.model, self.scene.data, self._state, _STATE_SPEC)
-        self._restore(self._state)
+        state = self.scene.save_state()
+        self.scene.restore_state(state)
         meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
                 "active": sorted(self.scene.active), "pending_row": pending_row}
         buffer = io.BytesIO()
-        np.savez(buffer, physics=self._state, meta=np.array(json.dumps(meta, default=int)))
+        np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
         _atomic_write(self.state_path, buffer.getvalue())
-
-    def _restore(self, state: np.ndarray) -> None:
-        """A fresh ``MjData`` holding ``state``, poses up to date. (Sleeping is not part of the state,
-        so every object starts the next attempt awake, resumed or not.)"""
-        mujoco.mj_resetData(self.scene.model, self.scene.data)
-        mujoco.mj_setState(self.scene.model, self.scene.data, state, _STATE_SPEC)
-        self.scene.update_positions()
 
     def _load(self) -> bool:
         if not self.state_path.exists():
             return False
         with np.load(self.state_path) as data:
             meta = json.loads(str(data["meta"]))
-            self._restore(data["physics"])
+            self.scene.restore_state(data["physics"])
         self.rules.state = Counters(**meta["counters"])
         self.rng.bit_generator.state = meta["rng"]
         self.scene.active = set(meta["active"])
@@ -300,6 +290,7 @@ class SetRunner:
             "transported": ";".join(attempt.transported) if attempt else "",
             "replaced": ";".join(verdict.replaced), "retired": ";".join(verdict.retired),
             "privileged": self.policy.needs_ground_truth,
+            "rehearsals": result.rehearsals,
             "detail": detail,
             "sim_seconds": _num(attempt.sim_seconds if attempt else 0.0),
             "planning_seconds": _num(result.planning_seconds),

@@ -11,6 +11,7 @@ import signal
 import threading
 import time
 import traceback
+from collections.abc import Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 
@@ -20,6 +21,7 @@ from harness.contract import ImageGrasp, Observation, Policy, surface_heights
 from harness.sim.camera import OverheadCamera, denoise_depth
 from harness.sim.execution import AttemptRecord, Executor
 from harness.trials.conversion import Conversion, ConversionSettings, eq11_screen, image_to_world
+from harness.trials.rehearsal import Rehearsals, planned_target, privileged_truth, screen_for
 
 NO_GRASP = "no_grasp"
 FLOOR_BAND_M = 0.004
@@ -43,6 +45,8 @@ class TrialResult:
     """The object under the chosen grasp pixel at planning time (the harness's segmentation)."""
     observation: Observation | None = field(default=None, repr=False)
     """What the policy saw (kept for snapshots, never written to tables)."""
+    rehearsals: int = 0
+    """Attempts the policy rehearsed in physics before this step's (privileged policies only)."""
 
 
 def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_threshold: float,
@@ -99,20 +103,6 @@ def time_limit(seconds: float):
         signal.signal(signal.SIGALRM, previous)
 
 
-def planned_target(segmentation: np.ndarray, u: float, v: float, radius: int = 2) -> int | None:
-    """The object under an image grasp point: the segmentation at the pixel, else the most common
-    object within ``radius`` pixels (a grasp point on an object's very edge), else None."""
-    height, width = segmentation.shape
-    iu, iv = int(np.rint(u)), int(np.rint(v))
-    if not (0 <= iu < width and 0 <= iv < height):
-        return None
-    if segmentation[iv, iu] >= 0:
-        return int(segmentation[iv, iu])
-    window = segmentation[max(0, iv - radius):iv + radius + 1, max(0, iu - radius):iu + radius + 1]
-    objects = window[window >= 0]
-    return int(np.bincount(objects).argmax()) if objects.size else None
-
-
 def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target: int | None = None,
               confidence_threshold: float = 0.5, settings: ConversionSettings = ConversionSettings(),
               hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
@@ -125,18 +115,6 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     observation = camera.observe(rgb="rgb" in policy.inputs or policy.needs_ground_truth if rgb is None else rgb,
                                  rng=depth_rng)
     jaws = executor.gripper.jaws()
-    truth = scene.ground_truth(target) if policy.needs_ground_truth else None
-    start = time.perf_counter()
-    try:
-        with time_limit(timeout_s):
-            candidates = list(policy.plan(observation, jaws, truth))
-    except PolicyTimeout as exc:
-        return TrialResult(POLICY_ERROR, detail=f"PolicyTimeout: {exc}", planning_seconds=time.perf_counter() - start,
-                           observation=observation)
-    except Exception as exc:  # a third-party policy's failure is recorded, never fatal
-        return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
-                           planning_seconds=time.perf_counter() - start, observation=observation)
-    planning = time.perf_counter() - start
     # The harness's own perception reads heights from filtered depth when the camera is noisy, and
     # takes what lies within the filtered error of the bin floor for the floor, as a robot that knows
     # its bin's height does; otherwise the footprint checks would see the floor's noise as obstacles.
@@ -144,22 +122,47 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     heights = surface_heights(perceived)
     if camera.noise is not None:
         heights[heights < scene.arena.floor_z + FLOOR_BAND_M] = scene.arena.floor_z
-    index, conversion, rejections = select_grasp(
-        candidates,
-        lambda c: image_to_world(c, perceived, jaws, scene.arena.floor_z, settings, heights),
-        confidence_threshold,
-        screen=lambda cs: eq11_screen(cs, perceived, scene.arena.floor_z, settings, heights),
-    )
+
+    def convert(candidate: ImageGrasp) -> Conversion:
+        return image_to_world(candidate, perceived, jaws, scene.arena.floor_z, settings, heights)
+
+    def eq11(candidates: Sequence[ImageGrasp]) -> np.ndarray:
+        return eq11_screen(list(candidates), perceived, scene.arena.floor_z, settings, heights)
+
+    segmentation: np.ndarray | None = None
+    truth, rehearsals = None, None
+    if policy.needs_ground_truth:
+        segmentation = camera.segmentation()
+        rehearsals = Rehearsals(executor, convert, segmentation, require_target)
+        truth = privileged_truth(executor, camera, observation, target, segmentation, screen_for(convert, eq11),
+                                 rehearsals)
+    start = time.perf_counter()
+    try:
+        with time_limit(timeout_s):
+            candidates = list(policy.plan(observation, jaws, truth))
+    except PolicyTimeout as exc:
+        return TrialResult(POLICY_ERROR, detail=f"PolicyTimeout: {exc}", planning_seconds=time.perf_counter() - start,
+                           observation=observation, rehearsals=_count(rehearsals))
+    except Exception as exc:  # a third-party policy's failure is recorded, never fatal
+        return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
+                           planning_seconds=time.perf_counter() - start, observation=observation,
+                           rehearsals=_count(rehearsals))
+    planning = time.perf_counter() - start
+    index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11)
     if index is None or conversion is None or conversion.grasp is None:
         detail = "the policy proposed nothing" if not candidates else f"none of {len(candidates)} candidates was usable"
         return TrialResult(NO_GRASP, candidates=len(candidates), rejections=rejections, planning_seconds=planning,
-                           detail=detail, observation=observation)
+                           detail=detail, observation=observation, rehearsals=_count(rehearsals))
     chosen = candidates[index]
-    planned = planned_target(camera.segmentation(), chosen.u, chosen.v)
+    planned = planned_target(camera.segmentation() if segmentation is None else segmentation, chosen.u, chosen.v)
     record = executor.attempt(conversion.grasp, hold_seconds=hold_seconds, target=planned,
                               require_target=require_target)
     return TrialResult(record.outcome.value, chosen, conversion, record, len(candidates), rejections, planning,
-                       record.detail, target=record.target, observation=observation)
+                       record.detail, target=record.target, observation=observation, rehearsals=_count(rehearsals))
+
+
+def _count(rehearsals: Rehearsals | None) -> int:
+    return rehearsals.count if rehearsals is not None else 0
 
 
 def draw_grasp(rgb, grasp: ImageGrasp | None, label: str = ""):

@@ -1,0 +1,94 @@
+"""What the harness hands a privileged policy: the scene's truth, its own conversion, and rehearsals.
+
+A rehearsal runs a candidate's whole attempt (the same conversion, target and judgement as the
+real attempt) from the step's starting physics state, then puts that state back. Every rehearsal
+and the real attempt after them start from the same saved state, restored into a freshly reset
+``MjData`` (:meth:`harness.sim.scene.Scene.restore_state`), so MuJoCo, which is deterministic on one
+thread, plays a rehearsed grasp exactly as the real one will play: what succeeded in rehearsal
+succeeds when executed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from harness.contract import GroundTruth, ImageGrasp, Observation, Rehearsal, surface_heights
+from harness.sim.camera import OverheadCamera
+from harness.sim.execution import Executor, Outcome
+from harness.trials.conversion import Conversion
+
+
+def planned_target(segmentation: np.ndarray, u: float, v: float, radius: int = 2) -> int | None:
+    """The object under an image grasp point: the segmentation at the pixel, else the most common
+    object within ``radius`` pixels (a grasp point on an object's very edge), else None."""
+    height, width = segmentation.shape
+    iu, iv = int(np.rint(u)), int(np.rint(v))
+    if not (0 <= iu < width and 0 <= iv < height):
+        return None
+    if segmentation[iv, iu] >= 0:
+        return int(segmentation[iv, iu])
+    window = segmentation[max(0, iv - radius):iv + radius + 1, max(0, iu - radius):iu + radius + 1]
+    objects = window[window >= 0]
+    return int(np.bincount(objects).argmax()) if objects.size else None
+
+
+class Rehearsals:
+    """Rehearses candidates of one step; counts them. Construct it before the step's real attempt:
+    it saves the starting state and restores it at once, so the real attempt starts as every
+    rehearsal does."""
+
+    def __init__(self, executor: Executor, convert: Callable[[ImageGrasp], Conversion], segmentation: np.ndarray,
+                 require_target: bool, stop_early: bool = True) -> None:
+        self.executor, self.convert, self.segmentation = executor, convert, segmentation
+        self.require_target, self.stop_early = require_target, stop_early
+        self.scene = executor.scene
+        self.start = self.scene.save_state()
+        self.scene.restore_state(self.start)
+        self.count = 0
+        """Rehearsals run (refused candidates are not rehearsed and not counted)."""
+        self.sim_seconds = 0.0
+
+    def __call__(self, candidate: ImageGrasp) -> Rehearsal:
+        conversion = self.convert(candidate)
+        if conversion.grasp is None:
+            return Rehearsal("refused", False, detail=conversion.reason)
+        target = planned_target(self.segmentation, candidate.u, candidate.v)
+        on_tick, self.executor.on_tick = self.executor.on_tick, None  # a video shows the real attempt only
+        try:
+            record = self.executor.attempt(conversion.grasp, target=target, require_target=self.require_target,
+                                           stop_early=self.stop_early)
+        finally:
+            self.executor.on_tick = on_tick
+            self.scene.restore_state(self.start)
+        self.count += 1
+        self.sim_seconds += record.sim_seconds
+        return Rehearsal(record.outcome.value, record.outcome == Outcome.SUCCESS, bool(record.stopped_early),
+                         record.detail, record.sim_seconds)
+
+
+def screen_for(convert: Callable[[ImageGrasp], Conversion],
+               eq11: Callable[[Sequence[ImageGrasp]], np.ndarray]) -> Callable[[Sequence[ImageGrasp]], np.ndarray]:
+    """The conversion as a privileged policy may ask it: True where a candidate would be executed."""
+    def screen(candidates: Sequence[ImageGrasp]) -> np.ndarray:
+        candidates = list(candidates)
+        possible = eq11(candidates)
+        return np.array([bool(ok) and convert(c).ok for ok, c in zip(possible, candidates, strict=True)], bool)
+    return screen
+
+
+def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Observation, target: int | None,
+                     segmentation: np.ndarray, screen: Callable[[Sequence[ImageGrasp]], np.ndarray],
+                     rehearsals: Rehearsals) -> GroundTruth:
+    """The scene's ground truth with the view's segmentation and noise-free heights (indexed as the
+    truth's objects are), the conversion and rehearsals."""
+    scene = executor.scene
+    truth = scene.ground_truth(target)
+    listed = sorted(scene.active)
+    lookup = np.full(len(scene.objects) + 1, -1, np.int32)  # the last entry maps -1 (no object) to -1
+    lookup[listed] = np.arange(len(listed))
+    clean = replace(observation, depth=camera.depth(clean=True))
+    return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean), screen=screen,
+                   rehearse=rehearsals)

@@ -1,0 +1,63 @@
+"""The ceiling: the oracle's candidates, each rehearsed in physics before one is executed.
+
+It ranks the oracle's candidates the same way, keeps those the harness's conversion would execute
+(:attr:`GroundTruth.screen`), and rehearses them in turn (:attr:`GroundTruth.rehearse`, a copy of
+the step's physics state) until one succeeds or ``rehearsals`` have been run; that one is executed,
+else the best ranked. A candidate that lands within a centimetre of a failed one, across the same
+direction, is skipped: it would fail the same way. What the ceiling cannot grasp, no top-down
+policy of this hand can be expected to grasp here: every table can show it beside the others.
+"""
+
+from __future__ import annotations
+
+import math
+
+from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, PolicyError
+from policies.oracle import Candidates, OraclePolicy
+
+
+class CeilingPolicy(OraclePolicy):
+    name = "ceiling"
+    inputs = "ground truth and rehearsals in physics"
+
+    def __init__(self, rehearsals: int = 12, angle_step_deg: float = 15.0, jitter: float = 1.0,
+                 screen_batch: int = 64) -> None:
+        super().__init__(angle_step_deg=angle_step_deg, jitter=jitter)
+        self.rehearsals = int(rehearsals)
+        if self.rehearsals < 1:
+            raise PolicyError(f"rehearsals must be at least 1, got {rehearsals}")
+        self.screen_batch = int(screen_batch)
+
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        found, order = self.candidates(observation, jaws, ground_truth)
+        assert ground_truth is not None  # candidates() refuses a missing truth
+        if ground_truth.screen is None or ground_truth.rehearse is None:
+            raise PolicyError("the ceiling rehearses its grasps: the harness must pass screen and rehearse "
+                              "with the ground truth")
+        failed: list[int] = []
+        best: int | None = None
+        used = 0
+        for start in range(0, len(order), self.screen_batch):
+            batch = order[start:start + self.screen_batch]
+            executable = ground_truth.screen([found.grasp(int(i)) for i in batch])
+            for index in batch[executable].tolist():
+                if best is None:
+                    best = index
+                if any(_alike(found, index, other) for other in failed):
+                    continue
+                if ground_truth.rehearse(found.grasp(index)).success:
+                    return [found.grasp(index, 1.0)]
+                failed.append(index)
+                used += 1
+                if used >= self.rehearsals:
+                    return [found.grasp(best, 0.9)]
+        return [found.grasp(best, 0.9)] if best is not None else []
+
+
+def _alike(found: Candidates, a: int, b: int) -> bool:
+    """Same object, grasp points within a centimetre's worth of pixels (8 px), arrows within 20 degrees."""
+    turn = abs((found.theta[a] - found.theta[b] + math.pi) % (2 * math.pi) - math.pi)
+    return bool(found.obj[a] == found.obj[b] and math.hypot(found.u[a] - found.u[b], found.v[a] - found.v[b]) < 8
+                and turn < math.radians(20) and abs(found.width_px[a] - found.width_px[b]) < 8)
+

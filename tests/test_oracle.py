@@ -1,0 +1,145 @@
+"""The ground-truth candidates of the oracle and the ceiling's rehearsal loop, on synthetic views (no physics)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.contract import CameraIntrinsics, GroundTruth, JawGeometry, Observation, PolicyError, Rehearsal
+from policies.ceiling import CeilingPolicy
+from policies.oracle import OraclePolicy, _chord, ground_truth_candidates
+
+FLOOR = 0.02
+CAMERA_HEIGHT = 0.85
+INTRINSICS = CameraIntrinsics()
+POSE = np.diag([1.0, -1.0, -1.0, 1.0])
+POSE[2, 3] = CAMERA_HEIGHT
+JAWS = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166,
+                   palm_clearance=0.0433)
+
+
+def _view(boxes: list[tuple[float, float, float, float, float]], target: int | None = None):
+    """Boxes (x, y, half x, half y, top z) on the floor, seen from straight above: observation and truth."""
+    v, u = np.mgrid[0:INTRINSICS.height, 0:INTRINSICS.width].astype(float)
+    heights = np.full(u.shape, FLOOR)
+    segmentation = np.full(u.shape, -1, np.int32)
+    for index, (x, y, hx, hy, top) in enumerate(boxes):
+        depth = CAMERA_HEIGHT - top
+        inside = ((np.abs((u - INTRINSICS.cx) * depth / INTRINSICS.fx - x) <= hx)
+                  & (np.abs(-(v - INTRINSICS.cy) * depth / INTRINSICS.fy - y) <= hy))
+        heights[inside], segmentation[inside] = top, index
+    depth_image = (CAMERA_HEIGHT - heights).astype(np.float32)
+    observation = Observation(np.zeros((*u.shape, 3), np.uint8), depth_image, INTRINSICS, POSE, 0.0)
+    centres = np.array([[x, y, (FLOOR + top) / 2] for x, y, _, _, top in boxes])
+    truth = GroundTruth(tuple(f"box{i}" for i in range(len(boxes))), (), (), centres, FLOOR, target,
+                        segmentation=segmentation, heights=heights)
+    return observation, truth
+
+
+def _best(boxes, target=None):
+    observation, truth = _view(boxes, target)
+    found = ground_truth_candidates(observation, JAWS, truth)
+    return found, found.ranked()
+
+
+def test_the_best_grasp_straddles_a_box_across_its_narrow_side_through_its_centre():
+    found, order = _best([(0.0, 0.0, 0.02, 0.04, 0.05)])
+    best = order[0]
+    metres_per_px = (CAMERA_HEIGHT - 0.05) / INTRINSICS.fx
+    assert abs(math.cos(found.theta[best])) > 0.99  # across x, the 4 cm side
+    chord_px = 0.04 / metres_per_px
+    assert chord_px + 2 < found.width_px[best] < chord_px + 2 * 0.004 / metres_per_px + 3
+    assert math.hypot(found.u[best] - INTRINSICS.cx, found.v[best] - INTRINSICS.cy) < 3
+
+
+def test_the_higher_object_comes_first_unless_a_target_is_named():
+    boxes = [(-0.1, 0.0, 0.02, 0.03, 0.05), (0.1, 0.0, 0.02, 0.03, 0.08)]
+    found, order = _best(boxes)
+    assert found.obj[order[0]] == 1
+    found, order = _best(boxes, target=0)
+    assert set(found.obj.tolist()) == {0}
+
+
+def test_the_wide_d2_jaw_goes_to_the_side_with_room():
+    # A tall neighbour 3 cm to the right (+x, +u) of a box grasped across x: the narrow d1 jaw takes that side.
+    found, order = _best([(0.0, 0.0, 0.02, 0.03, 0.05), (0.055, 0.0, 0.005, 0.06, 0.09)], target=0)
+    best = order[0]
+    assert math.cos(found.theta[best]) > 0.99  # the arrow (to the d1 jaw) points at the neighbour
+
+
+def test_the_chord_is_the_run_through_the_point_widened_by_the_side_lines():
+    occupied = np.zeros((1, 1, 3, 11), bool)
+    occupied[0, 0, 0, 3:8] = True  # centre line: samples 3..7 around the centre sample 5
+    occupied[0, 0, 0, 9] = True  # another run, not touching: ignored
+    occupied[0, 0, 1, 2:6] = True  # a side line reaching one sample further left
+    low, high = _chord(occupied, 5)
+    assert (low[0, 0], high[0, 0]) == (-3, 2)
+
+
+def test_ties_are_broken_by_the_steps_generator():
+    observation, truth = _view([(0.0, 0.0, 0.03, 0.03, 0.05)])
+    oracle = OraclePolicy()
+    firsts = set()
+    for seed in range(6):
+        oracle.reset(np.random.default_rng(seed))
+        firsts.add(tuple(round(x, 3) for x in (lambda g: (g.u, g.v, g.theta, g.width_px))(
+            oracle.plan(observation, JAWS, truth)[0])))
+    oracle.reset(np.random.default_rng(0))
+    again = oracle.plan(observation, JAWS, truth)[0]
+    oracle.reset(np.random.default_rng(0))
+    assert oracle.plan(observation, JAWS, truth)[0] == again
+    assert len(firsts) > 1  # a square box: many near-equal grasps, not one repeated unchanged
+
+
+class _Physics:
+    """A fake harness: which candidates convert and how their rehearsals go."""
+
+    def __init__(self, succeeds_from: int | None, refuse_every: int = 3) -> None:
+        self.succeeds_from, self.refuse_every = succeeds_from, refuse_every
+        self.rehearsed: list[tuple[float, float, float, float]] = []
+
+    def screen(self, candidates):
+        return np.array([hash((c.u, c.v, c.theta)) % self.refuse_every != 0 for c in candidates])
+
+    def rehearse(self, candidate) -> Rehearsal:
+        self.rehearsed.append((candidate.u, candidate.v, candidate.theta, candidate.width_px))
+        success = self.succeeds_from is not None and len(self.rehearsed) > self.succeeds_from
+        return Rehearsal("success" if success else "dropped", success, stopped_early=not success)
+
+
+def _ceiling_plan(physics: _Physics, rehearsals: int = 5):
+    from dataclasses import replace
+
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05), (0.1, 0.05, 0.03, 0.02, 0.06)])
+    truth = replace(truth, screen=physics.screen, rehearse=physics.rehearse)
+    ceiling = CeilingPolicy(rehearsals=rehearsals)
+    ceiling.reset(np.random.default_rng(0))
+    return ceiling.plan(observation, JAWS, truth)
+
+
+def test_the_ceiling_executes_the_first_grasp_that_succeeded_in_rehearsal():
+    physics = _Physics(succeeds_from=2)
+    plan = _ceiling_plan(physics)
+    assert len(physics.rehearsed) == 3
+    assert len(plan) == 1 and (plan[0].u, plan[0].v, plan[0].theta, plan[0].width_px) == physics.rehearsed[-1]
+
+
+def test_the_ceiling_keeps_to_its_budget_skips_look_alikes_and_falls_back_on_its_best():
+    physics = _Physics(succeeds_from=None)
+    plan = _ceiling_plan(physics, rehearsals=4)
+    assert len(physics.rehearsed) == 4 and len(plan) == 1
+    assert (plan[0].u, plan[0].v, plan[0].theta, plan[0].width_px) == physics.rehearsed[0]
+    for i, a in enumerate(physics.rehearsed):
+        for b in physics.rehearsed[:i]:
+            turn = abs((a[2] - b[2] + math.pi) % (2 * math.pi) - math.pi)
+            assert not (math.hypot(a[0] - b[0], a[1] - b[1]) < 8 and turn < math.radians(20) and abs(a[3] - b[3]) < 8)
+
+
+def test_the_ceiling_needs_the_harness_rehearsals():
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05)])
+    with pytest.raises(PolicyError, match="rehearse"):
+        CeilingPolicy().plan(observation, JAWS, truth)
+    with pytest.raises(PolicyError, match="at least 1"):
+        CeilingPolicy(rehearsals=0)

@@ -1,0 +1,81 @@
+"""Rehearsals: they leave the real scene as it was, and a rehearsed grasp plays out as the real one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.sim import assets
+from harness.sim.world import build_world
+from harness.trials import protocols, runner
+from harness.trials.conversion import image_to_world
+from harness.trials.rehearsal import Rehearsals
+from harness.trials.runner import SetSpec
+from policies.oracle import OraclePolicy
+
+
+@pytest.mark.slow
+def test_rehearsals_leave_the_real_state_as_it_was():
+    specs = assets.load_object_set("known").objects[:3]
+    with build_world(specs, "three-finger", rng=np.random.default_rng(4)) as world:
+        scene, executor = world.scene, world.executor
+        assert executor is not None and world.gripper is not None
+        observation = world.camera.observe()
+        jaws = world.gripper.jaws()
+        segmentation = world.camera.segmentation()
+        rehearsals = Rehearsals(executor, lambda c: image_to_world(c, observation, jaws, scene.arena.floor_z),
+                                segmentation, require_target=True)
+        before, active, steps = scene.save_state(), set(scene.active), scene.physics_steps
+        oracle = OraclePolicy()
+        from harness.trials.rehearsal import privileged_truth
+
+        truth = privileged_truth(executor, world.camera, observation, None, segmentation, lambda cs: np.ones(len(cs)),
+                                 rehearsals)
+        candidates = oracle.plan(observation, jaws, truth)
+        outcomes = [rehearsals(c).outcome for c in candidates[:40:5]]
+        assert rehearsals.count >= 5 and scene.physics_steps > steps  # they ran, in this very MjData
+        np.testing.assert_array_equal(scene.save_state(), before)
+        assert scene.active == active and outcomes
+
+
+class _RehearseThenExecute(OraclePolicy):
+    """Rehearses one of its convertible candidates (drawn at random from far down the ranking too, so that some
+    fail) and proposes it."""
+
+    name = "rehearse-then-execute"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.rehearsals: list = []
+
+    def plan(self, observation, jaws, ground_truth=None):
+        found, order = self.candidates(observation, jaws, ground_truth)
+        grasps = [found.grasp(int(i)) for i in order[::7][:300]]
+        executable = [g for g, ok in zip(grasps, ground_truth.screen(grasps), strict=True) if ok]
+        chosen = executable[int(self.rng.integers(len(executable)))]
+        self.rehearsals.append(ground_truth.rehearse(chosen))
+        return [chosen]
+
+
+@pytest.mark.slow
+def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
+    """Over 50 attempts in clutter: a rehearsal's success is the real attempt's, and a rehearsal that ran
+    to the end (every success, and failures seen only at the end) has the real attempt's outcome."""
+    outcomes: list[str] = []
+    real_run_trial = runner.run_trial
+
+    def recorded(*args, **kwargs):
+        result = real_run_trial(*args, **kwargs)
+        outcomes.append(result.outcome)
+        return result
+
+    monkeypatch.setattr(runner, "run_trial", recorded)
+    policy = _RehearseThenExecute()
+    protocol = protocols.load("clutter5", {"max_attempts": "50", "objects_used": "5"})
+    spec = SetSpec(protocol, policy.name, "parallel", "known", 3, run_id="test")
+    runner.SetRunner(spec, tmp_path, lambda: policy).run()
+    assert len(outcomes) == len(policy.rehearsals) == 50
+    pairs = list(zip(policy.rehearsals, outcomes, strict=True))
+    assert [r.success for r, _ in pairs] == [o == "success" for _, o in pairs]
+    assert [r.outcome for r, o in pairs if not r.stopped_early] == [o for r, o in pairs if not r.stopped_early]
+    assert 5 <= sum(o == "success" for o in outcomes) <= 45, "the draw should give successes and failures"
