@@ -264,6 +264,29 @@ def oracle_table(set_name: str, repeats: int, grippers: tuple[str, ...] = ("thre
     return rows
 
 
+def ceiling_figures(protocol_names: tuple[str, ...] = ("single", "clutter5", "clutter10"),
+                    grippers: tuple[str, ...] = ("parallel", "three-finger"), attempts: int = 30) -> list[dict]:
+    """Wall seconds per step of ``ceiling`` against ``oracle`` on the same sets (known objects, seed 0,
+    the first ``attempts`` steps of each), and the rehearsals each ceiling step needed."""
+    cases = []
+    for protocol in protocol_names:
+        for gripper in grippers:
+            case: dict[str, Any] = {"protocol": protocol, "gripper": gripper, "steps": attempts}
+            for policy in ("oracle", "ceiling"):
+                run = _one_trial_run(protocol, policy, gripper, attempts, "known")
+                rows = run.pop("rows")
+                case[f"{policy} s/step"] = round(run["wall_seconds_per_step"], 3)
+                case[f"{policy} successes"] = run["successes"]
+                if policy == "ceiling":
+                    rehearsals = rows["rehearsals"].astype(int)
+                    case["rehearsals median"] = float(np.median(rehearsals))
+                    case["rehearsals p95"] = float(np.percentile(rehearsals, 95))
+                    case["rehearsals max"] = int(rehearsals.max())
+            case["ceiling / oracle"] = round(case["ceiling s/step"] / case["oracle s/step"], 2)
+            cases.append(case)
+    return cases
+
+
 def network_figures(repeats: int = 10) -> dict:
     """Parameters and CPU milliseconds per inference (batch 1, no_grad) at each network's input size."""
     import torch
@@ -316,12 +339,20 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
         for protocol in ("single", "clutter10"):
             for policy, gripper in (("oracle", "three-finger"), ("affga", "three-finger"), ("rectangle", "parallel")):
                 figures[f"trial_{protocol}_{policy}"] = trial_figures(protocol, policy, gripper)
+    if "ceiling" in parts:
+        figures["ceiling"] = ceiling_figures()
     if "scaling" in parts:
         if hasattr(os, "sched_setaffinity"):  # workers of their own, on every core
             os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
         figures["scaling"] = scaling_figures()
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=2))
+    if "ceiling" in parts:
+        import pandas as pd
+
+        out.with_name(out.stem + "_ceiling.md").write_text(
+            "# Cost of the ceiling: wall seconds per step against the oracle's, one core\n\n"
+            + pd.DataFrame(figures["ceiling"]).to_markdown(index=False) + "\n")
     if "trial" in parts:
         import pandas as pd
 

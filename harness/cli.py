@@ -248,7 +248,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from harness.trials import protocols
     from harness.trials.reproduce import reproduce
 
-    out = Path(args.out or f"results/{args.table}-{args.policy}")
+    out = Path(args.out or f"results/{args.table}-{'-'.join(args.policy)}")
     layout, path = reproduce(args.table, args.policy, args.seed, out, args.workers, args.backend, args.resume,
                              protocols.parse_overrides(args.override))
     print(layout.to_string(index=False))
@@ -439,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     reproduce = commands.add_parser("reproduce", help="a paper's grid, laid out as the paper's table")
     reproduce.add_argument("table", choices=["table5", "table4b"])
-    reproduce.add_argument("--policy", required=True)
+    reproduce.add_argument("--policy", required=True, nargs="+", help="one or more policies: a row each")
     reproduce.add_argument("--seed", type=int, default=0)
     reproduce.add_argument("--workers", type=int, default=1)
     reproduce.add_argument("--backend", default="local", choices=["local", "ray"])
@@ -521,8 +521,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")
     bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"],
-                       choices=["scene", "grasp", "networks", "trial", "scaling"],
-                       help="trial: where an attempt's time goes; scaling: Ray sets per minute at 1 and 2 workers")
+                       choices=["scene", "grasp", "networks", "trial", "ceiling", "scaling"],
+                       help="trial: where an attempt's time goes; ceiling: its cost against the oracle's; "
+                            "scaling: Ray sets per minute at 1 and 2 workers")
     bench.add_argument("--oracle-table", action="store_true",
                        help="instead: every object of --set, --repeats times, with both grippers and the oracle")
     bench.add_argument("--set", default="known")

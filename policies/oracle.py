@@ -39,8 +39,6 @@ class CandidateSpace:
     """Added beside the chord on each side, so that each jaw lands clear of the object."""
     wider_m: float = 0.012
     """The wider opening tried for each chord."""
-    band_m: float = 0.0105
-    """Half the d1 jaw's width: chords are measured on three lines this far apart."""
 
 
 @dataclass
@@ -122,8 +120,9 @@ def _object_candidates(k: int, segmentation: np.ndarray, heights: np.ndarray, co
     angles = np.deg2rad(np.arange(0.0, 180.0, space.angle_step_deg))
     along = np.stack([np.cos(angles), -np.sin(angles)], 1)  # image direction of each angle
     normal = np.stack([np.sin(angles), np.cos(angles)], 1)
-    band = space.band_m / mpp
-    offsets = np.array([0.0, -band, band])
+    # Lines beside the grasp line: the d1 jaw's half width, then the d2 jaw's (a curved object's ends).
+    narrow, wide = jaws.d1 / 2 / mpp, jaws.d2 / 2 / mpp
+    offsets = np.array([0.0, -narrow, narrow, -wide / 2, wide / 2, -wide, wide])
     # Sample positions (point, angle, line, t) -> pixel.
     base = points[:, None, None, None, :] + offsets[None, None, :, None, None] * normal[None, :, None, None, :]
     samples = base + t[None, None, None, :, None] * along[None, :, None, None, :]
@@ -140,21 +139,27 @@ def _object_candidates(k: int, segmentation: np.ndarray, heights: np.ndarray, co
     results = []
     for level, depth in enumerate(space.chord_depths_m):
         occupied = on_object & (sample_heights >= (point_heights - depth)[:, None, None, None])
-        low, high = _chord(occupied, centre)
-        chord = high - low + 1
-        middle = (low + high) / 2
-        for extra in (0.0, space.wider_m):
-            width = chord + 2 * space.jaw_gap_m / mpp + extra / mpp
-            for flip in (0, 1):
-                sign = 1.0 - 2.0 * flip
+        # What each jaw must clear across its own width: the d1 jaw on the arrow's side, the d2 jaw opposite.
+        low_d1, high_d1 = _chord(occupied[:, :, :3], centre)
+        low_d2, high_d2 = _chord(occupied, centre)
+        for flip in (0, 1):
+            sign = 1.0 - 2.0 * flip
+            low, high = (low_d2, high_d1) if flip == 0 else (low_d1, high_d2)
+            chord = high - low + 1
+            middle = (low + high) / 2
+            for extra in (0.0, space.wider_m):
+                width = chord + 2 * space.jaw_gap_m / mpp + extra / mpp
                 u = points[:, None, 0] + middle * along[None, :, 0]
                 v = points[:, None, 1] + middle * along[None, :, 1]
-                d1u, d1v = u + sign * along[None, :, 0] * width / 2, v + sign * along[None, :, 1] * width / 2
-                d2u, d2v = u - sign * along[None, :, 0] * width / 2, v - sign * along[None, :, 1] * width / 2
-                margin = np.minimum(_read(room, d1u, d1v) - jaws.d1 / 2, _read(room, d2u, d2v) - jaws.d2 / 2)
+                # Each jaw comes down pre-opened: its footprint's centre lies this far out from the grasp point.
+                reach = width / 2 + (jaws.opening_margin + jaws.jaw_thickness) / 2 / mpp
+                d1u, d1v = u + sign * along[None, :, 0] * reach, v + sign * along[None, :, 1] * reach
+                d2u, d2v = u - sign * along[None, :, 0] * reach, v - sign * along[None, :, 1] * reach
+                margin = np.minimum(_read(room, d1u, d1v) - math.hypot(jaws.d1, jaws.jaw_thickness) / 2,
+                                    _read(room, d2u, d2v) - math.hypot(jaws.d2, jaws.jaw_thickness) / 2)
                 offset = np.hypot(u - com_px[0], v - com_px[1]) * mpp
                 # Straddling all the pads pass is safest: shallower chords and wider openings come after.
-                cost = (offset / 0.01 + 0.3 * width * mpp / 0.01 - np.clip(margin, -0.03, 0.02) / 0.01
+                cost = (offset / 0.01 + 0.3 * width * mpp / 0.01 - np.clip(margin, -0.03, 0.01) / 0.005
                         + level + 0.5 * (extra > 0))
                 theta = np.broadcast_to((angles + math.pi * flip)[None, :], u.shape)
                 fits = (width * mpp <= jaws.max_opening) & (chord > 0)

@@ -17,10 +17,10 @@ from harness.sim.execution import Executor, Outcome, held_between_jaws
 from harness.trials import protocols
 from harness.trials.campaign import run_campaign
 from harness.trials.protocol import Protocol
+from harness.trials.rehearsal import planned_target
 from harness.trials.results import summarize
 from harness.trials.rules import QuotaRules
 from harness.trials.runner import SetSpec
-from harness.trials.rehearsal import planned_target
 from harness.trials.trial import run_trial
 from policies import registry
 from policies.oracle import OraclePolicy
@@ -226,13 +226,16 @@ def test_rows_record_the_target_the_hold_and_the_judged_object(tmp_path):
 def test_the_paper_layout_names_the_objects_short_of_quota_beside_both_rates():
     from harness.trials.reproduce import paper_layout
 
-    summary = pd.DataFrame([{"protocol": "single", "gripper": "parallel", "group": "known", "steps": 50,
+    summary = pd.DataFrame([{"protocol": "single", "policy": "affga", "gripper": "parallel", "group": "known",
+                             "steps": 50,
                              "success_rate": 0.4, "ci95_low": 0.3, "ci95_high": 0.5, "executed": 25,
                              "executed_success_rate": 0.8, "objects_short_of_quota": 1,
                              "short_of_quota": "051_large_clamp 7/10"}])
-    cell = paper_layout("table5", summary).iloc[0]["M=1"]
+    layout = paper_layout("table5", summary)
+    cell = layout.iloc[0]["M=1"]
     assert cell.startswith("40.00 [30.0-50.0] n=50; executed 80.00 n=25; short of quota: 051_large_clamp 7/10")
-    assert "(paper 99.50)" in cell
+    assert layout.iloc[0]["policy"] == "affga" and layout.iloc[0]["M=5"] == "not run"
+    assert layout.iloc[1]["policy"] == "paper (real robot)" and layout.iloc[1]["M=1"] == "99.50"
 
 
 def test_the_depth_filter_is_a_separable_5_pixel_median_that_keeps_edges():

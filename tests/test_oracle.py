@@ -65,8 +65,8 @@ def test_the_higher_object_comes_first_unless_a_target_is_named():
 def test_the_wide_d2_jaw_goes_to_the_side_with_room():
     # A tall neighbour 3 cm to the right (+x, +u) of a box grasped across x: the narrow d1 jaw takes that side.
     found, order = _best([(0.0, 0.0, 0.02, 0.03, 0.05), (0.055, 0.0, 0.005, 0.06, 0.09)], target=0)
-    best = order[0]
-    assert math.cos(found.theta[best]) > 0.99  # the arrow (to the d1 jaw) points at the neighbour
+    across_x = [i for i in order if abs(math.cos(found.theta[i])) > 0.99]
+    assert math.cos(found.theta[across_x[0]]) > 0.99  # the arrow (to the d1 jaw) points at the neighbour
 
 
 def test_the_chord_is_the_run_through_the_point_widened_by_the_side_lines():
