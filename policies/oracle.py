@@ -39,6 +39,9 @@ class CandidateSpace:
     """Added beside the chord on each side, so that each jaw lands clear of the object."""
     wider_m: float = 0.012
     """The wider opening tried for each chord."""
+    centre_weight: float = 1.0
+    """Cost of a centimetre between the grasp and the centre of mass, against a centimetre of missing
+    room for a jaw (2), a centimetre of width (0.3) or a shallower chord (1)."""
 
 
 @dataclass
@@ -159,8 +162,8 @@ def _object_candidates(k: int, segmentation: np.ndarray, heights: np.ndarray, co
                                     _read(room, d2u, d2v) - math.hypot(jaws.d2, jaws.jaw_thickness) / 2)
                 offset = np.hypot(u - com_px[0], v - com_px[1]) * mpp
                 # Straddling all the pads pass is safest: shallower chords and wider openings come after.
-                cost = (offset / 0.01 + 0.3 * width * mpp / 0.01 - np.clip(margin, -0.03, 0.01) / 0.005
-                        + level + 0.5 * (extra > 0))
+                cost = (space.centre_weight * offset / 0.01 + 0.3 * width * mpp / 0.01
+                        - np.clip(margin, -0.03, 0.01) / 0.005 + level + 0.5 * (extra > 0))
                 theta = np.broadcast_to((angles + math.pi * flip)[None, :], u.shape)
                 fits = (width * mpp <= jaws.max_opening) & (chord > 0)
                 results.append(Candidates(u[fits], v[fits], theta[fits] % (2 * math.pi), width[fits],
@@ -206,8 +209,8 @@ class OraclePolicy(Policy):
     needs_ground_truth = True
     inputs = "ground truth (segmentation, heights, centres of mass)"
 
-    def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0) -> None:
-        self.space = CandidateSpace(angle_step_deg=float(angle_step_deg))
+    def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0) -> None:
+        self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight))
         self.jitter = float(jitter)
         """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
 

@@ -10,6 +10,7 @@ succeeds when executed.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 
@@ -47,9 +48,20 @@ class Rehearsals:
         self.scene = executor.scene
         self.start = self.scene.save_state()
         self.scene.restore_state(self.start)
-        self.count = 0
-        """Rehearsals run (refused candidates are not rehearsed and not counted)."""
+        self.outcomes: list[str] = []
+        """The outcome of each rehearsal run (refused candidates are not rehearsed and not counted)."""
         self.sim_seconds = 0.0
+
+    @property
+    def count(self) -> int:
+        return len(self.outcomes)
+
+    def summary(self) -> str:
+        """E.g. ``rehearsed 12: blocked 8, dropped 4`` (empty if none ran)."""
+        if not self.outcomes:
+            return ""
+        counts = Counter(self.outcomes)
+        return f"rehearsed {self.count}: " + ", ".join(f"{name} {n}" for name, n in counts.most_common())
 
     def __call__(self, candidate: ImageGrasp) -> Rehearsal:
         conversion = self.convert(candidate)
@@ -63,7 +75,7 @@ class Rehearsals:
         finally:
             self.executor.on_tick = on_tick
             self.scene.restore_state(self.start)
-        self.count += 1
+        self.outcomes.append(record.outcome.value)
         self.sim_seconds += record.sim_seconds
         return Rehearsal(record.outcome.value, record.outcome == Outcome.SUCCESS, bool(record.stopped_early),
                          record.detail, record.sim_seconds)

@@ -157,8 +157,11 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     planned = planned_target(camera.segmentation() if segmentation is None else segmentation, chosen.u, chosen.v)
     record = executor.attempt(conversion.grasp, hold_seconds=hold_seconds, target=planned,
                               require_target=require_target)
+    detail = record.detail
+    if rehearsals is not None and rehearsals.count and record.outcome.value != "success":
+        detail = "; ".join(text for text in (detail, rehearsals.summary()) if text)
     return TrialResult(record.outcome.value, chosen, conversion, record, len(candidates), rejections, planning,
-                       record.detail, target=record.target, observation=observation, rehearsals=_count(rehearsals))
+                       detail, target=record.target, observation=observation, rehearsals=_count(rehearsals))
 
 
 def _count(rehearsals: Rehearsals | None) -> int:
