@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -39,8 +42,8 @@ def test_rehearsals_leave_the_real_state_as_it_was():
 
 
 class _RehearseThenExecute(OraclePolicy):
-    """Rehearses one of its convertible candidates (drawn at random from far down the ranking too, so that some
-    fail) and proposes it."""
+    """Rehearses one of its convertible candidates and proposes it: drawn at random from far down the
+    ranking too, and from worse variants, so that some fail."""
 
     name = "rehearse-then-execute"
 
@@ -51,16 +54,20 @@ class _RehearseThenExecute(OraclePolicy):
     def plan(self, observation, jaws, ground_truth=None):
         found, order = self.candidates(observation, jaws, ground_truth)
         grasps = [found.grasp(int(i)) for i in order[::7][:300]]
+        # And worse ones: turned a quarter, or narrower than the object.
+        grasps += [replace(g, theta=g.theta + math.pi / 2) for g in grasps[:100]]
+        grasps += [replace(g, width_px=0.7 * g.width_px) for g in grasps[:100]]
         executable = [g for g, ok in zip(grasps, ground_truth.screen(grasps), strict=True) if ok]
         chosen = executable[int(self.rng.integers(len(executable)))]
-        self.rehearsals.append(ground_truth.rehearse(chosen))
+        # Every other step a whole rehearsal, whose outcome must be the real one's, failures included.
+        self.rehearsals.append(ground_truth.rehearse(chosen, stop_early=len(self.rehearsals) % 2 == 0))
         return [chosen]
 
 
 @pytest.mark.slow
 def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
     """Over 50 attempts in clutter: a rehearsal's success is the real attempt's, and a rehearsal that ran
-    to the end (every success, and failures seen only at the end) has the real attempt's outcome."""
+    to the end (every other one is whole; and every success) has the real attempt's outcome."""
     outcomes: list[str] = []
     real_run_trial = runner.run_trial
 
@@ -78,4 +85,5 @@ def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
     pairs = list(zip(policy.rehearsals, outcomes, strict=True))
     assert [r.success for r, _ in pairs] == [o == "success" for _, o in pairs]
     assert [r.outcome for r, o in pairs if not r.stopped_early] == [o for r, o in pairs if not r.stopped_early]
+    assert sum(not r.stopped_early and o != "success" for r, o in pairs) >= 2  # whole failures compared too
     assert 5 <= sum(o == "success" for o in outcomes) <= 45, "the draw should give successes and failures"

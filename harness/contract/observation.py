@@ -93,9 +93,10 @@ class GroundTruth:
     screen: Callable[[Sequence[ImageGrasp]], np.ndarray] | None = None
     """The harness's own image-to-world conversion (eq. 11, jaw footprints, palm and hand parts) over
     candidates: True where a candidate would be executed if chosen."""
-    rehearse: Callable[[ImageGrasp], Rehearsal] | None = None
-    """Run the whole attempt of a candidate in a copy of the current physics state and say how it went;
-    the real scene is untouched. The harness's code, handed to privileged policies only."""
+    rehearse: Callable[..., Rehearsal] | None = None
+    """``rehearse(candidate, stop_early=True)``: run the candidate's attempt in a copy of the current
+    physics state and say how it went (stopping at the first sign of failure unless told not to); the
+    real scene is untouched. The harness's code, handed to privileged policies only."""
 
 
 @dataclass(frozen=True)

@@ -42,9 +42,9 @@ class Rehearsals:
     rehearsal does."""
 
     def __init__(self, executor: Executor, convert: Callable[[ImageGrasp], Conversion], segmentation: np.ndarray,
-                 require_target: bool, stop_early: bool = True) -> None:
+                 require_target: bool) -> None:
         self.executor, self.convert, self.segmentation = executor, convert, segmentation
-        self.require_target, self.stop_early = require_target, stop_early
+        self.require_target = require_target
         self.scene = executor.scene
         self.start = self.scene.save_state()
         self.scene.restore_state(self.start)
@@ -63,7 +63,9 @@ class Rehearsals:
         counts = Counter(self.outcomes)
         return f"rehearsed {self.count}: " + ", ".join(f"{name} {n}" for name, n in counts.most_common())
 
-    def __call__(self, candidate: ImageGrasp) -> Rehearsal:
+    def __call__(self, candidate: ImageGrasp, stop_early: bool = True) -> Rehearsal:
+        """``stop_early``: end at the first sign of failure (a whole rehearsal gives the outcome the real
+        attempt would have, failures included, at the cost of a whole attempt)."""
         conversion = self.convert(candidate)
         if conversion.grasp is None:
             return Rehearsal("refused", False, detail=conversion.reason)
@@ -71,7 +73,7 @@ class Rehearsals:
         on_tick, self.executor.on_tick = self.executor.on_tick, None  # a video shows the real attempt only
         try:
             record = self.executor.attempt(conversion.grasp, target=target, require_target=self.require_target,
-                                           stop_early=self.stop_early)
+                                           stop_early=stop_early)
         finally:
             self.executor.on_tick = on_tick
             self.scene.restore_state(self.start)
