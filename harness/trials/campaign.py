@@ -10,7 +10,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -104,9 +104,20 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     set_ids = [s.set_id for s in specs]
     if len(set(set_ids)) != len(set_ids):
         raise HarnessError("two sets have the same id; give each a different seed, gripper or group")
-    policy = make_policy(specs[0].policy, **dict(specs[0].policy_options))  # bad names or weights fail here
+    by_policy: dict[str, list[SetSpec]] = {}
+    for spec in specs:
+        by_policy.setdefault(spec.policy, []).append(spec)
+    made = {name: make_policy(name, **dict(group[0].policy_options))  # bad names or weights fail here
+            for name, group in by_policy.items()}
+    first = made[specs[0].policy]
     manifest = results.manifest(protocols, set_ids, sorted({s.seed for s in specs}), specs[0].policy,
-                                policy.provenance(), sys.argv, policy_notes(specs, policy), policy.needs_ground_truth)
+                                first.provenance(), sys.argv,
+                                [note for name, group in by_policy.items() for note in policy_notes(group, made[name])],
+                                any(policy.needs_ground_truth for policy in made.values()))
+    if len(made) > 1:  # a table of several policies: each one's own record
+        manifest["policies"] = {name: {"privileged": policy.needs_ground_truth,
+                                       "policy_provenance": asdict(policy.provenance())}
+                                for name, policy in made.items()}
     if resume:
         _check_resume(out, manifest)
     results.write_manifest(out, manifest)
