@@ -4,11 +4,12 @@ Candidates span the space the hand allows, for every object in view (or the tria
 points over the object's top surface near its centre of mass, jaw directions every 15 degrees,
 and for each the chord across the object that the descending jaws must straddle, measured at three
 depths below the point (a ball's widest circle, the shoulders of a box, the rim of a cup) over each
-jaw's own width (the d2 pair's 8.3 cm takes in a banana's curve), plus a wider opening. Every candidate is ranked by how far it grasps from the centre of mass, how wide it
-opens, how much room both jaws have to come down (the wider d2 jaw is put on the side with more
-room) and how high its object lies in the pile; ties are broken with the step's generator, so a
-grasp that was blocked is not repeated unchanged. The harness's image-to-world conversion (paper A,
-eq. 11, and the jaw footprints) then takes the first that it can execute, as for every policy.
+jaw's own width (the d2 pair's 8.3 cm takes in a banana's curve), plus a wider opening. Every
+candidate is ranked by how far it grasps from the centre of mass, how wide it opens, how much room
+both jaws have to come down (the wider d2 jaw is put on the side with more room) and how high its
+object lies in the pile; ties are broken with the step's generator, so a grasp that was blocked is
+not repeated unchanged. The harness's image-to-world conversion (paper A, eq. 11, and the jaw
+footprints) then takes the first that it can execute, as for every policy.
 """
 
 from __future__ import annotations
