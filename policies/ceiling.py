@@ -20,13 +20,11 @@ class CeilingPolicy(OraclePolicy):
     name = "ceiling"
     inputs = "ground truth and rehearsals in physics"
 
-    def __init__(self, rehearsals: int = 12, angle_step_deg: float = 15.0, jitter: float = 1.0,
-                 screen_batch: int = 64) -> None:
+    def __init__(self, rehearsals: int = 12, angle_step_deg: float = 15.0, jitter: float = 1.0) -> None:
         super().__init__(angle_step_deg=angle_step_deg, jitter=jitter)
         self.rehearsals = int(rehearsals)
         if self.rehearsals < 1:
             raise PolicyError(f"rehearsals must be at least 1, got {rehearsals}")
-        self.screen_batch = int(screen_batch)
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:

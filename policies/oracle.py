@@ -138,7 +138,7 @@ def _object_candidates(k: int, segmentation: np.ndarray, heights: np.ndarray, co
     sample_heights = heights[sv, su]
     point_heights = heights[points[:, 1].astype(int), points[:, 0].astype(int)]
 
-    room = _room(segmentation, heights, k, floor_z) * mpp
+    room = _room(segmentation, heights, k, floor_z, rows, cols, half_reach + math.ceil(jaws.d2 / mpp)) * mpp
     centre = half_reach
     results = []
     for level, depth in enumerate(space.chord_depths_m):
@@ -191,11 +191,22 @@ def _chord(occupied: np.ndarray, centre: int) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
-def _room(segmentation: np.ndarray, heights: np.ndarray, k: int, floor_z: float) -> np.ndarray:
+def _room(segmentation: np.ndarray, heights: np.ndarray, k: int, floor_z: float, rows: np.ndarray, cols: np.ndarray,
+          margin: int) -> np.ndarray:
     """Distance in pixels from every pixel to the nearest thing a jaw could hit: another object or
-    the bin's walls (anything but object ``k`` standing clear of the floor)."""
-    obstacle = (segmentation != k) & (heights > floor_z + 0.01)
-    return ndimage.distance_transform_edt(~obstacle) if obstacle.any() else np.full(segmentation.shape, 1e3)
+    the bin's walls (anything but object ``k`` standing clear of the floor).
+
+    Measured within ``margin`` pixels of the object's pixels (``rows``, ``cols``): farther out a jaw's
+    room is more than the cost counts (a jaw never lands more than its opening and its own width away).
+    """
+    height, width = segmentation.shape
+    r0, r1 = max(0, int(rows.min()) - margin), min(height, int(rows.max()) + margin + 1)
+    c0, c1 = max(0, int(cols.min()) - margin), min(width, int(cols.max()) + margin + 1)
+    room = np.full(segmentation.shape, 1e3)
+    obstacle = (segmentation[r0:r1, c0:c1] != k) & (heights[r0:r1, c0:c1] > floor_z + 0.01)
+    if obstacle.any():
+        room[r0:r1, c0:c1] = ndimage.distance_transform_edt(~obstacle)
+    return room
 
 
 def _read(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -209,6 +220,9 @@ class OraclePolicy(Policy):
     name = "oracle"
     needs_ground_truth = True
     inputs = "ground truth (segmentation, heights, centres of mass)"
+
+    screen_batch = 64
+    """Candidates screened with the harness's conversion at a time."""
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0) -> None:
         self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight))
@@ -226,6 +240,16 @@ class OraclePolicy(Policy):
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        """The best candidate that the harness's conversion would execute (all of them, best first, when
+        the truth carries no conversion to ask)."""
         found, order = self.candidates(observation, jaws, ground_truth)
+        assert ground_truth is not None  # candidates() refuses a missing truth
+        if ground_truth.screen is not None:
+            for start in range(0, len(order), self.screen_batch):
+                batch = order[start:start + self.screen_batch]
+                executable = batch[ground_truth.screen([found.grasp(int(i)) for i in batch])]
+                if len(executable):
+                    return [found.grasp(int(executable[0]), 1.0)]
+            return []
         confidence = np.linspace(1.0, 0.51, max(len(order), 1))
         return [found.grasp(int(i), float(c)) for i, c in zip(order, confidence, strict=False)]

@@ -143,3 +143,19 @@ def test_the_ceiling_needs_the_harness_rehearsals():
         CeilingPolicy().plan(observation, JAWS, truth)
     with pytest.raises(PolicyError, match="at least 1"):
         CeilingPolicy(rehearsals=0)
+
+
+def test_with_the_harness_conversion_the_oracle_proposes_its_best_executable_grasp():
+    from dataclasses import replace
+
+    physics = _Physics(succeeds_from=None, refuse_every=2)
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05)])
+    oracle = OraclePolicy()
+    oracle.reset(np.random.default_rng(1))
+    found, order = oracle.candidates(observation, JAWS, truth)
+    oracle.reset(np.random.default_rng(1))
+    plan = oracle.plan(observation, JAWS, replace(truth, screen=physics.screen))
+    ranked = [found.grasp(int(i)) for i in order]
+    first = next(g for g, ok in zip(ranked, physics.screen(ranked), strict=True) if ok)
+    assert len(plan) == 1 and (plan[0].u, plan[0].v, plan[0].theta) == (first.u, first.v, first.theta)
+    assert physics.rehearsed == []  # the oracle never rehearses

@@ -34,8 +34,8 @@ def test_rehearsals_leave_the_real_state_as_it_was():
 
         truth = privileged_truth(executor, world.camera, observation, None, segmentation, lambda cs: np.ones(len(cs)),
                                  rehearsals)
-        candidates = oracle.plan(observation, jaws, truth)
-        outcomes = [rehearsals(c).outcome for c in candidates[:40:5]]
+        found, order = oracle.candidates(observation, jaws, truth)
+        outcomes = [rehearsals(found.grasp(int(i))).outcome for i in order[:40:5]]
         assert rehearsals.count >= 5 and scene.physics_steps > steps  # they ran, in this very MjData
         np.testing.assert_array_equal(scene.save_state(), before)
         assert scene.active == active and outcomes
