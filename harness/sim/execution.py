@@ -368,8 +368,8 @@ class Executor:
             hit = sorted({f"{what} with {part}" for phase, what, part in self.record.contacts if phase == "descend"})
             self.record.detail = (f"stopped {tcp_error * 1000:.0f} mm above grasp depth; "
                                   f"touched {', '.join(hit) or 'nothing'}")
-            self._move("retreat", above, config.lift_speed, grasp.opening)
             self._stop_if_early("descend", Outcome.BLOCKED, self.record.detail)
+            self._move("retreat", above, config.lift_speed, grasp.opening)
             # What the hand disturbed comes to rest before the next observation, as after every attempt.
             gripper.park(data)
             self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
