@@ -35,23 +35,17 @@ class CeilingPolicy(OraclePolicy):
                               "with the ground truth")
         failed: list[int] = []
         best: int | None = None
-        used = 0
-        for start in range(0, len(order), self.screen_batch):
-            batch = order[start:start + self.screen_batch]
-            executable = ground_truth.screen([found.grasp(int(i)) for i in batch])
-            for index in batch[executable].tolist():
-                if best is None:
-                    best = index
-                if any(_alike(found, index, other) for other in failed):
-                    continue
-                if ground_truth.rehearse(found.grasp(index)).success:
-                    return [found.grasp(index, 1.0)]
-                failed.append(index)
-                used += 1
-                if used >= self.rehearsals:
-                    return [found.grasp(best, 0.9)]
+        for index in self.executable(found, order, ground_truth):
+            if best is None:
+                best = index
+            if any(_alike(found, index, other) for other in failed):
+                continue
+            if ground_truth.rehearse(found.grasp(index)).success:
+                return [found.grasp(index, 1.0)]
+            failed.append(index)
+            if len(failed) >= self.rehearsals:
+                break
         return [found.grasp(best, 0.9)] if best is not None else []
-
 
 def _alike(found: Candidates, a: int, b: int) -> bool:
     """Same object, grasp points within a centimetre's worth of pixels (8 px), arrows within 20 degrees."""

@@ -15,6 +15,7 @@ footprints) then takes the first that it can execute, as for every policy.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -238,6 +239,14 @@ class OraclePolicy(Policy):
         found = ground_truth_candidates(observation, jaws, ground_truth, self.space)
         return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
+    def executable(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
+        """The candidates the harness's conversion would execute, in ``order``, screened a batch at a time
+        (so that the best are found without converting every candidate)."""
+        assert ground_truth.screen is not None
+        for start in range(0, len(order), self.screen_batch):
+            batch = order[start:start + self.screen_batch]
+            yield from batch[ground_truth.screen([found.grasp(int(i)) for i in batch])].tolist()
+
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         """The best candidate that the harness's conversion would execute (all of them, best first, when
@@ -245,11 +254,7 @@ class OraclePolicy(Policy):
         found, order = self.candidates(observation, jaws, ground_truth)
         assert ground_truth is not None  # candidates() refuses a missing truth
         if ground_truth.screen is not None:
-            for start in range(0, len(order), self.screen_batch):
-                batch = order[start:start + self.screen_batch]
-                executable = batch[ground_truth.screen([found.grasp(int(i)) for i in batch])]
-                if len(executable):
-                    return [found.grasp(int(executable[0]), 1.0)]
-            return []
+            best = next(self.executable(found, order, ground_truth), None)
+            return [found.grasp(best, 1.0)] if best is not None else []
         confidence = np.linspace(1.0, 0.51, max(len(order), 1))
         return [found.grasp(int(i), float(c)) for i, c in zip(order, confidence, strict=False)]
