@@ -6,6 +6,7 @@ thread, so figures mean "one core of this machine". Writes ``bench.json``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -287,6 +288,138 @@ def ceiling_figures(protocol_names: tuple[str, ...] = ("single", "clutter5", "cl
     return cases
 
 
+BENCH_SCRIPTS = Path(__file__).resolve().parents[1] / "bench"
+"""Scripts that also run against an older checkout (``--baseline``): they use only long-standing interfaces."""
+
+ATTEMPT_TARGETS = {"single": 0.10, "clutter10": 0.15}
+"""Median CPU seconds per oracle attempt on one core (issue 17)."""
+VGN_CPU_PER_ATTEMPT = 0.57
+"""VGN's PyBullet clear-the-bin loop on the same pile workload, one core (measured beside the harness)."""
+
+
+@contextlib.contextmanager
+def checkout(revision: str | None):
+    """A detached worktree of ``revision`` for the length of the block (None: no checkout)."""
+    import subprocess
+    import tempfile
+
+    if revision is None:
+        yield None
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        tree = Path(folder) / "tree"
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), revision], check=True,
+                       cwd=BENCH_SCRIPTS.parent, capture_output=True)
+        try:
+            yield tree
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=BENCH_SCRIPTS.parent,
+                           capture_output=True)
+
+
+def _script(name: str, arguments: list[str], tree: Path | None, core: int | None = None):
+    """Start a bench script (on ``tree``'s harness if given), optionally on a core of its own."""
+    import subprocess
+    import sys
+
+    script = BENCH_SCRIPTS / name
+    if not script.exists():
+        raise FileNotFoundError(f"{script} is missing: --baseline runs need a checkout of the repository")
+    command = [sys.executable, str(script), *arguments, *(["--tree", str(tree)] if tree else [])]
+
+    def on_core() -> None:
+        if core is not None and hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, {core})
+
+    return subprocess.Popen(command, preexec_fn=on_core)
+
+
+def attempt_figures(baseline: str | None, attempts: int = 60) -> dict:
+    """CPU seconds per oracle attempt (median, one core), physics steps and simulated seconds per attempt,
+    on ``single``, ``clutter10`` and the 10-round ``pile5``, for this checkout and, one after the other
+    on the same core, for ``baseline``."""
+    import tempfile
+
+    figures: dict[str, Any] = {"baseline": baseline}
+    with checkout(baseline) as tree, tempfile.TemporaryDirectory() as folder:
+        for label, source in (("baseline", tree), ("now", None)):
+            if label == "baseline" and tree is None:
+                continue
+            out = Path(folder) / f"{label}.json"
+            process = _script("attempt_cost.py", ["--out", str(out), "--attempts", str(attempts)], source)
+            if process.wait():
+                raise RuntimeError(f"attempt_cost.py failed on {label}")
+            figures[label] = json.loads(out.read_text())["cases"]
+    return figures
+
+
+def attempt_table(figures: dict) -> list[dict]:
+    baseline = {(c["workload"], c["gripper"]): c for c in figures.get("baseline", [])}
+    rows = []
+    for case in figures["now"]:
+        key = (case["workload"], case["gripper"])
+        old = baseline.get(key)
+        row: dict[str, Any] = {"workload": case["workload"], "gripper": case["gripper"],
+                               "attempts": case["attempts"]}
+        if old is not None:
+            row["CPU s/attempt before"] = round(old["cpu_seconds_per_attempt_median"], 3)
+        row["CPU s/attempt now"] = round(case["cpu_seconds_per_attempt_median"], 3)
+        if old is not None:
+            row["steps before"] = old["physics_steps_per_attempt_median"]
+        row["steps now"] = case["physics_steps_per_attempt_median"]
+        if old is not None:
+            row["sim s before"] = round(old["sim_seconds_per_attempt_median"], 2)
+        row["sim s now"] = round(case["sim_seconds_per_attempt_median"], 2)
+        row["CPU s/step now"] = round(case["cpu_seconds_per_step_mean"], 3)
+        target = ATTEMPT_TARGETS.get(case["workload"])
+        row["target"] = f"<= {target:g}" if target else f"VGN {VGN_CPU_PER_ATTEMPT:g} s"
+        row["met / ratio"] = (str(case["cpu_seconds_per_attempt_median"] <= target) if target
+                              else f"{case['cpu_seconds_per_attempt_median'] / VGN_CPU_PER_ATTEMPT:.2f} of VGN")
+        rows.append(row)
+    return rows
+
+
+def fidelity_figures(baseline: str, seeds: int = 3, piles: int = 20) -> dict:
+    """The fixed attempts of ``bench/agreement.py`` on this checkout and on ``baseline`` (side by side, a
+    core each): the confusion between their outcomes and the agreement per object."""
+    import tempfile
+
+    import pandas as pd
+
+    with checkout(baseline) as tree, tempfile.TemporaryDirectory() as folder:
+        outs = {label: Path(folder) / f"{label}.csv" for label in ("baseline", "now")}
+        arguments = ["--seeds", str(seeds), "--piles", str(piles)]
+        cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [None]
+        processes = [_script("agreement.py", ["--out", str(outs["baseline"]), *arguments], tree, cores[0]),
+                     _script("agreement.py", ["--out", str(outs["now"]), *arguments], None, cores[-1])]
+        if any(p.wait() for p in processes):
+            raise RuntimeError("agreement.py failed")
+        before, now = (pd.read_csv(outs[label], keep_default_na=False) for label in ("baseline", "now"))
+    both = before.merge(now, on=["case", "set", "gripper", "seed"], suffixes=("_before", "_now"))
+    # A 10-object drop is chaotic: where the pile differs to the last bit, the oracle may plan on another
+    # object, and the two attempts are not the same attempt.
+    planned_alike = both["object_before"] == both["object_now"]
+    differently_planned = int((~planned_alike).sum())
+    both = both[planned_alike].rename(columns={"object_before": "object"}).drop(columns="object_now")
+    both["same"] = both["outcome_before"] == both["outcome_now"]
+    per_object = both.groupby(["case", "object"])["same"].mean()
+    return {
+        "baseline": baseline,
+        "attempts": len(both),
+        "planned_on_another_object": differently_planned,
+        "agreement": float(both["same"].mean()),
+        "agreement_by_case_and_gripper": {f"{c} / {g}": float(v) for (c, g), v
+                                          in both.groupby(["case", "gripper"])["same"].mean().items()},
+        "objects": len(per_object),
+        "objects_at_least_95_percent": int((per_object >= 0.95).sum()),
+        "lowest_object_agreement": {f"{c} / {o}": float(v) for (c, o), v in per_object.nsmallest(5).items()},
+        "success_rate_before": float((both["outcome_before"] == "success").mean()),
+        "success_rate_now": float((both["outcome_now"] == "success").mean()),
+        "confusion": pd.crosstab(both["outcome_before"], both["outcome_now"]).to_dict(),
+        "rows": both,
+    }
+
+
 def network_figures(repeats: int = 10) -> dict:
     """Parameters and CPU milliseconds per inference (batch 1, no_grad) at each network's input size."""
     import torch
@@ -319,9 +452,32 @@ def network_figures(repeats: int = 10) -> dict:
     return figures
 
 
-def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
+def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp"), baseline: str | None = None) -> dict:
+    """``attempts`` and ``fidelity`` measure this checkout against ``baseline`` (a git revision) in the same run."""
+    import pandas as pd
+
     figures: dict = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
                                  "cpus": os.cpu_count()}}
+    if "fidelity" in parts:  # two processes, a core each
+        if baseline is None:
+            raise ValueError("--parts fidelity compares against a revision: give --baseline REV")
+        fidelity = fidelity_figures(baseline)
+        rows = fidelity.pop("rows")
+        rows.to_csv(out.with_name(out.stem + "_fidelity.csv"), index=False)
+        figures["fidelity"] = fidelity
+        confusion = pd.crosstab(rows["outcome_before"], rows["outcome_now"], margins=True)
+        by_case = pd.DataFrame([{"case / gripper": k, "agreement": round(v, 3)}
+                                for k, v in fidelity["agreement_by_case_and_gripper"].items()])
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.with_name(out.stem + "_fidelity.md").write_text(
+            f"# The same oracle attempts before ({baseline}, rows) and now (columns)\n\n"
+            f"{len(rows)} attempts ({fidelity['planned_on_another_object']} more where the pile settled "
+            "differently and the oracle planned on another object are left out); "
+            f"{100 * fidelity['agreement']:.1f} % the same outcome; "
+            f"{fidelity['objects_at_least_95_percent']} of {fidelity['objects']} objects agree in at least 95 % "
+            f"of their attempts. Success {100 * fidelity['success_rate_before']:.1f} % before, "
+            f"{100 * fidelity['success_rate_now']:.1f} % now.\n\n"
+            + confusion.to_markdown() + "\n\n" + by_case.to_markdown(index=False) + "\n")
     if "networks" in parts:  # torch uses both cores, as a policy worker would
         figures["networks"] = network_figures()
     _pin_to_one_core()
@@ -341,6 +497,8 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
                 figures[f"trial_{protocol}_{policy}"] = trial_figures(protocol, policy, gripper)
     if "ceiling" in parts:
         figures["ceiling"] = ceiling_figures()
+    if "attempts" in parts:
+        figures["attempts"] = attempt_figures(baseline)
     if "scaling" in parts:
         if hasattr(os, "sched_setaffinity"):  # workers of their own, on every core
             os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
@@ -348,14 +506,15 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp")) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(figures, indent=2))
     if "ceiling" in parts:
-        import pandas as pd
-
         out.with_name(out.stem + "_ceiling.md").write_text(
             "# Cost of the ceiling: wall seconds per step against the oracle's, one core\n\n"
             + pd.DataFrame(figures["ceiling"]).to_markdown(index=False) + "\n")
+    if "attempts" in parts:
+        out.with_name(out.stem + "_attempts.md").write_text(
+            "# CPU seconds per oracle attempt, median, one core"
+            + (f": before ({baseline}) and now, in one run" if baseline else "") + "\n\n"
+            + pd.DataFrame(attempt_table(figures["attempts"])).to_markdown(index=False) + "\n")
     if "trial" in parts:
-        import pandas as pd
-
         table = pd.DataFrame(trial_table(figures)).to_markdown(index=False)
         limits = ", ".join(f"{name} < {limit:g}" for name, limit in TARGETS.items())
         out.with_suffix(".md").write_text(f"# Trial loop, one core per worker\n\nTargets: {limits}.\n\n{table}\n")

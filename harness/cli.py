@@ -370,9 +370,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"attempts written to {out}")
         return 0
     out = Path(args.out)
-    figures = bench.run(out, tuple(args.parts))
+    figures = bench.run(out, tuple(args.parts), args.baseline)
     for part, values in figures.items():
-        if part == "machine" or part.startswith("trial_"):
+        if part == "machine" or part.startswith("trial_") or not isinstance(values, dict) or part == "attempts":
             continue
         table = Table("figure", "value", title=part)
         for key, value in values.items():
@@ -381,6 +381,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if "trial" in args.parts:  # a wide table: printed as the markdown it is saved as
         print(out.with_suffix(".md").read_text())
         print(f"trial table written to {out.with_suffix('.md')}")
+    for part in ("attempts", "fidelity", "ceiling"):
+        if part in args.parts:
+            table_path = out.with_name(f"{out.stem}_{part}.md")
+            print(table_path.read_text())
+            print(f"{part} table written to {table_path}")
     print(f"figures written to {out}")
     return 0
 
@@ -521,9 +526,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")
     bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"],
-                       choices=["scene", "grasp", "networks", "trial", "ceiling", "scaling"],
+                       choices=["scene", "grasp", "networks", "trial", "ceiling", "scaling", "attempts", "fidelity"],
                        help="trial: where an attempt's time goes; ceiling: its cost against the oracle's; "
-                            "scaling: Ray sets per minute at 1 and 2 workers")
+                            "scaling: Ray sets per minute at 1 and 2 workers; attempts: CPU seconds per attempt "
+                            "(with --baseline, before and now); fidelity: the same attempts' outcomes before "
+                            "(--baseline) and now")
+    bench.add_argument("--baseline", metavar="REV",
+                       help="a git revision to measure beside this checkout (attempts, fidelity)")
     bench.add_argument("--oracle-table", action="store_true",
                        help="instead: every object of --set, --repeats times, with both grippers and the oracle")
     bench.add_argument("--set", default="known")

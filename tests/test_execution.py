@@ -110,3 +110,53 @@ def test_both_grippers_report_their_jaws_and_openings():
         assert gripper.angle_for_opening(0.03) > gripper.angle_for_opening(0.08)
     with pytest.raises(HarnessError, match="available: parallel, three-finger"):
         make_gripper("robotiq")
+
+
+@pytest.mark.slow
+def test_the_hand_starts_its_descent_clear_of_a_tall_neighbour_and_carries_over_every_wall():
+    """The approach starts just above what lies near the grasp point, not at a fixed height, so it must
+    still start clear of a tall neighbour; and the shorter lift must still carry the object over the walls."""
+    scene = _placed([("061_foam_brick", 0.0, 0.0), ("005_tomato_soup_can", 0.09, 0.0)])
+    seen: dict[str, list] = {"first_descend_contacts": [], "carry_lowest": []}
+    executor = Executor(scene)
+
+    def watch(phase: str) -> None:
+        if phase == "descend" and "descend_started" not in seen:
+            seen["descend_started"] = True
+            pairs = scene.data.contact.geom[:scene.data.ncon]
+            hand = np.isin(pairs, scene.gripper.geom_ids).any(axis=1)
+            seen["first_descend_contacts"] = pairs[hand].tolist()
+        if phase == "carry":
+            seen["carry_lowest"].append(float(scene.ground_truth().vertices[0][:, 2].min()))
+
+    executor.on_tick = watch
+    top = _top(scene, 0)
+    record = executor.attempt(WorldGrasp(np.array([0.0, 0.0, top]), yaw=np.pi / 2, opening=0.095, depth=top - 0.025),
+                              target=0)
+    assert seen["first_descend_contacts"] == []
+    assert record.outcome is Outcome.SUCCESS, record.detail
+    assert "retreat" not in record.phase_seconds
+    # Once over the receptacle it is carried, the brick's lowest point stays above the receptacle's walls.
+    assert min(seen["carry_lowest"][-5:]) > scene.arena.receptacle_wall_height
+    assert record.sim_seconds < 4.0
+
+
+@pytest.mark.slow
+def test_stepping_on_from_a_restored_state_is_stepping_on_from_the_saved_moment():
+    """Sleep is saved with the state: a restored pile sleeps as it did and moves to the last bit as the live one."""
+    from harness.sim.scene import sample_specs
+    from harness.sim.world import build_world
+
+    rng = np.random.default_rng(4)
+    with build_world(sample_specs("known", 6, rng), "parallel", rng=rng) as world:
+        scene = world.scene
+        scene.step(300)
+        asleep = int((scene.data.tree_asleep >= 0).sum())
+        assert asleep > 0
+        saved = scene.save_state()
+        scene.step(200)
+        live = scene.data.qpos.copy()
+        scene.restore_state(saved)
+        assert int((scene.data.tree_asleep >= 0).sum()) == asleep
+        scene.step(200)
+        assert np.array_equal(scene.data.qpos, live)

@@ -80,17 +80,17 @@ def test_a_misbehaving_policy_is_recorded_with_the_reason_and_the_run_goes_on(tm
 
 @pytest.mark.slow
 def test_physics_divergence_mid_run_is_invalid_not_counted_and_the_scene_is_rebuilt(tmp_path, monkeypatch):
-    original = Executor._tick
-    state = {"ticks": 0}
+    original = Executor._run
+    state = {"runs": 0}
 
-    def diverge_once(self, phase):
-        state["ticks"] += 1
+    def diverge_once(self, phase, seconds, until=None):
+        state["runs"] += 1
         if phase == "close" and state.get("done") is None:
             state["done"] = True
             self.scene.data.qvel[self.scene.dof_adr[min(self.scene.active)]] = np.nan
-        return original(self, phase)
+        return original(self, phase, seconds, until)
 
-    monkeypatch.setattr(Executor, "_tick", diverge_once)
+    monkeypatch.setattr(Executor, "_run", diverge_once)
     result = run_campaign(_specs("oracle"), tmp_path / "run", show_progress=False)
     rows = result.trials
     first = rows.iloc[0]
@@ -113,7 +113,7 @@ def test_an_object_that_falls_through_the_bin_makes_the_attempt_invalid():
     adr = scene.qpos_adr[0]
 
     def sink(phase: str) -> None:
-        if phase == "retreat":
+        if phase == "release":
             scene.data.qpos[adr + 2] = -0.3
 
     top = _top(scene, 0)

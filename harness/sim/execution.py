@@ -1,8 +1,12 @@
 """One physical grasp attempt: open, approach, descend, close, lift, carry, release, judge.
 
 Physics decides the outcome. The hand moves by servo targets that advance at limited
-speeds (no teleporting through objects); only in free space above the bin, before the
-descent and after the release, is the hand placed directly. Each phase has a time cap.
+speeds inside MuJoCo (no teleporting through objects, no Python per physics step); only in
+free space, just above whatever lies under the hand before the descent and after the
+release, is the hand placed directly. Each phase has a time cap. Time is simulated where
+the judgement needs it: the descent, the close and the lift at careful speeds, the carry and
+the lowering over the receptacle at a robot's usual speeds, and no retreat: once the fingers
+have opened, the hand leaves and only the objects are left to come to rest.
 """
 
 from __future__ import annotations
@@ -48,13 +52,19 @@ class ExecutionConfig:
     """Speeds, heights and time caps of the motion; every phase is bounded."""
 
     control_dt: float = 0.01
-    approach_clearance: float = 0.10
-    """The descent starts this far above the highest of the grasp point and the bin walls."""
+    """Interval of the checks while the hand can touch things (contacts, stall, arrival); free
+    motions run as one stretch of physics."""
+    approach_margin: float = 0.02
+    """The descent starts with the pads this far above the highest thing within :attr:`hand_radius`."""
+    hand_radius: float = 0.10
+    """Reach of the hand around the TCP in plan view, fingers open (the parallel jaw's frozen finger included)."""
     descend_speed: float = 0.15
-    lift_height: float = 0.30
-    """TCP height for the carry, above the receptacle walls with a held object."""
+    carry_clearance: float = 0.04
+    """The lift raises what the hand holds this far above the taller of the bin's and the receptacle's
+    walls (and the TCP at least to :attr:`release_height`) before the carry."""
     lift_speed: float = 0.25
-    carry_speed: float = 0.5
+    carry_speed: float = 1.0
+    lower_speed: float = 0.5
     release_height: float = 0.13
     """TCP height when the fingers open over the receptacle: a short drop that does not bounce out."""
     turn_speed: float = 3.0
@@ -62,13 +72,14 @@ class ExecutionConfig:
     close_timeout: float = 1.5
     stall_speed: float = 0.05
     stall_time: float = 0.1
-    release_time: float = 0.4
+    release_time: float = 0.25
+    """Long enough for the fingers to open and let go; the hand then leaves and the object falls on its own."""
     rest_timeout: float = 2.0
     moved_threshold: float = 0.02
     """A target that moved more than this before being held was pushed."""
     phase_slack: float = 1.0
     """Seconds a motion may take beyond its distance / speed before it is capped."""
-    contact_phases: tuple[str, ...] = ("open", "descend", "close")
+    contact_phases: tuple[str, ...] = ("descend", "close")
     """Phases whose hand contacts are recorded (what a blocked or pushed attempt touched); checking
     contacts in every tick of lift, carry and release cost 1-2 % of an attempt, for nothing."""
 
@@ -158,24 +169,38 @@ class Executor:
         self._geom_finger = finger_of_part[self._part_of]
         """The active finger each geom belongs to (0: not an active finger's, e.g. the palm or a frozen finger)."""
         self._geom_names: dict[int, str] = {}
+        jaws = self.gripper.jaws()
+        self._reach_below_tcp = max([jaws.reach_below_tcp, *(-float(np.nanmin(p.cells[..., 2])) for p in jaws.parts)])
+        """How far the hand's lowest point (a pad, or a frozen finger) may hang below the TCP."""
 
     # ------------------------------------------------------------ low level
 
-    def _tick(self, phase: str) -> None:
-        """One control tick of physics, then the checks, with no per-contact Python.
+    def _run(self, phase: str, seconds: float, until: Callable[[], bool] | None = None) -> bool:
+        """Step the physics for ``seconds`` with the servos as they are set; True if ``until`` came true.
 
-        Non-finite or runaway state shows as MuJoCo's own bad-qpos/qvel/qacc warnings, which
-        ``mj_step`` raises (and counts across an automatic reset) in every substep.
+        While the hand may touch things (:attr:`ExecutionConfig.contact_phases`), with an ``until``
+        or a tick observer, it checks every control interval; otherwise the whole stretch is one
+        ``mj_step`` call. Non-finite or runaway state shows as MuJoCo's own bad-qpos/qvel/qacc
+        warnings, which ``mj_step`` raises (and counts across an automatic reset) in every step.
         """
-        self.scene.step(self.substeps)
+        steps = max(0, round(seconds / self.scene.model.opt.timestep))
+        fine = until is not None or self.on_tick is not None or phase in self.config.contact_phases
+        chunk = self.substeps if fine else max(1, steps)
         data = self.scene.data
-        bad = _INSTABILITY_WARNINGS[data.warning.number[_INSTABILITY_WARNINGS] > 0]
-        if bad.size:
-            raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(int(bad[0])).name} during {phase}")
-        if data.ncon and phase in self.config.contact_phases:
-            self._note_contacts(phase)
-        if self.on_tick:
-            self.on_tick(phase)
+        while steps > 0:
+            count = min(chunk, steps)
+            self.scene.step(count)
+            steps -= count
+            bad = _INSTABILITY_WARNINGS[data.warning.number[_INSTABILITY_WARNINGS] > 0]
+            if bad.size:
+                raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(int(bad[0])).name} during {phase}")
+            if data.ncon and phase in self.config.contact_phases:
+                self._note_contacts(phase)
+            if self.on_tick:
+                self.on_tick(phase)
+            if until is not None and until():
+                return True
+        return False
 
     def _note_contacts(self, phase: str) -> None:
         """Record each new (phase, thing the hand touched, hand part) triple."""
@@ -207,63 +232,46 @@ class Executor:
                                       else (self.scene.model.geom(geom).name or "furniture"))
         return self._geom_names[geom]
 
-    def _move(self, phase: str, goal: np.ndarray, speed: float, opening: float | None,
-              until: Callable[[], bool] | None = None) -> bool:
+    def _fingers(self, opening: float | None) -> None:
+        if opening is None:
+            self.gripper.command_close(self.scene.data)
+        else:
+            self.gripper.command_opening(self.scene.data, opening)
+
+    def _move(self, phase: str, goal: np.ndarray, speed: float, opening: float | None) -> bool:
         """Servo the wrist to ``goal`` (x, y, z, yaw) at limited speed; True if it got there.
 
-        Runs every control tick, so the servo target is stepped in Python floats, not small arrays.
+        The servo targets run to the goal in a straight line at ``speed`` (and the yaw at the turn
+        speed) inside MuJoCo; then the wrist has :attr:`ExecutionConfig.phase_slack` seconds to
+        come within 3 mm of it. Blocked by what it hits, it stops short, and the caller reads where.
         """
-        gripper, data = self.gripper, self.scene.data
-        x, y, z, yaw, pitch, roll = data.ctrl[gripper.wrist_actuators].tolist()
-        gx, gy, gz, gyaw = (float(v) for v in goal[:4])
-        distance = math.dist((gx, gy, gz), (x, y, z))
-        cap = max(distance / speed, abs(gyaw - yaw) / self.config.turn_speed) + self.config.phase_slack
-        step_linear, step_turn = speed * self.config.control_dt, self.config.turn_speed * self.config.control_dt
+        gripper, data, timestep = self.gripper, self.scene.data, self.scene.model.opt.timestep
+        pose = np.array([*goal[:4], 0.0, 0.0])
+        delta = pose - gripper.wrist_target(data)
+        duration = max(float(np.linalg.norm(delta[:3])) / speed, abs(float(delta[3])) / self.config.turn_speed)
+        steps = math.ceil(duration / timestep - 1e-9)
+        self._fingers(opening)
+        if steps:
+            gripper.drive_wrist(data, delta / (steps * timestep))
+            self._run(phase, steps * timestep)
+        gripper.command_wrist(data, pose)
 
-        def close(a: float, b: float) -> bool:
-            return abs(a - b) <= 1e-8 + 1e-5 * abs(b)
+        def arrived() -> bool:
+            return math.dist(data.qpos[gripper.wrist_qpos[:3]].tolist(), pose[:3].tolist()) < 0.003
 
-        start = self.scene.time
-        while self.scene.time - start < cap:
-            dx, dy, dz = gx - x, gy - y, gz - z
-            norm = math.sqrt(dx * dx + dy * dy + dz * dz)
-            scale = 1.0 if norm <= step_linear else step_linear / norm
-            x, y, z = x + dx * scale, y + dy * scale, z + dz * scale
-            yaw += min(max(gyaw - yaw, -step_turn), step_turn)
-            gripper.command_wrist(data, (x, y, z, yaw, pitch, roll))
-            if opening is None:
-                gripper.command_close(data)
-            else:
-                gripper.command_opening(data, opening)
-            self._tick(phase)
-            if until is not None and until():
-                return True
-            if (close(x, gx) and close(y, gy) and close(z, gz) and close(yaw, gyaw) and close(pitch, 0.0)
-                    and close(roll, 0.0)
-                    and math.dist(data.qpos[gripper.wrist_qpos[:3]].tolist(), (gx, gy, gz)) < 0.003):
-                return True
-        return False
+        return arrived() or self._run(phase, self.config.phase_slack, until=arrived)
 
-    def _move_for(self, phase: str, hold: np.ndarray, seconds: float, until: Callable[[], bool]) -> bool:
-        """Hold the wrist still and close the fingers until ``until`` or ``seconds`` pass."""
-        start = self.scene.time
-        pose = np.array([*hold[:3], hold[3], 0.0, 0.0])
-        while self.scene.time - start < seconds:
-            self.gripper.command_wrist(self.scene.data, pose)
-            self.gripper.command_close(self.scene.data)
-            self._tick(phase)
-            if until():
-                return True
-        return False
+    def _hold_still(self, phase: str, pose: np.ndarray, seconds: float,
+                    until: Callable[[], bool] | None = None) -> bool:
+        """Hold the wrist at ``pose`` (x, y, z, yaw) with the fingers closing, ``seconds`` or until ``until``."""
+        self.gripper.command_wrist(self.scene.data, np.array([*pose[:4], 0.0, 0.0]))
+        self.gripper.command_close(self.scene.data)
+        return self._run(phase, seconds, until)
 
     def _hold(self, pose: np.ndarray, index: int) -> bool:
         """Hold still in the air; record how far the object crept relative to the TCP."""
         start = self.scene.object_position(index) - self.gripper.tcp(self.scene.data)
-        begin = self.scene.time
-        while self.scene.time - begin < self.hold_seconds:
-            self.gripper.command_wrist(self.scene.data, np.array([*pose[:3], pose[3], 0.0, 0.0]))
-            self.gripper.command_close(self.scene.data)
-            self._tick("hold")
+        self._hold_still("hold", pose, self.hold_seconds)
         end = self.scene.object_position(index) - self.gripper.tcp(self.scene.data)
         self.record.hold_slip_m = float(np.linalg.norm(end - start))
         return True
@@ -318,7 +326,7 @@ class Executor:
         start_positions = np.array([self.scene.object_position(i) for i in range(len(self.scene.objects))])
         self.scene.data.warning.number[:] = 0
         try:
-            self._run(grasp, target, start_positions, require_target)
+            self._execute(grasp, target, start_positions, require_target)
         except PhysicsInvalid as exc:
             self.record.outcome, self.record.detail = Outcome.INVALID, str(exc)
         except _StoppedEarly:
@@ -340,7 +348,8 @@ class Executor:
         self.record.phase_seconds[name] = round(self.scene.time - start, 4)
         return result
 
-    def _run(self, grasp: WorldGrasp, target: int | None, start_positions: np.ndarray, require_target: bool) -> None:
+    def _execute(self, grasp: WorldGrasp, target: int | None, start_positions: np.ndarray,
+                 require_target: bool) -> None:
         config, gripper, scene, data = self.config, self.gripper, self.scene, self.scene.data
         names = [o.name for o in scene.objects]
         hand_yaw = float(grasp.yaw - gripper.jaw_axis_yaw)
@@ -350,14 +359,12 @@ class Executor:
                              [0, 0, 1]])
         offset = rotation @ gripper.tcp_offset(grasp.opening)
         grasp_wrist = np.array([grasp.point[0], grasp.point[1], grasp.depth]) - offset
-        safe_tcp = max(grasp.point[2], scene.arena.bin_wall_height) + config.approach_clearance
-        above = np.array([grasp_wrist[0], grasp_wrist[1], safe_tcp - offset[2], hand_yaw])
-
-        # Open, above the grasp point: free space, so the hand is placed there pre-shaped.
+        # Free space down to just above whatever lies under the hand: it is placed there, pre-shaped.
+        safe_tcp = (max(grasp.point[2], scene.top_near(grasp.point, config.hand_radius))
+                    + self._reach_below_tcp + config.approach_margin)
+        above = np.array([grasp_wrist[0], grasp_wrist[1], max(safe_tcp, grasp.depth) - offset[2], hand_yaw])
         gripper.set_wrist_pose(data, [*above[:3], hand_yaw, 0.0, 0.0])
-        gripper.set_open(data)
-        self._phase("open", lambda: self._move("open", above, config.descend_speed, grasp.opening,
-                                               until=lambda: abs(gripper.opening(data) - grasp.opening) < 0.003))
+        gripper.set_shape(data, grasp.opening)
 
         descend = np.array([*grasp_wrist, hand_yaw])
         self._phase("descend", lambda: self._move("descend", descend, config.descend_speed, grasp.opening))
@@ -369,8 +376,8 @@ class Executor:
             self.record.detail = (f"stopped {tcp_error * 1000:.0f} mm above grasp depth; "
                                   f"touched {', '.join(hit) or 'nothing'}")
             self._stop_if_early("descend", Outcome.BLOCKED, self.record.detail)
-            self._move("retreat", above, config.lift_speed, grasp.opening)
-            # What the hand disturbed comes to rest before the next observation, as after every attempt.
+            # Straight up and away (not simulated); what the hand disturbed comes to rest before the
+            # next observation, as after every attempt.
             gripper.park(data)
             self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
             return
@@ -384,14 +391,14 @@ class Executor:
             return scene.time - moving_at > config.stall_time and scene.time - closing_started > 0.2
 
         hold = descend.copy()
-        self._phase("close", lambda: self._move_for("close", hold, config.close_timeout, until=stalled))
+        self._phase("close", lambda: self._hold_still("close", hold, config.close_timeout, until=stalled))
         held = self._held()
         self.record.held_after_close = [names[i] for i in sorted(held)]
         if not held:
             self._stop_if_early("close", Outcome.PUSHED if self._moved(target, start_positions) else Outcome.EMPTY,
                                 "nothing between the jaws after the close")
 
-        lift = np.array([*grasp_wrist[:2], config.lift_height - offset[2], hand_yaw])
+        lift = np.array([*grasp_wrist[:2], self._carry_height(held, target) - offset[2], hand_yaw])
         self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
         lifted = self._held()
         self.record.held_after_lift = {names[i]: self._touching(i) for i in sorted(lifted)}
@@ -402,28 +409,35 @@ class Executor:
         carry = np.array([receptacle[0] - offset[0], receptacle[1] - offset[1], lift[2], hand_yaw])
         self._phase("carry", lambda: self._move("carry", carry, config.carry_speed, None))
         lower = np.array([*carry[:2], config.release_height - offset[2], hand_yaw])
-        self._phase("lower", lambda: self._move("lower", lower, config.lift_speed, None))
+        self._phase("lower", lambda: self._move("lower", lower, config.lower_speed, None))
         in_hand = set(self._held())
         self.record.held_at_receptacle = [names[i] for i in sorted(in_hand)]
         self._stop_unless_carrying("lower", in_hand, target, require_target, "over the receptacle")
 
         def released() -> bool:
             gripper.command_opening(data, gripper.max_opening)
-            start = scene.time
-            while scene.time - start < config.release_time:
-                gripper.command_opening(data, gripper.max_opening)
-                self._tick("release")
-            return True
+            return self._run("release", config.release_time)
 
         self._phase("release", released)
-        self._phase("retreat", lambda: self._move("retreat", carry, config.lift_speed, gripper.max_opening))
-        # Out of the receptacle the hand is in free space and goes home; objects come to rest.
+        # The fingers are open and the object has left them: the hand goes home (not simulated), and
+        # the objects come to rest.
         gripper.park(data)
         self._phase("settle", lambda: scene.settle(max_seconds=config.rest_timeout))
         sunk = [names[i] for i in sorted(scene.active) if scene.object_position(i)[2] < -0.02]
         if sunk:  # below the table top: it went through the bin floor or the table, which solid bodies cannot
             raise PhysicsInvalid(f"{', '.join(sunk)} fell through the bin floor")
         self._judge(target, held, lifted, in_hand, self._moved(target, start_positions), require_target)
+
+    def _carry_height(self, held: dict[int, set[int]], target: int | None) -> float:
+        """TCP height at which what hangs from the hand (what it holds, else the target), however it swings
+        about the grasp, clears the walls of the bin and the receptacle and every other object in play."""
+        scene = self.scene
+        hanging = sorted(held) or ([target] if target is not None else [])
+        tcp = self.gripper.tcp(scene.data)
+        below = max((scene.reach_from(i, tcp) for i in hanging), default=0.0)
+        obstacles = max([scene.arena.bin_wall_height, scene.arena.receptacle_wall_height,
+                         *(scene.highest_point(i) for i in scene.active if i not in hanging)])
+        return max(self.config.release_height, obstacles + below + self.config.carry_clearance)
 
     def _moved(self, target: int | None, start_positions: np.ndarray) -> bool:
         return bool(target is not None and np.linalg.norm(

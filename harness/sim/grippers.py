@@ -45,6 +45,17 @@ class WristConfig:
     """Where the hand waits out of the camera's view while a policy looks at the bin."""
 
 
+def add_servo(root: mjcf.RootElement, name: str, joint: str, kp: float, kv: float, force_limit: float,
+              target_range: tuple[float, float], speed_limit: float = 10.0) -> None:
+    """A position servo whose target is an activation that integrates the control (MuJoCo's
+    ``intvelocity``): force = kp (target - q) - kv qdot, force-limited. A motion is a target
+    speed set once, then a run of ``mj_step`` with no Python per step; the target stops at
+    ``target_range`` and may also be set directly (a step target) by writing the activation."""
+    root.actuator.add("general", name=name, joint=joint, dyntype="integrator", gaintype="fixed", gainprm=[kp],
+                      biastype="affine", biasprm=[0.0, -kp, -kv], actlimited=True, actrange=list(target_range),
+                      ctrlrange=[-speed_limit, speed_limit], forcerange=[-force_limit, force_limit])
+
+
 class Gripper(abc.ABC):
     """A hand on the free-floating wrist. Subclasses define the hand; the wrist is shared."""
 
@@ -61,6 +72,7 @@ class Gripper(abc.ABC):
     def __init__(self, wrist: WristConfig = WristConfig()) -> None:
         self.wrist = wrist
         self._bound = False
+        self._jaws: JawGeometry | None = None
 
     # ------------------------------------------------------------ model
 
@@ -78,14 +90,11 @@ class Gripper(abc.ABC):
             base.add("joint", name=f"wrist_{name}", type="hinge", axis=axis, damping=0.5, armature=0.01)
         for name in WRIST_JOINTS:
             linear = name in ("x", "y", "z")
-            root.actuator.add(
-                "position", name=f"wrist_{name}", joint=f"wrist_{name}",
-                kp=self.wrist.kp_linear if linear else self.wrist.kp_angular,
-                kv=self.wrist.kv_linear if linear else self.wrist.kv_angular,
-                forcerange=[-(self.wrist.force_limit if linear else self.wrist.torque_limit),
-                            self.wrist.force_limit if linear else self.wrist.torque_limit],
-                ctrlrange=[-3.0, 3.0] if linear else [-7.0, 7.0],
-            )
+            kp = self.wrist.kp_linear if linear else self.wrist.kp_angular
+            limit = self.wrist.force_limit if linear else self.wrist.torque_limit
+            reach = 3.0 if linear else 7.0
+            add_servo(root, f"wrist_{name}", f"wrist_{name}", kp,
+                      self.wrist.kv_linear if linear else self.wrist.kv_angular, limit, (-reach, reach))
         hand = self.hand_model()
         for body in hand.find_all("body"):
             body.gravcomp = 1
@@ -98,8 +107,11 @@ class Gripper(abc.ABC):
         self.wrist_qpos = np.array([model.jnt_qposadr[model.joint(f"wrist_{n}").id] for n in WRIST_JOINTS])
         self.wrist_dof = np.array([model.jnt_dofadr[model.joint(f"wrist_{n}").id] for n in WRIST_JOINTS])
         self.wrist_actuators = np.array([model.actuator(f"wrist_{n}").id for n in WRIST_JOINTS])
+        self.wrist_targets = model.actuator_actadr[self.wrist_actuators]
+        """Where in ``data.act`` each wrist servo's target is."""
         wrist_body = model.body("wrist").id
         self.wrist_body = wrist_body
+        self._jaws = None
         self.body_ids = np.array([b for b in range(model.nbody) if self._descends_from(model, b, wrist_body)])
         self.geom_ids = np.nonzero(np.isin(model.geom_bodyid, self.body_ids))[0]
         self._bound = True
@@ -127,10 +139,20 @@ class Gripper(abc.ABC):
         """Place the wrist (and its servo targets) at a pose, at rest: only for free space."""
         data.qpos[self.wrist_qpos] = pose
         data.qvel[self.wrist_dof] = 0.0
-        data.ctrl[self.wrist_actuators] = pose
+        self.command_wrist(data, pose)
+
+    def wrist_target(self, data: mujoco.MjData) -> np.ndarray:
+        """The wrist servos' present targets (x, y, z, yaw, pitch, roll)."""
+        return data.act[self.wrist_targets].copy()
 
     def command_wrist(self, data: mujoco.MjData, pose: Sequence[float] | np.ndarray) -> None:
-        data.ctrl[self.wrist_actuators] = pose
+        """Servo the wrist toward a fixed pose."""
+        data.act[self.wrist_targets] = pose
+        data.ctrl[self.wrist_actuators] = 0.0
+
+    def drive_wrist(self, data: mujoco.MjData, velocity: Sequence[float] | np.ndarray) -> None:
+        """Move the wrist's targets at a constant velocity (per second, in joint units) until changed."""
+        data.ctrl[self.wrist_actuators] = velocity
 
     @abc.abstractmethod
     def tcp(self, data: mujoco.MjData) -> np.ndarray:
@@ -184,6 +206,9 @@ class Gripper(abc.ABC):
     def set_open(self, data: mujoco.MjData) -> None:  # noqa: B027 -- an optional hook, a no-op by default
         """Put the fingers fully open at rest (with the wrist, only in free space)."""
 
+    def set_shape(self, data: mujoco.MjData, width: float) -> None:  # noqa: B027 -- an optional hook
+        """Put the fingers at rest, pre-shaped to a pad gap of ``width`` (with the wrist, only in free space)."""
+
     palm_clearance: float = 0.04
     """Height of the palm's lowest point above the TCP, metres."""
 
@@ -192,7 +217,12 @@ class Gripper(abc.ABC):
         return ()
 
     def jaws(self) -> JawGeometry:
-        """The jaw geometry that image-plane grasps are converted with (after :meth:`bind`)."""
+        """The jaw geometry that image-plane grasps are converted with (after :meth:`bind`; measured once)."""
+        if self._jaws is None:
+            self._jaws = self._measure_jaws()
+        return self._jaws
+
+    def _measure_jaws(self) -> JawGeometry:
         widths = np.linspace(0.01, self.max_opening, 20)
         return JawGeometry(d1=self.d1, d2=self.d2, jaw_thickness=self.jaw_thickness, max_opening=self.max_opening,
                            reach_below_tcp=max(self.reach_below_tcp(w) for w in widths),
@@ -283,6 +313,11 @@ class KinovaKG3(Gripper):
     single_finger_torque = 2.0
     paired_finger_torque = 1.0
     finger_speed_limit = 3.0
+    """Closing speed of a finger's servo target, rad/s."""
+    finger_kp = 80.0
+    finger_kv = 10.0
+    """Finger servo gains: stiff enough to hold a pre-shaped width while descending; every grasp
+    squeezes at the force limit, which the target (run on to the closed stop) saturates."""
     frozen_fingers: tuple[int, ...] = ()
     frozen_angle = 0.15
     """Joint angle a frozen finger is held at (the joint's range is 0.15-1.35 rad; 0.15 is open)."""
@@ -329,10 +364,8 @@ class KinovaKG3(Gripper):
             )
         for finger in self._active:
             limit = self.single_finger_torque if finger == 1 else self.paired_finger_torque
-            hand.actuator.add(
-                "velocity", name=f"finger_{finger}", joint=f"finger_{finger}", kv=10.0,
-                ctrlrange=[-self.finger_speed_limit, self.finger_speed_limit], forcerange=[-limit, limit],
-            )
+            add_servo(hand, f"finger_{finger}", f"finger_{finger}", self.finger_kp, self.finger_kv, limit,
+                      (0.15, 1.35), self.finger_speed_limit)
         for finger in self.frozen_fingers:
             hand.equality.add("joint", name=f"freeze_{finger}", joint1=f"finger_{finger}",
                               polycoef=[self.frozen_angle, 0, 0, 0, 0])
@@ -374,6 +407,7 @@ class KinovaKG3(Gripper):
         self.finger_qpos = {f: model.jnt_qposadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
         self.finger_dof = {f: model.jnt_dofadr[model.joint(f"{prefix}finger_{f}").id] for f in (1, 2, 3)}
         self.finger_actuators = {f: model.actuator(f"{prefix}finger_{f}").id for f in self._active}
+        self.finger_targets = {f: int(model.actuator_actadr[a]) for f, a in self.finger_actuators.items()}
         self._pads = np.array([model.geom(f"{prefix}pad_{f}").id for f in (1, 2, 3)])
         self._commanded = (float("nan"), 0.0)
         self._jaw_axis_yaw = 0.0
@@ -512,14 +546,20 @@ class KinovaKG3(Gripper):
                      "palm") for name in names]
 
     def command_opening(self, data: mujoco.MjData, width: float) -> None:
-        if width != self._commanded[0]:  # called every tick, mostly with the same width
+        if width != self._commanded[0]:
             self._commanded = (width, self.angle_for_opening(width))
-        target, limit, qpos, ctrl = self._commanded[1], self.finger_speed_limit, data.qpos, data.ctrl
         for finger, actuator in self.finger_actuators.items():
-            ctrl[actuator] = min(max(8.0 * (target - qpos[self.finger_qpos[finger]]), -limit), limit)
+            data.act[self.finger_targets[finger]] = self._commanded[1]
+            data.ctrl[actuator] = 0.0
 
     def command_close(self, data: mujoco.MjData) -> None:
-        for actuator in self.finger_actuators.values():
+        """Run each finger's target toward the closed stop at the closing speed, starting just ahead of
+        the finger (the lag of a servo tracking that speed), so the finger closes at that speed at once;
+        a finger already squeezing keeps its target."""
+        lead = self.finger_kv * self.finger_speed_limit / self.finger_kp
+        for finger, actuator in self.finger_actuators.items():
+            target = self.finger_targets[finger]
+            data.act[target] = max(data.act[target], data.qpos[self.finger_qpos[finger]] + lead)
             data.ctrl[actuator] = self.finger_speed_limit
 
     def opening(self, data: mujoco.MjData) -> float:
@@ -529,10 +569,17 @@ class KinovaKG3(Gripper):
         return float(max(abs(data.qvel[self.finger_dof[f]]) for f in self._active))
 
     def set_open(self, data: mujoco.MjData) -> None:
+        self._set_fingers(data, 0.15)
+
+    def set_shape(self, data: mujoco.MjData, width: float) -> None:
+        self._set_fingers(data, self.angle_for_opening(width))
+
+    def _set_fingers(self, data: mujoco.MjData, angle: float) -> None:
         for finger in (1, 2, 3):
-            data.qpos[self.finger_qpos[finger]] = self.frozen_angle if finger in self.frozen_fingers else 0.15
+            data.qpos[self.finger_qpos[finger]] = self.frozen_angle if finger in self.frozen_fingers else angle
             data.qvel[self.finger_dof[finger]] = 0.0
-        for actuator in self.finger_actuators.values():
+        for finger, actuator in self.finger_actuators.items():
+            data.act[self.finger_targets[finger]] = angle
             data.ctrl[actuator] = 0.0
 
 

@@ -8,6 +8,7 @@ same seed gives the same poses (seed 0 is a seed like any other).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -190,24 +191,57 @@ class Scene:
         return float(self.data.time)
 
     STATE = mujoco.mjtState.mjSTATE_INTEGRATION
-    """What :meth:`save_state` keeps: everything the next step depends on (time, positions,
-    velocities, controls, the solver's warm start), not derived quantities or sleep."""
+    """What :meth:`save_state` keeps besides sleep: everything the next step depends on (time,
+    positions, velocities, controls and servo targets, the solver's warm start)."""
 
     def save_state(self) -> np.ndarray:
-        state = np.empty(mujoco.mj_stateSize(self.model, self.STATE))
-        mujoco.mj_getState(self.model, self.data, state, self.STATE)
+        """The state and which bodies sleep (MuJoCo's ``tree_asleep``, not part of any mjtState), in one vector."""
+        state = np.empty(mujoco.mj_stateSize(self.model, self.STATE) + self.model.ntree)
+        mujoco.mj_getState(self.model, self.data, state[:len(state) - self.model.ntree], self.STATE)
+        state[len(state) - self.model.ntree:] = self.data.tree_asleep
         return state
 
     def restore_state(self, state: np.ndarray) -> None:
-        """Go back to a saved state in a freshly reset ``MjData``, poses up to date.
+        """Go back to a saved state in a freshly reset ``MjData``, poses up to date, sleeping bodies asleep.
 
-        Sleep is not part of the state, so every body is awake afterwards; a run that passes every
-        attempt's start through a save and a restore (checkpoints, rehearsals) is therefore the same
-        run whether or not it was interrupted, and however many rehearsals came before an attempt.
+        Stepping on from a restored state is stepping on from the saved moment: the same positions to
+        the last bit (tested), and the pile that slept then does not wake and cost solver time now.
         """
+        size = mujoco.mj_stateSize(self.model, self.STATE)
+        if state.shape != (size + self.model.ntree,):
+            raise SceneError(f"a saved state of {state.size} numbers does not fit this scene "
+                             f"({size + self.model.ntree}): it was saved from another scene or harness version")
         mujoco.mj_resetData(self.model, self.data)
-        mujoco.mj_setState(self.model, self.data, state, self.STATE)
-        self.update_positions()
+        mujoco.mj_setState(self.model, self.data, state[:size], self.STATE)
+        # Everything computed for every body first (the kinematics would wake the sleeping ones): a sleeping
+        # body's mass matrix is not recomputed when a contact wakes it, so it must hold its real values.
+        mujoco.mj_forward(self.model, self.data)
+        self.data.tree_asleep[:] = state[size:].astype(int)
+        self._update_sleep()
+
+    def _update_sleep(self) -> None:
+        """The arrays MuJoCo derives from ``tree_asleep`` (its ``mj_updateSleep``, which the bindings do not
+        export): awake trees, bodies (static ones marked static, mocap ones awake) and degrees of freedom."""
+        model, data = self.model, self.data
+        awake = data.tree_asleep < 0
+        data.tree_awake[:] = awake
+        data.ntree_awake = int(awake.sum())
+        tree = model.body_treeid
+        asleep, awake_body, static = (int(mujoco.mjtSleepState.mjS_ASLEEP), int(mujoco.mjtSleepState.mjS_AWAKE),
+                                      int(mujoco.mjtSleepState.mjS_STATIC))
+        mocap = model.body_mocapid[model.body_rootid] >= 0
+        body = np.where(tree < 0, np.where(mocap, awake_body, static),
+                        np.where(awake[np.maximum(tree, 0)], awake_body, asleep))
+        data.body_awake[:] = body
+        bodies = np.nonzero(body != asleep)[0]
+        data.body_awake_ind[:len(bodies)] = bodies
+        data.nbody_awake = len(bodies)
+        parents = np.nonzero((np.arange(model.nbody) > 0) & (body[model.body_parentid] != asleep))[0]
+        data.parent_awake_ind[:len(parents)] = parents
+        data.nparent_awake = len(parents)
+        dofs = np.nonzero((tree[model.dof_bodyid] >= 0) & (body[model.dof_bodyid] == awake_body))[0]
+        data.dof_awake_ind[:len(dofs)] = dofs
+        data.nv_awake = len(dofs)
 
     def update_positions(self) -> None:
         """Bring body, geom and camera poses up to date with ``qpos`` (what rendering, ray casts and
@@ -269,6 +303,41 @@ class Scene:
         rotation = self.data.xmat[self.body_ids[index]].reshape(3, 3)
         xy = (self.objects[index].visual_vertices @ rotation.T + self.data.xpos[self.body_ids[index]])[:, :2]
         return float(self.arena.bin_inner / 2 - np.abs(xy).max())
+
+    def _world_hull_points(self, index: int) -> np.ndarray:
+        if not hasattr(self, "_hull_points"):
+            self._hull_points = [np.concatenate(o.hulls) for o in self.objects]
+        body = self.body_ids[index]
+        return self._hull_points[index] @ self.data.xmat[body].reshape(3, 3).T + self.data.xpos[body]
+
+    def top_near(self, xy: Sequence[float] | np.ndarray, radius: float) -> float:
+        """Highest point of the objects in play and the bin walls within ``radius`` (plan view) of ``xy``, world z."""
+        half = self.arena.bin_inner / 2
+        walls = self.arena.bin_wall_height if max(abs(float(xy[0])), abs(float(xy[1]))) > half - radius else -np.inf
+        return max(self.arena.floor_z, walls, self._objects_top_near(xy, radius))
+
+    def _objects_top_near(self, xy: Sequence[float] | np.ndarray, radius: float) -> float:
+        """Highest point of the objects in play within ``radius`` (plan view) of ``xy``; -inf if none."""
+        x, y = float(xy[0]), float(xy[1])
+        top = -np.inf
+        for index in self.active:
+            position = self.data.xpos[self.body_ids[index]]
+            if math.hypot(position[0] - x, position[1] - y) > radius + self.radii[index]:
+                continue
+            points = self._world_hull_points(index)
+            near = np.hypot(points[:, 0] - x, points[:, 1] - y) <= radius
+            if near.any():
+                top = max(top, float(points[near, 2].max()))
+        return top
+
+    def reach_from(self, index: int, point: Sequence[float] | np.ndarray) -> float:
+        """Distance from ``point`` to the object's farthest point: how far below it the object can hang,
+        whichever way it swings about it."""
+        return float(np.linalg.norm(self._world_hull_points(index) - np.asarray(point), axis=1).max())
+
+    def highest_point(self, index: int) -> float:
+        """World z of an object's highest point."""
+        return float(self._world_hull_points(index)[:, 2].max())
 
     def states(self) -> list[ObjectState]:
         return [ObjectState(a.name, self.object_position(i), self.object_quaternion(i), self.in_bin(i))

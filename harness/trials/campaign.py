@@ -40,6 +40,13 @@ def expected_attempts(spec: SetSpec) -> int:
     return rules_for(protocol).planned(protocol, objects)
 
 
+def longest_first(specs: list[SetSpec]) -> list[SetSpec]:
+    """The sets in the order workers should take them: the costliest first (planned attempts, each
+    dearer the more objects its scene holds), so that no worker is left running one long set at the end
+    while the others idle. Only the schedule changes: every set's rows are its own."""
+    return sorted(specs, key=lambda s: -expected_attempts(s) * (1 + 0.2 * s.protocol.objects_per_scene))
+
+
 def policy_notes(specs: list[SetSpec], policy: Policy) -> list[str]:
     """What a reader of the tables must know about how the policy met the gripper and the objects."""
     notes = []
@@ -142,7 +149,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
                 run_set(spec, out, on_row=lambda _row: refresh(), snapshots=snapshots)
         elif backend == "local":
             with worker_pool(workers, keep_memory=True) as pool:
-                futures = [pool.submit(run_set, spec, out, None, snapshots, threads) for spec in specs]
+                futures = [pool.submit(run_set, spec, out, None, snapshots, threads) for spec in longest_first(specs)]
                 while not all(f.done() for f in futures):
                     time.sleep(0.5)
                     refresh()
@@ -169,7 +176,7 @@ def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: 
         ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(run_set)
-        pending = [remote.remote(spec, out, None, snapshots, threads) for spec in specs]
+        pending = [remote.remote(spec, out, None, snapshots, threads) for spec in longest_first(specs)]
         while pending:
             done, pending = ray.wait(pending, timeout=0.5)
             for ref in done:
