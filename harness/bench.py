@@ -139,7 +139,8 @@ def trial_figures(protocol_name: str, policy_name: str, gripper: str, attempts: 
     return figures
 
 
-def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts: int, group: str) -> dict:
+def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts: int, group: str,
+                   options: dict[str, str] | None = None) -> dict:
     import resource
     import tempfile
 
@@ -154,7 +155,7 @@ def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts:
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder)
         (out / "sets").mkdir()
-        runner = SetRunner(spec, out, lambda: make_policy(policy_name))
+        runner = SetRunner(spec, out, lambda: make_policy(policy_name, **(options or {})))
         scene, camera = runner.scene, runner.camera
         scene.physics_seconds, scene.physics_steps, camera.render_seconds = 0.0, 0, 0.0
         start = time.perf_counter()
@@ -420,6 +421,43 @@ def fidelity_figures(baseline: str, seeds: int = 3, piles: int = 20) -> dict:
     }
 
 
+def remote_figures(attempts: int = 30, repeats: int = 3) -> dict:
+    """Wall seconds per step of ``heuristic`` in process and served over the wire (a server in another
+    process, on this machine), on the same ``single`` set: what the wire adds to a step."""
+    import subprocess
+    import sys
+    import urllib.request
+
+    from harness.contract import PolicyError
+    from policies.remote import RemotePolicy
+
+    port = 8799
+    server = subprocess.Popen([sys.executable, "-m", "harness", "serve-policy", "--policy", "heuristic",
+                               "--port", str(port)], stdout=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(200):
+            try:
+                RemotePolicy(url).info()
+                break
+            except (PolicyError, urllib.error.URLError):
+                time.sleep(0.1)
+        local = [_one_trial_run("single", "heuristic", "three-finger", attempts, "known") for _ in range(repeats)]
+        remote = [_one_trial_run("single", "remote", "three-finger", attempts, "known", {"url": url})
+                  for _ in range(repeats)]
+    finally:
+        server.terminate()
+        server.wait(10)
+    same = all(a.pop("rows").drop(columns="policy").equals(b.pop("rows").drop(columns="policy"))
+               for a, b in zip(local, remote, strict=True))
+    local_wall = float(np.median([r["wall_seconds_per_step"] for r in local]))
+    remote_wall = float(np.median([r["wall_seconds_per_step"] for r in remote]))
+    return {"steps": local[0]["steps"], "in_process_wall_seconds_per_step": local_wall,
+            "remote_wall_seconds_per_step": remote_wall,
+            "added_milliseconds_per_step": 1000 * (remote_wall - local_wall),
+            "same_rows": same}
+
+
 def network_figures(repeats: int = 10) -> dict:
     """Parameters and CPU milliseconds per inference (batch 1, no_grad) at each network's input size."""
     import torch
@@ -499,6 +537,10 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp"), baseline: str | 
         figures["ceiling"] = ceiling_figures()
     if "attempts" in parts:
         figures["attempts"] = attempt_figures(baseline)
+    if "remote" in parts:  # the server gets the other core, as it would on a workstation
+        if hasattr(os, "sched_setaffinity"):
+            os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
+        figures["remote"] = remote_figures()
     if "scaling" in parts:
         if hasattr(os, "sched_setaffinity"):  # workers of their own, on every core
             os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))

@@ -99,6 +99,20 @@ def cmd_assets_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_assets_show(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    object_set = assets.load_object_set(args.set)
+    table = Table("object", "mass kg", "source", "note", title=f"{args.set}: {object_set.description}")
+    for spec in object_set.objects:
+        table.add_row(spec.name, "" if spec.mass_kg is None else f"{spec.mass_kg:g}", str(spec.source), spec.note or "")
+    Console().print(table)
+    for name, reason in dict(object_set.excluded).items():
+        print(f"left out: {name}: {reason}")
+    return 0
+
+
 def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
     """``scene``: build, drop and photograph a scene; write the images and a JSON description.
 
@@ -121,6 +135,9 @@ def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
     Image.fromarray(observation.rgb).save(out / "rgb.png")
     np.save(out / "depth.npy", observation.depth.astype(np.float32))
     Image.fromarray((segmentation + 1).astype(np.uint8)).save(out / "segmentation.png")
+    # The indices are near-black as an image: a coloured preview for people, one colour per object.
+    palette = np.vstack([[40, 40, 40], np.random.default_rng(0).integers(60, 256, (256, 3))]).astype(np.uint8)
+    Image.fromarray(palette[(segmentation + 1).clip(0, 256)]).save(out / "segmentation_preview.png")
     description = {
         "set": set_name,
         "seed": seed,
@@ -140,7 +157,7 @@ def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
 
 def cmd_scene(args: argparse.Namespace) -> int:
     out = write_scene_files(args.set, args.objects, args.seed, Path(args.out))
-    print(f"scene written to {out}: rgb.png, depth.npy, segmentation.png, scene.json")
+    print(f"scene written to {out}: rgb.png, depth.npy, segmentation.png (and segmentation_preview.png), scene.json")
     return 0
 
 
@@ -207,11 +224,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     options: tuple[tuple[str, str], ...] = (("weights", str(Path(args.weights).resolve())),) if args.weights else ()
     if args.precision:
         options += (("precision", args.precision),)
-    for text in args.policy_option:
-        key, sep, value = text.partition("=")
-        if not sep or not key:
-            raise HarnessError(f"--policy-option {text!r}: expected KEY=VALUE, e.g. candidates=peaks")
-        options += ((key, value),)
+    options += _policy_options(args.policy_option)
     make_policy(args.policy, **dict(options))  # bad names, options or weights fail here, before any work
     grippers = sorted(GRIPPERS) if args.gripper == "all" else [args.gripper]
     for gripper in grippers:
@@ -230,7 +243,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     _print_summary(result.summary)
     for note in json.loads((out / "manifest.json").read_text()).get("notes", []):
         print(f"note: {note}")
-    print(f"results in {out}: trials.csv ({len(result.trials)} steps), summary.csv, manifest.json")
+    print(f"results in {out}: trials.csv ({len(result.trials)} steps), summary.csv, summary.png, manifest.json")
+    print(f"report: {out / 'report' / 'index.html'}")
     return 0
 
 
@@ -241,6 +255,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     result = rebuild(out)
     _print_summary(result.summary)
     print(f"rebuilt {out}/trials.csv, {out}/summary.csv and {out}/summary.png")
+    print(f"report: {out / 'report' / 'index.html'}")
     return 0
 
 
@@ -253,6 +268,41 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                              protocols.parse_overrides(args.override))
     print(layout.to_string(index=False))
     print(f"paper-layout table written to {path}; all rows in {out}/trials.csv")
+    print(f"report: {out / 'report' / 'index.html'}")
+    return 0
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _policy_options(texts: list[str]) -> tuple[tuple[str, str], ...]:
+    options: tuple[tuple[str, str], ...] = ()
+    for text in texts:
+        key, sep, value = text.partition("=")
+        if not sep or not key:
+            raise HarnessError(f"--policy-option {text!r}: expected KEY=VALUE, e.g. candidates=peaks")
+        options += ((key, value),)
+    return options
+
+
+def cmd_serve_policy(args: argparse.Namespace) -> int:
+    from harness.serving import make_server
+    from policies.registry import make_policy
+
+    policy = make_policy(args.policy, **dict(_policy_options(args.policy_option)))
+    server = make_server(policy, args.host, args.port, quiet=not args.verbose)
+    print(f"serving {args.policy} at http://{args.host}:{server.server_port} (Ctrl-C to stop); use it with "
+          f"--policy remote --policy-option url=http://{args.host}:{server.server_port}", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
     return 0
 
 
@@ -409,6 +459,9 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("--jobs", type=int, default=1)
     imp.set_defaults(func=cmd_assets_import)
     asset_commands.add_parser("list", help="show the object sets").set_defaults(func=cmd_assets_list)
+    show = asset_commands.add_parser("show", help="list one set's objects (and those left out, with why)")
+    show.add_argument("set", help="an object set (python -m harness assets list)")
+    show.set_defaults(func=cmd_assets_show)
 
     scene = commands.add_parser("scene", help="drop objects into the bin and write one RGB-D observation")
     scene.add_argument("--objects", type=int, default=10, help="how many objects (M)")
@@ -417,43 +470,68 @@ def build_parser() -> argparse.ArgumentParser:
     scene.add_argument("--out", required=True)
     scene.set_defaults(func=cmd_scene)
 
-    run = commands.add_parser("run", help="run a protocol and write trials.csv, summary.csv and manifest.json")
-    run.add_argument("--protocol", required=True, help="a name in protocols/ or a path to a .toml file")
-    run.add_argument("--policy", required=True)
-    run.add_argument("--gripper", default="three-finger", help="three-finger, parallel or all")
-    run.add_argument("--objects", nargs="+", help="object sets (default: the protocol's groups)")
-    run.add_argument("--seed", type=int, default=0)
-    run.add_argument("--seeds", type=int, default=1, help="how many consecutive seeds, one set each")
-    run.add_argument("--workers", type=int, default=1)
-    run.add_argument("--backend", default="local", choices=["local", "ray"])
+    run = commands.add_parser("run", help="run a protocol and write trials.csv, summary.csv, manifest.json and "
+                                          "report/index.html")
+    run.add_argument("--protocol", required=True,
+                     help="a name in protocols/ (clutter10, clutter5, single, household150, pile5, packed5, smoke) "
+                          "or a path to a .toml file")
+    run.add_argument("--policy", required=True, help="a registered policy (python -m harness policies), e.g. affga, "
+                                                     "oracle, ceiling, remote")
+    run.add_argument("--gripper", default="three-finger", help="three-finger, parallel or all (default three-finger)")
+    run.add_argument("--objects", nargs="+", metavar="SET",
+                     help="object sets (default: the protocol's groups; python -m harness assets list)")
+    run.add_argument("--seed", type=int, default=0, help="the first seed (default 0)")
+    run.add_argument("--seeds", type=_positive, default=1, help="how many consecutive seeds, one set each (default 1)")
+    run.add_argument("--workers", type=_positive, default=1, help="worker processes, at least 1 (default 1)")
+    run.add_argument("--backend", default="local", choices=["local", "ray"],
+                     help="local worker processes or a Ray cluster (default local)")
     run.add_argument("--out", help="results folder (default results/PROTOCOL-POLICY)")
     run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
-    run.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE", help="change one protocol rule")
+    run.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE",
+                     help="change one protocol rule, e.g. successes_per_object=2 (repeatable)")
     run.add_argument("--weights", help="weights of a learned policy (default: its shipped weights)")
     run.add_argument("--precision", choices=["auto", "fp32", "bf16"],
                      help="learned policies' inference precision (default auto: bf16 where the CPU has bf16 units)")
     run.add_argument("--policy-option", action="append", default=[], metavar="KEY=VALUE",
-                     help="a constructor option of the policy, e.g. candidates=peaks for affga or triangle")
+                     help="a constructor option of the policy, e.g. candidates=peaks for affga or triangle, "
+                          "url=http://127.0.0.1:8765 for remote (repeatable)")
     run.add_argument("--snapshots", default="none", choices=["none", "failures", "all"],
-                     help="save what the policy saw, with the chosen grasp drawn, per attempt")
+                     help="save what the policy saw, with the chosen grasp drawn, per attempt (default none); "
+                          "the report's gallery shows the failures")
     run.set_defaults(func=cmd_run)
 
-    report = commands.add_parser("report", help="rebuild the tables and a PNG chart of a run folder")
-    report.add_argument("dir")
+    report = commands.add_parser("report", help="rebuild the tables, summary.png and report/index.html of a run "
+                                                "folder")
+    report.add_argument("dir", help="a run folder (it holds manifest.json)")
     report.set_defaults(func=cmd_report)
 
-    reproduce = commands.add_parser("reproduce", help="a paper's grid, laid out as the paper's table")
-    reproduce.add_argument("table", choices=["table5", "table4b"])
+    reproduce = commands.add_parser(
+        "reproduce", help="a paper's grid, laid out as the paper's table: table5 is paper A's Table V (single, "
+                          "clutter5, clutter10 x both grippers x known/unknown), table4b paper B's Table 4 "
+                          "(household150, common and adversarial objects)")
+    reproduce.add_argument("table", choices=["table5", "table4b"], help="table5 (paper A) or table4b (paper B)")
     reproduce.add_argument("--policy", required=True, nargs="+", help="one or more policies: a row each")
-    reproduce.add_argument("--seed", type=int, default=0)
-    reproduce.add_argument("--workers", type=int, default=1)
-    reproduce.add_argument("--backend", default="local", choices=["local", "ray"])
-    reproduce.add_argument("--out")
-    reproduce.add_argument("--resume", action="store_true")
-    reproduce.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE")
+    reproduce.add_argument("--seed", type=int, default=0, help="the sets' seed (default 0)")
+    reproduce.add_argument("--workers", type=_positive, default=1, help="worker processes, at least 1 (default 1)")
+    reproduce.add_argument("--backend", default="local", choices=["local", "ray"],
+                           help="local worker processes or a Ray cluster (default local)")
+    reproduce.add_argument("--out", help="results folder (default results/TABLE-POLICIES)")
+    reproduce.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    reproduce.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE",
+                           help="change one rule of every protocol, e.g. successes_per_object=2 (repeatable)")
     reproduce.set_defaults(func=cmd_reproduce)
 
     commands.add_parser("policies", help="list the registered policies").set_defaults(func=cmd_policies)
+
+    serve = commands.add_parser("serve-policy", help="serve a registered policy to harnesses in other processes "
+                                                     "(HTTP on a local socket; see harness/contract/wire.py)")
+    serve.add_argument("--policy", required=True, help="a registered policy (python -m harness policies)")
+    serve.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0: any free one)")
+    serve.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    serve.add_argument("--policy-option", action="append", default=[], metavar="KEY=VALUE",
+                       help="an option for the policy's constructor (repeatable)")
+    serve.add_argument("--verbose", action="store_true", help="log every request")
+    serve.set_defaults(func=cmd_serve_policy)
 
     grasp = commands.add_parser("grasp", help="one grasp attempt at one object, with an optional video")
     grasp.add_argument("--set", default="known")
@@ -526,11 +604,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="measure scene building, rendering and physics speed")
     bench.add_argument("--out", default="results/bench.json")
     bench.add_argument("--parts", nargs="+", default=["scene", "grasp", "networks"],
-                       choices=["scene", "grasp", "networks", "trial", "ceiling", "scaling", "attempts", "fidelity"],
+                       choices=["scene", "grasp", "networks", "trial", "ceiling", "scaling", "attempts", "fidelity",
+                                "remote"],
                        help="trial: where an attempt's time goes; ceiling: its cost against the oracle's; "
                             "scaling: Ray sets per minute at 1 and 2 workers; attempts: CPU seconds per attempt "
                             "(with --baseline, before and now); fidelity: the same attempts' outcomes before "
-                            "(--baseline) and now")
+                            "(--baseline) and now; remote: a served policy's added wall time per step")
     bench.add_argument("--baseline", metavar="REV",
                        help="a git revision to measure beside this checkout (attempts, fidelity)")
     bench.add_argument("--oracle-table", action="store_true",

@@ -10,10 +10,11 @@ from policies.baselines import HeuristicPolicy, RandomPolicy
 from policies.ceiling import CeilingPolicy
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 from policies.oracle import OraclePolicy
+from policies.remote import RemotePolicy
 
 BUILTIN: dict[str, type[Policy]] = {
     cls.name: cls for cls in (OraclePolicy, CeilingPolicy, RandomPolicy, HeuristicPolicy, AFFGAPolicy, TrianglePolicy,
-                              RectanglePolicy)
+                              RectanglePolicy, RemotePolicy)
 }
 ENTRY_POINT_GROUP = "harness.policies"
 

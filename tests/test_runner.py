@@ -167,7 +167,8 @@ def test_unknown_policy_lists_the_available_ones(capsys):
     from harness.cli import main
 
     assert main(["run", "--protocol", "smoke", "--policy", "nope"]) == 2
-    expected = "unknown policy 'nope'; available: affga, ceiling, heuristic, oracle, random, rectangle, triangle"
+    expected = ("unknown policy 'nope'; available: affga, ceiling, heuristic, oracle, random, rectangle, remote, "
+                "triangle")
     assert expected in capsys.readouterr().err
 
 
@@ -179,3 +180,26 @@ def test_a_local_ray_cluster_gives_the_same_rows_as_local_workers(tmp_path):
     run_campaign(specs, tmp_path / "ray", workers=2, backend="ray", show_progress=False)
     pd.testing.assert_frame_equal(_without_timing(tmp_path / "local" / "trials.csv"),
                                   _without_timing(tmp_path / "ray" / "trials.csv"))
+
+
+def test_a_worker_count_below_one_is_refused(capsys):
+    from harness.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["run", "--protocol", "smoke", "--policy", "random", "--workers", "0"])
+    assert "must be at least 1" in capsys.readouterr().err
+
+
+def test_a_bad_override_blames_the_command_line_not_the_file():
+    from harness.contract.errors import HarnessError
+    from harness.trials import protocols
+
+    with pytest.raises(HarnessError, match=r"^--override successes_per_object=0"):
+        protocols.load("smoke", {"successes_per_object": "0"})
+
+
+def test_the_manifest_records_the_command_as_typed():
+    from harness.trials.campaign import typed_command
+
+    assert typed_command(["/x/harness/__main__.py", "run", "--protocol", "smoke"]) == [
+        "python", "-m", "harness", "run", "--protocol", "smoke"]

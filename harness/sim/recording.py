@@ -52,9 +52,16 @@ class AttemptRecorder:
         return path
 
     def save_strip(self, path: Path) -> Path:
-        """One PNG: the last frame of every phase, left to right."""
-        from PIL import Image
+        """One PNG: the last frame of every phase, left to right, each labelled with its phase."""
+        from PIL import Image, ImageDraw
 
         path.parent.mkdir(parents=True, exist_ok=True)
-        Image.fromarray(np.concatenate(list(self.phase_frames.values()), axis=1)).save(path)
+        frames = []
+        for phase, frame in self.phase_frames.items():
+            image = Image.fromarray(frame)
+            draw = ImageDraw.Draw(image)
+            draw.rectangle([0, 0, 8 + 7 * len(phase), 18], fill=(255, 255, 255))
+            draw.text((4, 4), phase, fill=(0, 0, 0))
+            frames.append(np.asarray(image))
+        Image.fromarray(np.concatenate(frames, axis=1)).save(path)
         return path

@@ -106,6 +106,8 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
 
     if not specs:
         raise HarnessError("nothing to run: no sets")
+    if resume and not (out / "manifest.json").exists():
+        print(f"--resume: {out} holds no run yet (no manifest.json); starting a fresh one", file=sys.stderr)
     check_output_folder(out, resume)
     protocols: dict[str, Protocol] = {s.protocol.name: s.protocol for s in specs}
     set_ids = [s.set_id for s in specs]
@@ -118,7 +120,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
             for name, group in by_policy.items()}
     first = made[specs[0].policy]
     manifest = results.manifest(protocols, set_ids, sorted({s.seed for s in specs}), specs[0].policy,
-                                first.provenance(), sys.argv,
+                                first.provenance(), typed_command(sys.argv),
                                 [note for name, group in by_policy.items() for note in policy_notes(group, made[name])],
                                 any(policy.needs_ground_truth for policy in made.values()))
     if len(made) > 1:  # a table of several policies: each one's own record
@@ -127,6 +129,9 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
                                 for name, policy in made.items()}
     if resume:
         _check_resume(out, manifest)
+    started = time.time()
+    previous = json.loads((out / "manifest.json").read_text()) if resume and (out / "manifest.json").exists() else {}
+    manifest.update(started_at=previous.get("started_at", _stamp(started)), finished=False)
     results.write_manifest(out, manifest)
 
     total = sum(expected_attempts(s) for s in specs)
@@ -163,7 +168,32 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     trials = results.assemble_trials(out, set_ids)
     summary = results.summarize(trials, protocols)
     results.write_summary(out, summary)
+    manifest.update(finished=True, finished_at=_stamp(time.time()),
+                    duration_s=round(time.time() - started + float(previous.get("duration_s", 0.0)), 1))
+    results.write_manifest(out, manifest)
+    write_pictures(out, summary)
     return CampaignResult(out, trials, summary)
+
+
+def _stamp(seconds: float) -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(seconds))
+
+
+def typed_command(argv: list[str]) -> list[str]:
+    """The command as a user types it (``python -m harness ...``), not the path of ``__main__.py``."""
+    if argv and Path(argv[0]).name == "__main__.py" and Path(argv[0]).parent.name == "harness":
+        return ["python", "-m", "harness", *argv[1:]]
+    return list(argv)
+
+
+def write_pictures(out: Path, summary: pd.DataFrame) -> Path | None:
+    """``summary.png`` and the HTML report of a run folder (None if it has no rows yet)."""
+    from harness.trials.report import write_report
+
+    if summary.empty:
+        return None
+    results.chart(summary, out / "summary.png")
+    return write_report(out)
 
 
 def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: str, threads: int | None) -> None:
@@ -201,6 +231,5 @@ def rebuild(out: Path) -> CampaignResult:
     trials = results.assemble_trials(out, manifest["sets"])
     summary = results.summarize(trials, protocols)
     results.write_summary(out, summary)
-    if not summary.empty:
-        results.chart(summary, out / "summary.png")
+    write_pictures(out, summary)
     return CampaignResult(out, trials, summary)

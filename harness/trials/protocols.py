@@ -97,12 +97,16 @@ def parse(text: str, where: str, name: str, overrides: dict[str, str] | None = N
     if unknown:
         raise ProtocolError(f"{where}: unknown field(s) {unknown}; the fields are: {', '.join(_SETTABLE)}")
     values = {key: _coerce(key, value, where) for key, value in data.items()}
-    for key, value in (overrides or {}).items():
+    _check(Protocol(name=name, text=text, source=Path(where), **values), where)  # the file's own faults first
+    if not overrides:
+        return Protocol(name=name, text=text, source=Path(where), **values)
+    for key, value in overrides.items():
         if key not in _SETTABLE or key == "paper_reference":
             raise ProtocolError(f"--override {key}: no such field; the fields are: {', '.join(_SETTABLE)}")
         values[key] = _coerce(key, value, f"--override {key}")
     protocol = Protocol(name=name, text=text, source=Path(where), **values)
-    _check(protocol, where)
+    # A rule the command line broke is the command line's fault, not the file's.
+    _check(protocol, "--override " + ", ".join(f"{k}={v}" for k, v in overrides.items()) + f" (on {where})")
     return protocol
 
 
