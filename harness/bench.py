@@ -396,12 +396,17 @@ def fidelity_figures(baseline: str, seeds: int = 3, piles: int = 20) -> dict:
         if any(p.wait() for p in processes):
             raise RuntimeError("agreement.py failed")
         before, now = (pd.read_csv(outs[label], keep_default_na=False) for label in ("baseline", "now"))
-    both = before.merge(now, on=["case", "set", "gripper", "seed"], suffixes=("_before", "_now"))
+    keys = ["case", "set", "gripper", "seed"]
+    alone = before[before["case"] == "single"].merge(now[now["case"] == "single"], on=[*keys, "object"],
+                                                     suffixes=("_before", "_now"))
+    in_piles = before[before["case"] != "single"].merge(now[now["case"] != "single"], on=keys,
+                                                        suffixes=("_before", "_now"))
     # A 10-object drop is chaotic: where the pile differs to the last bit, the oracle may plan on another
     # object, and the two attempts are not the same attempt.
-    planned_alike = both["object_before"] == both["object_now"]
+    planned_alike = in_piles["object_before"] == in_piles["object_now"]
     differently_planned = int((~planned_alike).sum())
-    both = both[planned_alike].rename(columns={"object_before": "object"}).drop(columns="object_now")
+    in_piles = in_piles[planned_alike].rename(columns={"object_before": "object"}).drop(columns="object_now")
+    both = pd.concat([alone, in_piles], ignore_index=True)
     both["same"] = both["outcome_before"] == both["outcome_now"]
     per_object = both.groupby(["case", "object"])["same"].mean()
     return {

@@ -203,3 +203,15 @@ def test_the_manifest_records_the_command_as_typed():
 
     assert typed_command(["/x/harness/__main__.py", "run", "--protocol", "smoke"]) == [
         "python", "-m", "harness", "run", "--protocol", "smoke"]
+
+
+def test_the_progress_total_expects_the_owed_successes_at_the_rate_seen():
+    from harness.trials import protocols
+    from harness.trials.campaign import estimated_total
+    from harness.trials.runner import SetSpec
+
+    protocol = protocols.load("smoke")  # 2 objects x 2 successes, at most 12 attempts
+    spec = SetSpec(protocol, "random", "three-finger", "known", 0)
+    assert estimated_total([spec], rows=0, successes=0, planned=4) == 4
+    assert estimated_total([spec], rows=10, successes=2, planned=4) == 12  # 2 owed at 20 %: 10 more, capped at 12
+    assert estimated_total([spec], rows=10, successes=4, planned=4) == 10

@@ -75,16 +75,32 @@ def seen_in_training(name: str, provenance: Provenance, groups: list[str]) -> li
     return notes
 
 
-def _count_rows(out: Path, set_ids: list[str]) -> tuple[int, int]:
-    """Rows and successes written so far (the files are flushed per attempt)."""
-    rows = successes = 0
+def _count_rows(out: Path, set_ids: list[str]) -> tuple[int, int, int]:
+    """Steps written so far, and of them the counted steps and the successes, as the tables count them
+    (the files are flushed per attempt)."""
+    import csv
+
+    rows = counted = successes = 0
     for path in results.set_files(out, set_ids):
         if path.exists():
-            with path.open() as stream:
-                lines = stream.read().splitlines()[1:]
-            rows += sum(1 for line in lines if ",invalid,invalid," not in line)  # the headline's steps
-            successes += sum(1 for line in lines if ",success,," in line)
-    return rows, successes
+            with path.open(newline="") as stream:
+                for row in csv.DictReader(stream):
+                    rows += 1
+                    if row.get("counted") == "True":
+                        counted += 1
+                        successes += row.get("credited", "") != ""
+    return rows, counted, successes
+
+
+def estimated_total(specs: list[SetSpec], rows: int, successes: int, planned: int) -> int:
+    """The progress bar's total. Quota sets (paper A's) owe successes, not attempts: the successes still
+    owed, at the success rate seen so far (at least 5 %), after the rows written; other kinds plan their
+    attempts exactly. Never past the sets' attempt caps."""
+    cap = sum(s.protocol.max_attempts for s in specs)
+    if rows < 10 or any(rules_for(s.protocol).kind != "quota" for s in specs):
+        return min(cap, max(planned, rows))
+    owed = max(0, planned - successes)
+    return min(cap, max(rows, round(rows + owed / max(successes / rows, 0.05))))
 
 
 def _check_resume(out: Path, manifest: dict) -> None:
@@ -138,10 +154,11 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     bar = tqdm(total=total, unit="attempt", desc=f"{len(specs)} set(s)", disable=not show_progress)
 
     def refresh() -> None:
-        rows, successes = _count_rows(out, set_ids)
-        bar.total = max(bar.total, rows)
+        rows, counted, successes = _count_rows(out, set_ids)
+        bar.total = estimated_total(specs, rows, successes, total)
         bar.n = rows
-        bar.set_postfix_str(f"success {100 * successes / rows:.1f}% of steps" if rows else "")
+        bar.set_postfix_str(f"headline {100 * successes / counted:.1f}% ({successes} of {counted} counted steps)"
+                            if counted else "")
         bar.refresh()
 
     refresh()
