@@ -453,7 +453,7 @@ def remote_figures(attempts: int = 30, repeats: int = 3) -> dict:
     finally:
         server.terminate()
         server.wait(10)
-    same = all(a.pop("rows").drop(columns="policy").equals(b.pop("rows").drop(columns="policy"))
+    same = all(a.pop("rows").drop(columns=["policy", "set_id"]).equals(b.pop("rows").drop(columns=["policy", "set_id"]))
                for a, b in zip(local, remote, strict=True))
     local_wall = float(np.median([r["wall_seconds_per_step"] for r in local]))
     remote_wall = float(np.median([r["wall_seconds_per_step"] for r in remote]))
@@ -506,6 +506,7 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp"), baseline: str | 
             raise ValueError("--parts fidelity compares against a revision: give --baseline REV")
         fidelity = fidelity_figures(baseline)
         rows = fidelity.pop("rows")
+        out.parent.mkdir(parents=True, exist_ok=True)
         rows.to_csv(out.with_name(out.stem + "_fidelity.csv"), index=False)
         figures["fidelity"] = fidelity
         confusion = pd.crosstab(rows["outcome_before"], rows["outcome_now"], margins=True)

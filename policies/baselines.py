@@ -74,12 +74,13 @@ class HeuristicPolicy(Policy):
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         mask, heights, _ = _object_mask(observation)
-        labels, count = ndimage.label(mask)
+        labels, _ = ndimage.label(mask)
+        sizes = np.bincount(labels.ravel())
         segments = []
-        for label in range(1, count + 1):
+        big = np.nonzero(sizes >= self.min_pixels)[0]
+        for label in big[big > 0]:  # only the segments big enough: depth noise makes thousands of specks
             rows, cols = np.nonzero(labels == label)
-            if len(rows) >= self.min_pixels:
-                segments.append((float(np.nanmax(heights[rows, cols])), rows, cols))
+            segments.append((float(np.nanmax(heights[rows, cols])), rows, cols))
         segments.sort(key=lambda s: -s[0])
         candidates = []
         for rank, (_, rows, cols) in enumerate(segments):
