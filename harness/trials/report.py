@@ -52,8 +52,9 @@ def headline_table(summary: pd.DataFrame, manifest: dict) -> pd.DataFrame:
             "gripper": r.gripper, "M": r.objects_per_scene, "objects": r.group,
             "success % (every step)": f"{100 * r.success_rate:.1f} [{100 * r.ci95_low:.1f}-{100 * r.ci95_high:.1f}]",
             "steps": r.steps, "per executed grasp %": f"{100 * r.executed_success_rate:.1f} (n={r.executed})",
-            "no grasp": r.failures_no_grasp, "short of quota": r.short_of_quota if isinstance(r.short_of_quota, str)
-            else "", "paper %": _paper_number(manifest, r)})
+            "no grasp": getattr(r, "failures_no_grasp", 0),
+            "short of quota": short if isinstance(short := getattr(r, "short_of_quota", ""), str) else "",
+            "paper %": _paper_number(manifest, r)})
     return pd.DataFrame(rows)
 
 
