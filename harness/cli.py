@@ -272,6 +272,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _campaign_options(parser: argparse.ArgumentParser, out_default: str, override: str) -> None:
+    """The options every command that runs sets shares: workers, backend, output folder, resume, overrides."""
+    parser.add_argument("--workers", type=_positive, default=1, help="worker processes, at least 1 (default 1)")
+    parser.add_argument("--backend", default="local", choices=["local", "ray"],
+                        help="local worker processes or a Ray cluster (default local)")
+    parser.add_argument("--out", help=f"results folder (default {out_default})")
+    parser.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    parser.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE",
+                        help=f"{override}, e.g. successes_per_object=2 (repeatable)")
+
+
 def _positive(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -482,13 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="object sets (default: the protocol's groups; python -m harness assets list)")
     run.add_argument("--seed", type=int, default=0, help="the first seed (default 0)")
     run.add_argument("--seeds", type=_positive, default=1, help="how many consecutive seeds, one set each (default 1)")
-    run.add_argument("--workers", type=_positive, default=1, help="worker processes, at least 1 (default 1)")
-    run.add_argument("--backend", default="local", choices=["local", "ray"],
-                     help="local worker processes or a Ray cluster (default local)")
-    run.add_argument("--out", help="results folder (default results/PROTOCOL-POLICY)")
-    run.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
-    run.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE",
-                     help="change one protocol rule, e.g. successes_per_object=2 (repeatable)")
+    _campaign_options(run, "results/PROTOCOL-POLICY", "change one protocol rule")
     run.add_argument("--weights", help="weights of a learned policy (default: its shipped weights)")
     run.add_argument("--precision", choices=["auto", "fp32", "bf16"],
                      help="learned policies' inference precision (default auto: bf16 where the CPU has bf16 units)")
@@ -512,13 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("table", choices=["table5", "table4b"], help="table5 (paper A) or table4b (paper B)")
     reproduce.add_argument("--policy", required=True, nargs="+", help="one or more policies: a row each")
     reproduce.add_argument("--seed", type=int, default=0, help="the sets' seed (default 0)")
-    reproduce.add_argument("--workers", type=_positive, default=1, help="worker processes, at least 1 (default 1)")
-    reproduce.add_argument("--backend", default="local", choices=["local", "ray"],
-                           help="local worker processes or a Ray cluster (default local)")
-    reproduce.add_argument("--out", help="results folder (default results/TABLE-POLICIES)")
-    reproduce.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
-    reproduce.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE",
-                           help="change one rule of every protocol, e.g. successes_per_object=2 (repeatable)")
+    _campaign_options(reproduce, "results/TABLE-POLICIES", "change one rule of every protocol")
     reproduce.set_defaults(func=cmd_reproduce)
 
     commands.add_parser("policies", help="list the registered policies").set_defaults(func=cmd_policies)
