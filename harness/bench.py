@@ -429,6 +429,7 @@ def fidelity_figures(baseline: str, seeds: int = 3, piles: int = 20) -> dict:
 def remote_figures(attempts: int = 30, repeats: int = 3) -> dict:
     """Wall seconds per step of ``heuristic`` in process and served over the wire (a server in another
     process, on this machine), on the same ``single`` set: what the wire adds to a step."""
+    import socket
     import subprocess
     import sys
     import urllib.request
@@ -436,7 +437,9 @@ def remote_figures(attempts: int = 30, repeats: int = 3) -> dict:
     from harness.contract import PolicyError
     from policies.remote import RemotePolicy
 
-    port = 8799
+    with socket.socket() as probe:  # a free port, so a server left running elsewhere cannot answer instead
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
     server = subprocess.Popen([sys.executable, "-m", "harness", "serve-policy", "--policy", "heuristic",
                                "--port", str(port)], stdout=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"

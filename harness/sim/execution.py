@@ -80,8 +80,8 @@ class ExecutionConfig:
     phase_slack: float = 1.0
     """Seconds a motion may take beyond its distance / speed before it is capped."""
     contact_phases: tuple[str, ...] = ("descend", "close")
-    """Phases whose hand contacts are recorded (what a blocked or pushed attempt touched); checking
-    contacts in every tick of lift, carry and release cost 1-2 % of an attempt, for nothing."""
+    """Phases in which the hand can touch things: checked every :attr:`control_dt` and their hand contacts
+    recorded (what a blocked or pushed attempt touched); every other phase runs as one stretch of physics."""
 
 
 @dataclass
@@ -265,7 +265,7 @@ class Executor:
                     until: Callable[[], bool] | None = None) -> bool:
         """Hold the wrist at ``pose`` (x, y, z, yaw) with the fingers closing, ``seconds`` or until ``until``."""
         self.gripper.command_wrist(self.scene.data, np.array([*pose[:4], 0.0, 0.0]))
-        self.gripper.command_close(self.scene.data)
+        self._fingers(None)
         return self._run(phase, seconds, until)
 
     def _hold(self, pose: np.ndarray, index: int) -> bool:

@@ -312,14 +312,9 @@ class Scene:
 
     def top_near(self, xy: Sequence[float] | np.ndarray, radius: float) -> float:
         """Highest point of the objects in play and the bin walls within ``radius`` (plan view) of ``xy``, world z."""
-        half = self.arena.bin_inner / 2
-        walls = self.arena.bin_wall_height if max(abs(float(xy[0])), abs(float(xy[1]))) > half - radius else -np.inf
-        return max(self.arena.floor_z, walls, self._objects_top_near(xy, radius))
-
-    def _objects_top_near(self, xy: Sequence[float] | np.ndarray, radius: float) -> float:
-        """Highest point of the objects in play within ``radius`` (plan view) of ``xy``; -inf if none."""
         x, y = float(xy[0]), float(xy[1])
-        top = -np.inf
+        half = self.arena.bin_inner / 2
+        top = self.arena.bin_wall_height if max(abs(x), abs(y)) > half - radius else self.arena.floor_z
         for index in self.active:
             position = self.data.xpos[self.body_ids[index]]
             if math.hypot(position[0] - x, position[1] - y) > radius + self.radii[index]:
