@@ -337,9 +337,12 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
     from harness.learning import dataset
 
     spec = dataset.DatasetSpec(args.set, args.scenes, args.seed, args.min_objects, args.max_objects, args.gripper,
-                               args.evaluation_only)
+                               args.evaluation_only, args.verify)
+    if args.verify < 0:
+        raise HarnessError(f"--verify takes a number of rehearsals per object (at least 1), got {args.verify}")
     command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["dataset"] else ""
-    manifest = dataset.generate(spec, Path(args.out), args.workers, command)
+    settings = dataset.LabelSettings.first() if args.first_labeller else dataset.LabelSettings()
+    manifest = dataset.generate(spec, Path(args.out), args.workers, command, settings)
     if args.text:
         for path in dataset.scene_files(Path(args.out)):
             lines = dataset.load_sample(path).labels.text_lines()
@@ -347,6 +350,9 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
     failed = manifest["failed_scenes"]
     print(f"{manifest['stored_scenes']} scenes in {args.out}/scenes ({len(failed)} failed to settle, listed in "
           f"{args.out}/dataset.json); held out for validation: {manifest['held_out']}")
+    if "rehearsals" in manifest:
+        outcomes = ", ".join(f"{k} {v}" for k, v in manifest["rehearsals"].items())
+        print(f"labels verified in physics: {outcomes}")
     return 0
 
 
@@ -366,7 +372,7 @@ def cmd_dataset_show(args: argparse.Namespace) -> int:
 def cmd_dataset_precision(args: argparse.Namespace) -> int:
     from harness.learning.label_precision import measure, summarize
 
-    rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed)
+    rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed, args.verify)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows.to_csv(out, index=False)
@@ -382,11 +388,14 @@ def cmd_train(args: argparse.Namespace) -> int:
         "backbone": args.backbone, "channels": args.channels, "epochs": args.epochs, "batch_size": args.batch_size,
         "learning_rate": args.lr, "crop": args.crop, "seed": args.seed, "max_scenes": args.max_scenes,
         "threads": args.threads, "confidence_pos_weight": args.pos_weight,
-        "precision": args.precision}.items() if v is not None})
+        "precision": args.precision, "select_by": args.select_by, "physics_steps": args.physics_steps,
+        "loss_weights": tuple(args.loss_weights) if args.loss_weights else None}.items() if v is not None})
     out = Path(args.out or f"results/train-{args.policy}")
     command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else ""
     card = train(recipe, Path(args.data), out, resume=args.resume, command=command)
-    print(f"best epoch {card['epoch']}: held-out top-1 correct {100 * card['val_metric']:.1f} %; weights "
+    physics = (f", physics check {100 * card['physics']['headline']:.1f} % of {card['physics']['steps']} steps"
+               if card.get("physics") else "")
+    print(f"kept epoch {card['epoch']}: held-out top-1 correct {100 * card['val_metric']:.1f} %{physics}; weights "
           f"{out}/{args.policy}.pt with its card {out}/{args.policy}.card.json, curve {out}/training_curve.png")
     return 0
 
@@ -555,6 +564,12 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--gripper", default="three-finger", help="the hand the labels are checked against")
     generate.add_argument("--evaluation-only", action="store_true",
                           help="allow a set with unknown objects; the training command refuses the result")
+    generate.add_argument("--verify", type=int, nargs="?", const=2, default=0, metavar="PROBES",
+                          help="rehearse PROBES (default 2) labelled grasps per object in physics and keep only "
+                               "the labels whose nearest rehearsal succeeded")
+    generate.add_argument("--first-labeller", action="store_true",
+                          help="label as the first shipped weights' data was labelled: no width tolerance, "
+                               "the conversion checked from the middle of each labelled band only")
     generate.add_argument("--text", action="store_true",
                           help="also write each scene's labels in the released text format")
     generate.set_defaults(func=cmd_dataset_generate)
@@ -571,6 +586,9 @@ def build_parser() -> argparse.ArgumentParser:
     precision.add_argument("--per-scene", type=int, default=4)
     precision.add_argument("--gripper", default="three-finger")
     precision.add_argument("--seed", type=int, default=0)
+    precision.add_argument("--verify", type=int, nargs="?", const=2, default=0, metavar="PROBES",
+                           help="verify the labels as `dataset generate --verify` does, then execute labels "
+                                "other than the rehearsed ones")
     precision.add_argument("--out", default="results/label_precision.csv")
     precision.set_defaults(func=cmd_dataset_precision)
 
@@ -588,6 +606,10 @@ def build_parser() -> argparse.ArgumentParser:
     training.add_argument("--max-scenes", type=int, help="use only this many training scenes")
     training.add_argument("--threads", type=int)
     training.add_argument("--precision", choices=["auto", "fp32", "bf16"])
+    training.add_argument("--loss-weights", type=float, nargs=3, metavar=("CONFIDENCE", "ANGLE", "WIDTH"))
+    training.add_argument("--select-by", choices=["physics", "image"],
+                          help="keep the epoch with the best physics check (default) or image metric")
+    training.add_argument("--physics-steps", type=int, help="steps per protocol of the physics check (default 40)")
     training.add_argument("--seed", type=int)
     training.add_argument("--resume", action="store_true")
     training.set_defaults(func=cmd_train)

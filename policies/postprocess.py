@@ -38,12 +38,14 @@ def bin_to_angle(index: int, bins: int) -> float:
 
 def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                   min_distance: int = 2, limit: int = 1000) -> list[OAR]:
+                   min_distance: int = 2, limit: int | None = None) -> list[OAR]:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW, angles KxHxW, width HxW in [0, 1]) -> OARs.
 
     ``mode="all"``: every pixel above the threshold is an OAR-model, best first, as paper A's eq. 11
     maximises Q over all of them subject to the jaw-height test (a local maximum alone fails
-    whenever its one width puts a jaw on the object).
+    whenever its one width puts a jaw on the object). No cap by default: with the 1,000 most confident
+    pixels only, a confident object whose widths all fail hid every other object's grasps, and the
+    main job counted 285 of 690 steps as no grasp instead of 115.
     """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
@@ -59,7 +61,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
 
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                         base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                        min_distance: int = 2, limit: int = 1000) -> list[Triangle]:
+                        min_distance: int = 2, limit: int | None = None) -> list[Triangle]:
     """Triangle-network maps (grasp-class probability, angle sigmoids, width) -> triangles.
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies

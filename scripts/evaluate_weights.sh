@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
-# The acceptance figures of the shipped weights: the detection metric on held-out scenes, and success
-# rates in physics against the oracle and the heuristic on the same seeds (reduced quota: QUOTA
-# successes per object instead of the papers' 10). Results under results/eval/.
+# The acceptance figures of the shipped weights: the detection metric on every held-out scene of the
+# training data and on scenes of the test objects, and success rates in physics against the oracle and
+# the heuristic on the same seeds (reduced quota: QUOTA successes per object instead of the papers' 10).
+# Results under results/eval/; the evaluation scenes are made here (test objects may not be trained on).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 QUOTA=${QUOTA:-3}
 mkdir -p results/eval
+for set in known unknown; do
+  [ -f "data/eval_$set/dataset.json" ] && [ -d "data/eval_$set/scenes" ] ||
+    $PY -m harness dataset generate --set $set --scenes 150 --seed 1 --out data/eval_$set --workers 2 --evaluation-only
+done
 for net in affga triangle rectangle; do
-  for data in "data/train --split val" "data/eval_known" "data/eval_unknown"; do
+  for data in "data/train-verified --split val" "data/eval_known" "data/eval_unknown"; do
     $PY -m harness evaluate --policy $net --data $data | tee -a results/eval/detection.txt
   done
 done

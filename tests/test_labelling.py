@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -56,11 +57,28 @@ def test_a_free_bar_gets_symmetric_labels_across_it_along_its_axis():
     along = np.abs(labels.cols - INTRINSICS.cx) * metres_per_px
     assert across.max() <= 0.005 + metres_per_px  # the region is at most L = 1 cm wide
     assert along.max() <= 0.03 + 2 * metres_per_px
-    # The chord, plus the region's width and two pixels each side, so jaws land beside the bar from anywhere in it.
-    assert np.allclose(labels.width_px * metres_per_px, 0.02 + 0.01 + 4 * metres_per_px, atol=0.003)
+    # The chord, plus the region's width and two pixels each side, so jaws land beside the bar from anywhere in it,
+    # widened by the tolerance for a network's width error.
+    padded = 0.02 + 0.01 + 4 * metres_per_px
+    assert np.allclose(labels.width_px * metres_per_px, padded * (1 + LabelSettings().width_tolerance), atol=0.003)
+    first = label_observation(observation, segmentation, JAWS, FLOOR_Z, LabelSettings.first())
+    assert np.allclose(first.width_px * metres_per_px, padded, atol=0.003)
     for row in range(len(labels)):
         assert labels.angles[row].sum() == 2
         assert labels.angles[row, angle_bin(labels.theta[row])]
+
+
+def test_a_band_whose_edge_would_put_a_jaw_on_a_neighbour_is_not_labelled():
+    # A post 6 mm beyond the bar's side: a jaw's footprint clears it from the middle of the bands
+    # beside it, not from their far edges, 5 mm further out.
+    bar = (-0.04, 0.04, -0.01, 0.01, 0.03)
+    middle_only = replace(LabelSettings(), band_edges=False)
+    observation, segmentation = _world([bar])
+    assert len(label_observation(observation, segmentation, JAWS, FLOOR_Z)) == len(
+        label_observation(observation, segmentation, JAWS, FLOOR_Z, middle_only))
+    observation, segmentation = _world([bar, (-0.005, 0.005, 0.016, 0.026, 0.05)])
+    checked = label_observation(observation, segmentation, JAWS, FLOOR_Z)
+    assert 0 < len(checked) < len(label_observation(observation, segmentation, JAWS, FLOOR_Z, middle_only))
 
 
 def test_a_neighbour_on_one_side_makes_a_one_way_label_pointing_at_it():

@@ -75,6 +75,16 @@ def test_every_pixel_above_the_threshold_is_a_candidate_best_first():
         oar_candidates(confidence, angles, widths, 200.0, 8, 20, mode="best")
 
 
+def test_every_pixel_above_the_threshold_means_all_of_them_not_the_first_thousand():
+    # Eq. 11 maximises Q over every pixel with Q > 0.5: the least confident object's pixels count too.
+    confidence = np.full((64, 64), 0.9)
+    confidence[60:, 60:] = 0.6
+    angles, widths = np.zeros((120, 64, 64)), np.full((64, 64), 0.1)
+    candidates = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0)
+    assert len(candidates) == 64 * 64
+    assert (candidates[-1].x, candidates[-1].y) == (63.0, 63.0)
+
+
 def test_angle_bins_wrap_at_0_and_2pi():
     assert bin_to_angle(0, 120) == 0.0
     assert bin_to_angle(119, 120) == pytest.approx(2 * math.pi * 119 / 120)

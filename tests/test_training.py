@@ -12,7 +12,7 @@ from harness.contract import HarnessError, ImageGrasp
 from harness.learning import dataset
 from harness.learning.labelling import ANGLE_BINS, ONE_WAY, SYMMETRIC, GraspLabels, angle_bin
 from harness.learning.metrics import grasp_correct, jaccard, rectangle_polygon
-from harness.learning.training import Recipe, Warp, random_warp, train, warp_image, warp_labels
+from harness.learning.training import History, Recipe, Warp, random_warp, train, warp_image, warp_labels
 
 
 def _labels(points, theta: float, width: float = 40.0, kind: int = ONE_WAY) -> GraspLabels:
@@ -130,7 +130,7 @@ def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_datas
         raise AssertionError("training built a physics scene; it must read the dataset's stored jaws")
 
     monkeypatch.setattr(Scene, "__init__", no_scene)
-    recipe = Recipe("rectangle", epochs=1, batch_size=2, crop=96, threads=1)
+    recipe = Recipe("rectangle", epochs=1, batch_size=2, crop=96, threads=1, select_by="image")
     out = tmp_path / "run"
     card = train(recipe, tiny_dataset, out, command="python -m harness train ...", progress=False)
     assert card["epoch"] == 1 and card["data_command"] == "test" and card["train_scenes"] == 9
@@ -140,10 +140,36 @@ def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_datas
     with pytest.raises(HarnessError, match="already holds a training run"):
         train(recipe, tiny_dataset, out, progress=False)
     with pytest.raises(HarnessError, match="another recipe"):
-        train(Recipe("rectangle", epochs=2, batch_size=4, crop=96), tiny_dataset, out, resume=True, progress=False)
-    longer = Recipe("rectangle", epochs=2, batch_size=2, crop=96, threads=1)
+        train(Recipe("rectangle", epochs=2, batch_size=4, crop=96, select_by="image"), tiny_dataset, out, resume=True,
+              progress=False)
+    longer = Recipe("rectangle", epochs=2, batch_size=2, crop=96, threads=1, select_by="image")
     card = train(longer, tiny_dataset, out, resume=True, progress=False)
     assert [e["epoch"] for e in card["history"]] == [1, 2]
+
+
+@pytest.mark.slow
+def test_the_kept_epoch_is_the_one_the_physics_check_rates_best(tiny_dataset, tmp_path):
+    recipe = Recipe("rectangle", epochs=2, batch_size=2, crop=96, threads=1, physics_steps=2)
+    out = tmp_path / "run"
+    card = train(recipe, tiny_dataset, out, progress=False)
+    history = card["history"]
+    assert [e["physics"]["steps"] for e in history] == [4, 4]  # single and clutter5, two steps each
+    best = max(history, key=lambda e: (e["physics"]["headline"], -e["val_loss"]))
+    assert card["epoch"] == best["epoch"] and card["physics"] == best["physics"]
+    assert "'train' objects" in card["selected_by"] and "seed 100" in card["selected_by"]
+    rows = list((out / "physics" / "epoch-2" / "sets").glob("*.csv"))
+    assert sorted(r.name for r in rows) == ["clutter5-rectangle-parallel-train-m5-s100.csv",
+                                            "single-rectangle-parallel-train-m1-s100.csv"]
+
+
+def test_history_keeps_the_best_physics_epoch_and_breaks_ties_by_held_out_loss():
+    epochs = [{"epoch": 1, "val_metric": 0.9, "val_loss": 1.0, "physics": {"headline": 0.5}},
+              {"epoch": 2, "val_metric": 0.2, "val_loss": 0.9, "physics": {"headline": 0.7}},
+              {"epoch": 3, "val_metric": 0.3, "val_loss": 0.8, "physics": {"headline": 0.7}}]
+    assert History(epochs).best["epoch"] == 3
+    assert History(epochs, "image").best["epoch"] == 1
+    with pytest.raises(HarnessError, match="select-by"):
+        Recipe("affga", select_by="loss")
 
 
 @pytest.mark.parametrize("kind", ["affga", "triangle"])

@@ -7,15 +7,17 @@ over workers, interrupted and resumed, and every tenth scene (``k % 10 == 9``) i
 validation. Training data must share no YCB family with ``unknown`` (``train``, or ``train_household``
 for paper B's replay): a set holding an ``unknown`` object or a sibling of one (``065-b`` and ``065-a``
 are one family) can be generated for evaluation only, and the training command refuses it, so that
-paper A's novel objects stay novel. Scene streams: :data:`harness.seeding.TRAINING`.
+paper A's novel objects stay novel. With ``verify_probes`` the labels are also rehearsed in physics
+(:mod:`harness.learning.verification`). Scene streams: :data:`harness.seeding.TRAINING`.
 """
 
 from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from concurrent.futures import as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +76,9 @@ class DatasetSpec:
     gripper: str = "three-finger"
     """The hand whose jaws the labels are checked against."""
     evaluation_only: bool = False
+    verify_probes: int = 0
+    """Labelled grasps rehearsed in physics per object (:mod:`harness.learning.verification`); 0 keeps
+    the geometric labels as they are."""
 
 
 @dataclass
@@ -85,6 +90,8 @@ class Sample:
     labels: GraspLabels
     objects: list[str]
     index: int
+    rehearsals: Counter = field(default_factory=Counter)
+    """Outcomes of the verifying rehearsals (empty for geometric labels; not stored with the scene)."""
 
 
 def scene_path(root: Path, index: int) -> Path:
@@ -130,12 +137,23 @@ def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = L
 
     rng = seeding.stream(seeding.TRAINING, spec.seed, index)
     count = int(rng.integers(spec.min_objects, spec.max_objects + 1))
-    with build_world(sample_specs(spec.set_name, count, rng), rng=rng) as world:
+    # The hand is in the world only to rehearse; parked, it is out of the camera's view.
+    hand = spec.gripper if spec.verify_probes else None
+    with build_world(sample_specs(spec.set_name, count, rng), hand, rng=rng) as world:
         observation = world.camera.observe()
         segmentation = world.camera.segmentation()
-    scene = world.scene
-    labels = label_observation(observation, segmentation, jaw_geometry(spec.gripper), scene.arena.floor_z, settings)
-    return Sample(observation, segmentation, labels, [a.name for a in scene.objects], index)
+        scene = world.scene
+        jaws = jaw_geometry(spec.gripper)
+        labels = label_observation(observation, segmentation, jaws, scene.arena.floor_z, settings)
+        rehearsals: Counter = Counter()
+        if spec.verify_probes:
+            from harness.learning.verification import verify_labels
+
+            assert world.executor is not None  # a world built with a gripper has one
+            verified = verify_labels(labels, observation, segmentation, world.executor, jaws, scene.arena.floor_z,
+                                     spec.verify_probes)
+            labels, rehearsals = verified.labels, verified.outcomes
+    return Sample(observation, segmentation, labels, [a.name for a in scene.objects], index, rehearsals)
 
 
 def save_sample(sample: Sample, path: Path) -> None:
@@ -169,36 +187,40 @@ def load_sample(path: Path) -> Sample:
         raise HarnessError(f"{path} is not a readable dataset scene ({exc}); delete it and run generate again") from exc
 
 
-def _generate_chunk(spec: DatasetSpec, root: str, indices: list[int]) -> list[tuple[int, int, str]]:
-    done = []
+def _generate_chunk(spec: DatasetSpec, root: str, indices: list[int],
+                    settings: LabelSettings) -> list[tuple[int, Counter, str]]:
+    """(index, verifying rehearsals' outcomes, error) per scene."""
+    done: list[tuple[int, Counter, str]] = []
     for index in indices:
         path = scene_path(Path(root), index)
         try:
-            sample = make_scene_sample(spec, index)
+            sample = make_scene_sample(spec, index, settings)
         except HarnessError as exc:
-            done.append((index, -1, str(exc)))
+            done.append((index, Counter(), str(exc)))
             continue
         save_sample(sample, path)
-        done.append((index, len(sample.labels), ""))
+        done.append((index, sample.rehearsals, ""))
     return done
 
 
-def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "") -> dict:
+def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "",
+             settings: LabelSettings = LabelSettings()) -> dict:
     """Generate the scenes not yet on disk; return the manifest."""
     from tqdm import tqdm
 
     _check_spec(spec)
     root = Path(root)
     manifest_path = root / MANIFEST
+    previous: dict[str, Any] = {}
     if manifest_path.exists():
         previous = json.loads(manifest_path.read_text())
         same_spec = previous.get("spec", {}) | {"scenes": spec.scenes} == asdict(spec)
-        if not same_spec or previous.get("labeller") != asdict(LabelSettings()):
+        if not same_spec or previous.get("labeller") != asdict(settings):
             raise HarnessError(f"{root} holds a dataset made with other settings ({previous.get('spec')}, labeller "
                                f"{previous.get('labeller')}); use a new --out folder")
     root.mkdir(parents=True, exist_ok=True)
     jaws = jaw_geometry(spec.gripper)
-    manifest: dict[str, Any] = {"spec": asdict(spec), "labeller": asdict(LabelSettings()), "command": command,
+    manifest: dict[str, Any] = {"spec": asdict(spec), "labeller": asdict(settings), "command": command,
                 "held_out": f"scene index % {HELD_OUT_EVERY} == {HELD_OUT_EVERY - 1}",
                 "purpose": "evaluation" if spec.evaluation_only else "training",
                 "jaws": {"file": JAWS, **{name: getattr(jaws, name) for name in JawGeometry.SCALAR_FIELDS},
@@ -208,22 +230,27 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "")
     atomic_write(root / JAWS, lambda stream: np.savez(stream, **arrays))
     todo = [k for k in range(spec.scenes) if not scene_path(root, k).exists()]
     failures = {}
+    rehearsals: Counter = Counter(previous.get("rehearsals", {}))
     chunks = [todo[i:i + 10] for i in range(0, len(todo), 10)]
     with tqdm(total=len(todo), desc="scenes", unit="scene") as bar:
         def record(results):
-            for index, _count, error in results:
+            for index, outcomes, error in results:
                 if error:
                     failures[index] = error
+                rehearsals.update(outcomes)
                 bar.update()
 
         if workers <= 1:
             for chunk in chunks:
-                record(_generate_chunk(spec, str(root), chunk))
+                record(_generate_chunk(spec, str(root), chunk, settings))
         else:
             with worker_pool(workers) as pool:
-                for future in as_completed([pool.submit(_generate_chunk, spec, str(root), c) for c in chunks if c]):
+                for future in as_completed([pool.submit(_generate_chunk, spec, str(root), c, settings)
+                                            for c in chunks if c]):
                     record(future.result())
     manifest["failed_scenes"] = {str(k): v for k, v in sorted(failures.items())}
+    if spec.verify_probes:
+        manifest["rehearsals"] = dict(rehearsals.most_common())
     manifest["stored_scenes"] = len(list((root / "scenes").glob("scene_*.npz"))) if (root / "scenes").exists() else 0
     atomic_write(manifest_path, json.dumps(manifest, indent=2))
     return manifest

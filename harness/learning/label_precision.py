@@ -4,7 +4,10 @@ Each scene is built as the dataset builds it (the same training-scene stream, de
 that the labels measured are those of the data; with the hand added), labelled, and
 for ``per_scene`` of its labelled objects one labelled pixel and one of its admissible angles is
 drawn at random and executed from the same saved physics state. A label succeeds when exactly
-its own object reaches the receptacle.
+its own object reaches the receptacle. With ``verify_probes`` the labels are first verified in
+physics as ``dataset generate --verify`` verifies them, and the pixel executed is never one of the
+rehearsed probes: the precision is measured on held-out executions, not on the rehearsals that made
+the labels.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from harness.learning.labelling import KIND_NAMES, SYMMETRIC, bin_centres
 from harness.sim import assets
 
 
-def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "three-finger", seed: int = 0):
+def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "three-finger", seed: int = 0,
+            verify_probes: int = 0):
     import pandas as pd
     from tqdm import tqdm
 
@@ -45,11 +49,21 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
             segmentation = world.camera.segmentation()
         jaws = world.gripper.jaws()
         labels = label_observation(observation, segmentation, jaws, scene.arena.floor_z)
+        drawable = np.ones(len(labels), bool)
+        if verify_probes:
+            from harness.learning.verification import verify_labels
+
+            verified = verify_labels(labels, observation, segmentation, executor, jaws, scene.arena.floor_z,
+                                     verify_probes)
+            drawable[verified.probes] = False
+            labels, drawable = verified.labels, drawable[verified.kept]
         state = scene.save_state()
         heights = surface_heights(observation)
         objects = np.unique(labels.object_index)
         for obj in rng.permutation(objects)[:per_scene]:
-            choices = np.nonzero(labels.object_index == obj)[0]
+            choices = np.nonzero((labels.object_index == obj) & drawable)[0]
+            if not choices.size:
+                continue
             row = int(rng.choice(choices))
             thetas = bin_centres()[labels.angles[row]]
             theta = float(labels.theta[row]) if labels.kind[row] != 0 else float(rng.choice(thetas))

@@ -3,10 +3,11 @@
 For every object in view the labeller takes the part of it the descending fingers meet (its
 pixels above the pads' lowest point at the deepest grasp the harness would try), finds the
 narrowest direction across it through its centre, and walks the part's central axis, which runs
-across that direction. At each step along the axis the chord across the part gives the grasp
-width; the two arrow directions are tried with the harness's own image-to-world conversion
-(eq. 11, the jaw footprints, the palm), which is paper A's free-space rule with s_th = d2: both
-pass -> a symmetric label, one passes -> a one-way label whose arrow points at the d1 jaw (the side
+across that direction. At each step along the axis the chord across the part, padded so that the
+jaws land beside it and widened by ``width_tolerance``, gives the grasp width; the two arrow
+directions are tried with the harness's own image-to-world conversion (eq. 11, the jaw footprints,
+the palm), which is paper A's free-space rule with s_th = d2, from the middle and both edges of the
+region: both pass -> a symmetric label, one passes -> a one-way label whose arrow points at the d1 jaw (the side
 with less room), none -> no label there; when nothing across the narrowest direction converts, the
 next narrowest directions are tried. Round parts (all chords through the centre within
 ``round_ratio``) get an any-angle label at their centre if every direction converts. The grasp
@@ -50,6 +51,19 @@ class LabelSettings:
     """Added to each side of the chord, so that the jaw points land beside the part. The region's
     half width is added too, so that from anywhere in the region both jaws land beside it."""
     min_part_px: int = 30
+    width_tolerance: float = 0.15
+    """The width label is the padded chord times (1 + this), and a label is kept only where the grasp
+    converts at both widths: a network whose width comes out that much short (one pixel in ten of the
+    first shipped AFFGA-Net: predicted / label 0.79) still proposes a width the conversion accepts."""
+    band_edges: bool = True
+    """Check the conversion from both edges of a step's band across the axis too, not only from its
+    middle: every pixel of the band is labelled, and from an edge a jaw's footprint can reach a
+    neighbour (label precision 90.5 % -> 97.6 % on the same 42 verified labels)."""
+
+    @classmethod
+    def first(cls) -> LabelSettings:
+        """The labeller that made the first shipped weights' data."""
+        return cls(width_tolerance=0.0, band_edges=False)
 
 
 def angle_bin(theta: float | np.floating, bins: int = ANGLE_BINS) -> int:
@@ -102,6 +116,11 @@ class GraspLabels:
         angles = np.unpackbits(arrays["label_angles"], axis=1, count=bins).astype(bool)
         return cls(arrays["label_rows"], arrays["label_cols"], angles, arrays["label_width_px"], arrays["label_kind"],
                    arrays["label_theta"], arrays["label_object"])
+
+    def select(self, keep: np.ndarray) -> GraspLabels:
+        """The rows where ``keep`` (a bool per row) is True."""
+        return GraspLabels(*(getattr(self, name)[keep] for name in
+                             ("rows", "cols", "angles", "width_px", "kind", "theta", "object_index")))
 
     def index_map(self, shape: tuple[int, int]) -> np.ndarray:
         """(H, W) int: the label row at each pixel, -1 where none."""
@@ -159,8 +178,10 @@ def _label_object(observation: Observation, mask: np.ndarray, index: int, height
     metres_per_px = float(np.median(observation.depth[mask])) / observation.intrinsics.fx
 
     def try_grasp(u: float, v: float, theta: float, width_px: float) -> bool:
-        grasp = ImageGrasp(float(u), float(v), float(theta), float(width_px))
-        return image_to_world(grasp, observation, jaws, floor_z, conversion, heights).ok
+        """Both the label's width and the padded chord it was widened from convert."""
+        return all(image_to_world(ImageGrasp(float(u), float(v), float(theta), float(w)), observation, jaws, floor_z,
+                                  conversion, heights).ok
+                   for w in {width_px, width_px / (1 + settings.width_tolerance)})
 
     angles = np.pi * np.arange(settings.directions) / settings.directions
     chords = np.array([_chord(points, centre, a)[0] for a in angles])
@@ -171,7 +192,7 @@ def _label_object(observation: Observation, mask: np.ndarray, index: int, height
     half_region = settings.region_width_m / metres_per_px / 2
 
     if valid.all() and chords.max() / chords.min() < settings.round_ratio:
-        width = float(chords.max()) + 1 + 2 * (settings.width_pad_px + half_region)
+        width = (float(chords.max()) + 1 + 2 * (settings.width_pad_px + half_region)) * (1 + settings.width_tolerance)
         thetas = 2 * np.pi * np.arange(settings.round_directions) / settings.round_directions
         if all(try_grasp(centre[0], centre[1], t, width) for t in thetas):
             near = np.linalg.norm(points - centre, axis=1) <= half_region
@@ -209,9 +230,12 @@ def _walk_axis(points, rows, cols, centre, angle, index, metres_per_px, half_reg
         if on_line.sum() < 2:
             continue
         low, high = float(s[on_line].min()), float(s[on_line].max())
-        width = high - low + 1 + 2 * (settings.width_pad_px + half_region)
+        width = (high - low + 1 + 2 * (settings.width_pad_px + half_region)) * (1 + settings.width_tolerance)
         mid = centre + across * (low + high) / 2 + along * t0
-        ok = [try_grasp(mid[0], mid[1], angle, width), try_grasp(mid[0], mid[1], angle + np.pi, width)]
+        # The band's pixels lie up to half the region's width to either side of ``mid``: all must convert.
+        band_points = ((mid, mid + across * half_region, mid - across * half_region) if settings.band_edges
+                       else (mid,))
+        ok = [all(try_grasp(p[0], p[1], a, width) for p in band_points) for a in (angle, angle + np.pi)]
         if not any(ok):
             continue
         band = (np.abs(t - t0) <= settings.step_px / 2) & (np.abs(s - (low + high) / 2) <= half_region)

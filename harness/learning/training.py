@@ -3,9 +3,10 @@
 The recipe follows the papers (losses, Adam with step decay, batch 8, the augmentations of
 AFFGA-Net's code) at a size a CPU trains in minutes: the compact backbone, training crops
 smaller than the inference crop (the networks are fully convolutional) and few epochs. Each
-epoch ends with a checkpoint (``--resume`` continues from it), the validation metric on the
-held-out scenes and a training-curve PNG; the best epoch is saved as a policy checkpoint with
-its card (see :mod:`policies.learned`).
+epoch ends with a checkpoint (``--resume`` continues from it), the image metric on every held-out
+scene, a physics check of trials on training objects (:mod:`harness.learning.selection`) and a
+training-curve PNG; the epoch the physics check rates best (or, with ``select_by="image"``, the image
+metric) is saved as a policy checkpoint with its card (see :mod:`policies.learned`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 from harness.contract import ANGLE_BINS, HarnessError
 from harness.files import atomic_write
 from harness.learning.labelling import GraspLabels, bin_centres
+from harness.learning.selection import PhysicsCheck, physics_check
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 
 WIDTH_SCALE = {policy.kind: policy.width_scale for policy in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}
@@ -64,11 +66,18 @@ class Recipe:
     seed: int = 0
     max_scenes: int | None = None
     threads: int | None = None
+    select_by: str = "physics"
+    """Which epoch is kept: the best headline rate of the physics check (``physics``) or the best image
+    metric (``image``, the first shipped weights' rule)."""
+    physics_steps: int = 40
+    """Steps per protocol of the physics check."""
 
     def __post_init__(self) -> None:
         if self.network not in WIDTH_SCALE:
             raise HarnessError(f"unknown network {self.network!r}; available: {', '.join(WIDTH_SCALE)}")
-        for name in ("epochs", "batch_size", "crop"):
+        if self.select_by not in ("physics", "image"):
+            raise HarnessError(f"--select-by must be physics or image, got {self.select_by!r}")
+        for name in ("epochs", "batch_size", "crop", "physics_steps"):
             if getattr(self, name) < 1:
                 raise HarnessError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
 
@@ -258,9 +267,13 @@ def loss_terms(network: str, outputs, target, recipe: Recipe) -> dict:
 @dataclass
 class History:
     epochs: list[dict] = field(default_factory=list)
+    select_by: str = "physics"
 
     @property
     def best(self) -> dict | None:
+        """The kept epoch; ties go to the lower held-out loss."""
+        if self.select_by == "physics":
+            return max(self.epochs, key=lambda e: (e["physics"]["headline"], -e["val_loss"]), default=None)
         return max(self.epochs, key=lambda e: (e["val_metric"], -e["val_loss"]), default=None)
 
 
@@ -269,9 +282,12 @@ def _card(recipe: Recipe, data: Path, manifest: dict, history: History, epoch: d
     return {"network": recipe.network, "recipe": asdict(recipe), "training_command": command,
             "data": str(data), "data_command": manifest.get("command", ""), "data_spec": manifest.get("spec", {}),
             "train_scenes": train_scenes, "val_scenes": val_scenes, "epoch": epoch["epoch"],
+            "selected_by": (PhysicsCheck(steps=recipe.physics_steps).describe() if recipe.select_by == "physics"
+                            else "the image metric"),
+            "physics": epoch.get("physics"),
             "val_metric": epoch["val_metric"],
             "val_metric_name": "top-1 grasp correct (Cornell-style: angle <= 30 deg, "
-                               "Jaccard >= 0.25) on held-out scenes",
+                               "Jaccard >= 0.25) on every held-out scene",
             "history": history.epochs}
 
 
@@ -314,7 +330,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     step_epochs = max(1, recipe.epochs // (recipe.lr_halvings + 1))
     scheduler = torch.optim.lr_scheduler.MultiStepLR(
         optimiser, [step_epochs * k for k in range(1, recipe.lr_halvings + 1)], gamma=0.5)
-    history, start = History(), 0
+    history, start = History(select_by=recipe.select_by), 0
     if resume:
         state = torch.load(state_path, map_location=device, weights_only=False)
         # Only the number of epochs may change on resume (to train a run longer).
@@ -325,7 +341,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         network.load_state_dict(state["network"])
         optimiser.load_state_dict(state["optimiser"])
         scheduler.load_state_dict(state["scheduler"])
-        history, start = History(state["history"]), state["epoch"] + 1
+        history, start = History(state["history"], recipe.select_by), state["epoch"] + 1
         torch.set_rng_state(state["torch_rng"])
     crops = SceneCrops(train_files, recipe, train=True)
     # SceneCrops is a map-style dataset (__len__, __getitem__) without subclassing torch's Dataset.
@@ -356,15 +372,23 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
             bar.set_postfix(loss=f"{loss.item():.4f}")
         scheduler.step()
         network.eval()
+        seconds = time.perf_counter() - began
         metric, val_loss = validate(network, recipe, val_files, jaws, device)
         record = {"epoch": epoch + 1, "train_loss": sum(totals.values()) / max(1, batches),
                   "train_terms": {k: v / max(1, batches) for k, v in totals.items()}, "val_loss": val_loss,
-                  "val_metric": metric, "lr": optimiser.param_groups[0]["lr"], "seconds": time.perf_counter() - began,
+                  "val_metric": metric, "lr": optimiser.param_groups[0]["lr"], "seconds": seconds,
                   "precision": precision}
+        if recipe.select_by == "physics":
+            gripper = "parallel" if recipe.network == "rectangle" else "three-finger"
+            record["physics"] = physics_check(recipe.network, network, device, gripper,
+                                              out / "physics" / f"epoch-{epoch + 1}",
+                                              PhysicsCheck(steps=recipe.physics_steps))
         history.epochs.append(record)
         if progress:
+            physics = (f", physics check {100 * record['physics']['headline']:.1f} % of "
+                       f"{record['physics']['steps']} steps" if "physics" in record else "")
             print(f"epoch {epoch + 1}: train loss {record['train_loss']:.4f}, val loss {val_loss:.4f}, "
-                  f"val top-1 correct {100 * metric:.1f} % ({record['seconds']:.0f} s)", flush=True)
+                  f"val top-1 correct {100 * metric:.1f} %{physics} ({seconds:.0f} s)", flush=True)
         if history.best is record:
             card = _card(recipe, Path(data), manifest, history, record, command, len(train_files), len(val_files))
             save_policy_checkpoint(network, recipe, card, out / f"{recipe.network}.pt")
@@ -381,8 +405,8 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     return card
 
 
-def validate(network, recipe, files, jaws, device, limit: int = 60) -> tuple[float, float]:
-    """Top-1 correct fraction and mean loss over (at most ``limit``) held-out scenes."""
+def validate(network, recipe, files, jaws, device, limit: int | None = None) -> tuple[float, float]:
+    """Top-1 correct fraction and mean loss over the held-out scenes (the first ``limit`` of them)."""
     import torch
 
     from harness.learning.dataset import load_sample
@@ -462,8 +486,12 @@ def plot_history(history: History, path: Path, title: str) -> None:
     left.plot(epochs, [e["train_loss"] for e in history.epochs], "o-", label="train")
     left.plot(epochs, [e["val_loss"] for e in history.epochs], "s-", label="held-out")
     left.set_xlabel("epoch"), left.set_ylabel("loss"), left.legend()
-    right.plot(epochs, [100 * e["val_metric"] for e in history.epochs], "o-", color="tab:green")
-    right.set_xlabel("epoch"), right.set_ylabel("held-out top-1 correct (%)"), right.set_ylim(0, 100)
+    right.plot(epochs, [100 * e["val_metric"] for e in history.epochs], "o-", color="tab:green",
+               label="held-out top-1 correct")
+    if all("physics" in e for e in history.epochs):
+        right.plot(epochs, [100 * e["physics"]["headline"] for e in history.epochs], "s-", color="tab:purple",
+                   label="physics check")
+    right.set_xlabel("epoch"), right.set_ylabel("%"), right.set_ylim(0, 100), right.legend()
     figure.suptitle(title)
     figure.tight_layout()
     figure.savefig(path, dpi=90)
