@@ -265,7 +265,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     out = Path(args.out or f"results/{args.table}-{'-'.join(args.policy)}")
     layout, path = reproduce(args.table, args.policy, args.seed, out, args.workers, args.backend, args.resume,
-                             protocols.parse_overrides(args.override))
+                             protocols.parse_overrides(args.override), args.gripper)
     print(layout.to_string(index=False))
     print(f"paper-layout table written to {path}; all rows in {out}/trials.csv")
     print(f"report: {out / 'report' / 'index.html'}")
@@ -386,8 +386,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     recipe = Recipe(args.policy, **{k: v for k, v in {
         "backbone": args.backbone, "channels": args.channels, "epochs": args.epochs, "batch_size": args.batch_size,
-        "learning_rate": args.lr, "crop": args.crop, "seed": args.seed, "max_scenes": args.max_scenes,
-        "threads": args.threads, "confidence_pos_weight": args.pos_weight,
+        "learning_rate": args.lr, "lr_halvings": args.lr_halvings, "crop": args.crop, "seed": args.seed,
+        "max_scenes": args.max_scenes, "threads": args.threads, "confidence_pos_weight": args.pos_weight,
         "precision": args.precision, "select_by": args.select_by, "physics_steps": args.physics_steps,
         "loss_weights": tuple(args.loss_weights) if args.loss_weights else None}.items() if v is not None})
     out = Path(args.out or f"results/train-{args.policy}")
@@ -526,6 +526,8 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("table", choices=["table5", "table4b"], help="table5 (paper A) or table4b (paper B)")
     reproduce.add_argument("--policy", required=True, nargs="+", help="one or more policies: a row each")
     reproduce.add_argument("--seed", type=int, default=0, help="the sets' seed (default 0)")
+    reproduce.add_argument("--gripper", nargs="+", choices=["parallel", "three-finger"],
+                           help="only these of the table's grippers (default: all the paper tested)")
     _campaign_options(reproduce, "results/TABLE-POLICIES", "change one rule of every protocol")
     reproduce.set_defaults(func=cmd_reproduce)
 
@@ -601,6 +603,7 @@ def build_parser() -> argparse.ArgumentParser:
     training.add_argument("--epochs", type=int)
     training.add_argument("--batch-size", type=int)
     training.add_argument("--lr", type=float)
+    training.add_argument("--lr-halvings", type=int, help="times the learning rate halves, evenly spread (default 4)")
     training.add_argument("--crop", type=int, help="training crop side in pixels")
     training.add_argument("--pos-weight", type=float, help="weight of labelled pixels in the confidence loss")
     training.add_argument("--max-scenes", type=int, help="use only this many training scenes")

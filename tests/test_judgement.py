@@ -236,6 +236,18 @@ def test_the_paper_layout_names_the_objects_short_of_quota_beside_both_rates():
     assert cell.startswith("40.00 [30.0-50.0] n=50; executed 80.00 n=25; short of quota: 051_large_clamp 7/10")
     assert layout.iloc[0]["policy"] == "affga" and layout.iloc[0]["M=5"] == "not run"
     assert layout.iloc[1]["policy"] == "paper (real robot)" and layout.iloc[1]["M=1"] == "99.50"
+    assert set(layout["gripper"]) == {"parallel"}  # a gripper that was not run has no rows
+
+
+def test_a_table_can_be_run_for_some_of_its_grippers():
+    from harness.contract import HarnessError
+    from harness.trials.reproduce import table_specs
+
+    specs = table_specs("table5", ["triangle", "affga"], 0, {}, ["three-finger"])
+    assert {s.gripper for s in specs} == {"three-finger"} and len(specs) == 2 * 3 * 2
+    assert len(table_specs("table5", ["affga"], 0, {})) == 3 * 2 * 2
+    with pytest.raises(HarnessError, match="grippers"):
+        table_specs("table4b", ["triangle"], 0, {}, ["parallel"])
 
 
 def test_the_depth_filter_is_a_separable_5_pixel_median_that_keeps_edges():

@@ -67,3 +67,22 @@ def test_a_verified_dataset_records_its_rehearsals(tmp_path):
     manifest = dataset.generate(spec, tmp_path / "data", command="test")
     assert manifest["spec"]["verify_probes"] == 1
     assert 1 <= sum(manifest["rehearsals"].values()) <= 4
+
+
+@pytest.mark.slow
+def test_label_precision_executes_verified_labels_other_than_the_probes(monkeypatch):
+    from harness.learning import label_precision, verification
+
+    probed: list[tuple[int, int]] = []
+    verify = verification.verify_labels
+
+    def recording(labels, *args, **kwargs):
+        result = verify(labels, *args, **kwargs)
+        probed.extend((int(labels.cols[r]), int(labels.rows[r])) for r in result.probes)
+        return result
+
+    monkeypatch.setattr(verification, "verify_labels", recording)
+    rows = label_precision.measure("train", scenes=2, per_scene=3, seed=1, verify_probes=1)
+    assert len(rows) >= 1 and probed
+    assert not set(zip(rows["u"].astype(int), rows["v"].astype(int), strict=True)) & set(probed)
+    assert label_precision.summarize(rows).loc["all", "labels"] == len(rows)

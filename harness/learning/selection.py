@@ -4,7 +4,8 @@ The image metric (top-1 grasp correct on held-out scenes) ranked the first AFFGA
 then 32-38 %, while the held-out loss kept falling: on 60 scenes it says little about grasping. Here
 every epoch runs a fixed, small set of trials with the tables' own runner and success rule: ``single``
 and ``clutter5`` on the ``train`` objects, on a seed no reported table uses, with each object's quota
-cut to one success and a cap on the steps. Its headline rate (every step counts) picks the epoch.
+cut to one success, five steps at most per object (so that one hard object cannot fill it) and a cap
+on the steps. Its headline rate (every step counts) picks the epoch.
 ``unknown`` objects never take part, so choosing the epoch leaks nothing about them.
 """
 
@@ -29,11 +30,13 @@ class PhysicsCheck:
     seed: int = VALIDATION_SEED
     steps: int = 40
     """Steps per protocol."""
+    attempts_per_object: int = 5
+    """Steps an object may take before it is retired: one hard object must not fill the check."""
 
     def describe(self) -> str:
         return (f"headline success rate (every step counts) of {' and '.join(self.protocols)} on the "
-                f"{self.group!r} objects, evaluation seed {self.seed}, one success per object, "
-                f"at most {self.steps} steps each")
+                f"{self.group!r} objects, evaluation seed {self.seed}, one success per object, at most "
+                f"{self.attempts_per_object} steps per object and {self.steps} steps each")
 
 
 def physics_check(kind: str, network, device, gripper: str, out: Path, check: PhysicsCheck = PhysicsCheck()) -> dict:
@@ -43,7 +46,8 @@ def physics_check(kind: str, network, device, gripper: str, out: Path, check: Ph
 
     if out.exists():
         shutil.rmtree(out)  # a check interrupted mid-epoch is run again whole
-    overrides = {"successes_per_object": "1", "max_attempts": str(check.steps)}
+    overrides = {"successes_per_object": "1", "max_attempts": str(check.steps),
+                 "max_attempts_per_object": str(check.attempts_per_object)}
     specs = [SetSpec(load(name, overrides), kind, gripper, check.group, check.seed) for name in check.protocols]
     for spec in specs:
         SetRunner(spec, out, lambda: policy_for_network(kind, network, device)).run()

@@ -75,6 +75,8 @@ class Recipe:
     def __post_init__(self) -> None:
         if self.network not in WIDTH_SCALE:
             raise HarnessError(f"unknown network {self.network!r}; available: {', '.join(WIDTH_SCALE)}")
+        if self.lr_halvings < 0:
+            raise HarnessError(f"--lr-halvings must be at least 0, got {self.lr_halvings}")
         if self.select_by not in ("physics", "image"):
             raise HarnessError(f"--select-by must be physics or image, got {self.select_by!r}")
         for name in ("epochs", "batch_size", "crop", "physics_steps"):

@@ -21,14 +21,20 @@ TABLES = {
 }
 
 
-def table_specs(table: str, policies: Sequence[str], seed: int, overrides: dict[str, str]) -> list[SetSpec]:
+def table_specs(table: str, policies: Sequence[str], seed: int, overrides: dict[str, str],
+                grippers: Sequence[str] | None = None) -> list[SetSpec]:
+    """The table's sets; ``grippers``: only these of the table's grippers (a network that plans for one
+    hand, e.g. paper B's triangles on the three-fingered hand)."""
     if table not in TABLES:
         raise HarnessError(f"unknown table {table!r}; available: {', '.join(TABLES)}")
     layout = TABLES[table]
+    chosen = tuple(grippers or layout["grippers"])
+    if not set(chosen) <= set(layout["grippers"]):
+        raise HarnessError(f"{table} has the grippers {', '.join(layout['grippers'])}, not {', '.join(chosen)}")
     run_id = f"{table}-{'+'.join(policies)}-s{seed}"
     return [SetSpec(protocol_files.load(name, overrides), policy, gripper, group, seed, run_id=run_id)
             for policy in policies for name in layout["protocols"] for gripper in layout["grippers"]
-            for group in layout["groups"]]
+            if gripper in chosen for group in layout["groups"]]
 
 
 def paper_layout(table: str, summary: pd.DataFrame) -> pd.DataFrame:
@@ -40,7 +46,8 @@ def paper_layout(table: str, summary: pd.DataFrame) -> pd.DataFrame:
     loaded = {name: protocol_files.load(name) for name in layout["protocols"]}
     labels = {name: name if len(loaded) == 1 else f"M={p.objects_per_scene}" for name, p in loaded.items()}
     rows = []
-    for gripper in layout["grippers"]:
+    run = set(summary["gripper"]) if "gripper" in summary else set(layout["grippers"])
+    for gripper in [g for g in layout["grippers"] if g in run]:
         for group in layout["groups"]:
             for policy in policies:
                 privileged = _privileged(summary, policy)
@@ -73,8 +80,8 @@ def _cell(c) -> str:
 
 
 def reproduce(table: str, policies: Sequence[str], seed: int, out: Path, workers: int, backend: str, resume: bool,
-              overrides: dict[str, str]) -> tuple[pd.DataFrame, Path]:
-    specs = table_specs(table, policies, seed, overrides)
+              overrides: dict[str, str], grippers: Sequence[str] | None = None) -> tuple[pd.DataFrame, Path]:
+    specs = table_specs(table, policies, seed, overrides, grippers)
     result = run_campaign(specs, out, workers=workers, backend=backend, resume=resume)
     layout = paper_layout(table, result.summary)
     layout.to_csv(out / f"{table}.csv", index=False)
