@@ -213,18 +213,12 @@ class _RegionPolicy(_NetworkPolicy):
     """How candidates are read from the confidence map: every pixel above 0.5, best first (paper A's
     eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum (``max``)."""
 
-    arrows: str = "best"
-    """Which arrow directions a pixel proposes: its best angle bin (``best``), or also every other peak of
-    its angle bins above 0.5 (``admissible``: both arrows of a symmetric grasp)."""
-
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 candidates: str = "all", network=None, arrows: str = "best") -> None:
+                 candidates: str = "all", network=None) -> None:
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
-        if arrows not in ("best", "admissible"):
-            raise HarnessError(f"{self.name}: arrows must be best or admissible, got {arrows!r}")
         super().__init__(weights, device, precision, network)
-        self.candidates, self.arrows = candidates, arrows
+        self.candidates = candidates
 
 
 class AFFGAPolicy(_RegionPolicy):
@@ -245,8 +239,7 @@ class AFFGAPolicy(_RegionPolicy):
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor)
         oars = oar_candidates(_sigmoid(confidence[0]), _sigmoid(angles), _sigmoid(width[0]), self.width_scale,
-                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates,
-                              arrows=self.arrows)
+                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates)
         return self._shift([o.to_image_grasp() for o in oars], top, left)
 
 
@@ -268,7 +261,7 @@ class TrianglePolicy(_RegionPolicy):
         confidence, angles, width = self._run(tensor)
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
         triangles = triangle_candidates(grasp_probability, _sigmoid(angles), width[0], self.width_scale,
-                                        jaws.d2 / metres_per_px, mode=self.candidates, arrows=self.arrows)
+                                        jaws.d2 / metres_per_px, mode=self.candidates)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)
 
 

@@ -36,53 +36,32 @@ def bin_to_angle(index: int, bins: int) -> float:
     return (index % bins) * 2 * math.pi / bins
 
 
-def _arrow_bins(probabilities: np.ndarray, arrows: str) -> tuple[np.ndarray, np.ndarray]:
-    """(candidate index, angle bin) pairs from (K, N) angle probabilities, each candidate's best bin
-    first: its best bin only (``best``), or every circular peak of its bins above 0.5 too
-    (``admissible``): an AGA-model's angle set has two opposite arrows where the grasp is symmetric,
-    and the second is the grasp when the first puts the single finger on a neighbour."""
-    count = probabilities.shape[1]
-    best = np.argmax(probabilities, axis=0) if count else np.zeros(0, int)
-    if arrows == "best":
-        return np.arange(count), best
-    if arrows != "admissible":
-        raise PolicyError(f"arrows must be best or admissible, got {arrows!r}")
-    peak = ((probabilities > 0.5) & (probabilities >= np.roll(probabilities, 1, axis=0))
-            & (probabilities > np.roll(probabilities, -1, axis=0)))
-    peak[best, np.arange(count)] = True
-    index, chosen = np.nonzero(peak.T)
-    # Within a candidate its best bin first, then the others by probability.
-    order = np.lexsort((-probabilities[chosen, index], index))
-    return index[order], chosen[order]
-
-
 def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                   min_distance: int = 2, limit: int | None = None, arrows: str = "best") -> list[OAR]:
+                   min_distance: int = 2, limit: int | None = None) -> list[OAR]:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW, angles KxHxW, width HxW in [0, 1]) -> OARs.
 
     ``mode="all"``: every pixel above the threshold is an OAR-model, best first, as paper A's eq. 11
     maximises Q over all of them subject to the jaw-height test (a local maximum alone fails
     whenever its one width puts a jaw on the object). No cap by default: with the 1,000 most confident
     pixels only, a confident object whose widths all fail hid every other object's grasps, and the
-    main job counted 285 of 690 steps as no grasp instead of 115. ``arrows``: see :func:`_arrow_bins`.
+    main job counted 285 of 690 steps as no grasp instead of 115.
     """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
         width = ndimage.gaussian_filter(width, sigma)
     bins = angles.shape[0]
     rows, cols = _peaks(confidence, threshold, mode, min_distance, limit)
-    index, chosen = _arrow_bins(angles[:, rows, cols], arrows)
-    rows, cols = rows[index], cols[index]
+    best_bins = np.argmax(angles[:, rows, cols], axis=0) if rows.size else np.array([], int)
     widths, scores = width[rows, cols] * width_scale, confidence[rows, cols]
     return [OAR(float(col), float(row), float(w), d1_px, d2_px, bin_to_angle(int(b), bins), float(q))
-            for row, col, b, w, q in zip(rows.tolist(), cols.tolist(), chosen.tolist(), widths.tolist(),
+            for row, col, b, w, q in zip(rows.tolist(), cols.tolist(), best_bins.tolist(), widths.tolist(),
                                          scores.tolist(), strict=True)]
 
 
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                         base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                        min_distance: int = 2, limit: int | None = None, arrows: str = "best") -> list[Triangle]:
+                        min_distance: int = 2, limit: int | None = None) -> list[Triangle]:
     """Triangle-network maps (grasp-class probability, angle sigmoids, width) -> triangles.
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
@@ -90,7 +69,7 @@ def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.nd
     """
     result = []
     for oar in oar_candidates(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma,
-                              min_distance, limit, arrows):
+                              min_distance, limit):
         base = np.array([oar.x, oar.y]) - oar.w / 2 * np.array([math.cos(oar.theta), -math.sin(oar.theta)])
         result.append(Triangle(float(base[0]), float(base[1]), oar.w, oar.theta, base_px, oar.confidence))
     return result

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The exact pipeline that produced policies/weights/*.pt (about 2 hours on 2 CPU cores).
+# The exact pipeline that produced policies/weights/*.pt (about 1.5 hours on 2 CPU cores).
 # Each weights file's card (policies/weights/<net>.card.json) records the commands again, with the
 # seeds, data size, epochs, the physics check that chose the kept epoch and the image metric.
 # Checkpoints and the physics check's trial rows stay in results/train-<net>/ (not in git); a run
@@ -7,11 +7,23 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
-# Labels widened by the default width tolerance (0.15) and verified in physics: two rehearsed grasps per object.
+
+# AFFGA-Net: labels widened by the width tolerance (0.15), checked from both edges of each band and
+# verified in physics (two rehearsed grasps per object); the epoch kept by the physics check.
 $PY -m harness dataset generate --set train --scenes 1500 --out data/train-verified --workers 2 --verify
-$PY -m harness train --policy affga --data data/train-verified --epochs 5 --out results/train-affga
-$PY -m harness train --policy rectangle --data data/train-verified --epochs 12 --precision fp32 --out results/train-rectangle
-$PY -m harness train --policy triangle --data data/train-verified --epochs 3 --threads 1 --out results/train-triangle
+$PY -m harness train --policy affga --data data/train-verified --epochs 5 --lr-halvings 2 --pos-weight 10 \
+  --out results/train-affga
+
+# The triangle network and GG-CNN still ship their first weights, trained on the first labeller's data
+# (--first-labeller gives it bit for bit) and kept by the image metric, then computed on the first 60
+# held-out scenes; it is now computed on all of them, so these two commands may keep another epoch.
+# Retraining both as AFFGA-Net was is the next step. The rectangle weights were trained in fp32.
+$PY -m harness dataset generate --set train --scenes 1500 --out data/train --workers 2 --first-labeller
+$PY -m harness train --policy rectangle --data data/train --epochs 12 --precision fp32 --select-by image \
+  --out results/train-rectangle
+$PY -m harness train --policy triangle --data data/train --epochs 3 --threads 1 --select-by image \
+  --out results/train-triangle
+
 for net in affga triangle rectangle; do
   cp "results/train-$net/$net.pt" "results/train-$net/$net.card.json" policies/weights/
   cp "results/train-$net/training_curve.png" "policies/weights/$net.training_curve.png"

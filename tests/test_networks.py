@@ -129,15 +129,3 @@ def test_sub_pixel_convolution_equals_the_transposed_convolution():
         torch.testing.assert_close(fast(x), expected, atol=1e-5, rtol=1e-5)
     assert parameter_count(fast) == parameter_count(slow)
 
-
-def test_admissible_arrows_propose_each_peak_of_a_pixels_angle_bins_above_one_half():
-    confidence, angles, widths = _maps(5, 6, 10, 0.2, size=12)
-    angles[9:12, 5, 6] = [0.6, 0.9, 0.7]  # one peak (bin 10) with shoulders above 0.5
-    angles[70, 5, 6] = 0.8  # the opposite arrow
-    angles[100, 5, 6] = 0.4  # a peak below 0.5
-    best = oar_candidates(confidence, angles, widths, 200.0, 8, 20, threshold=0.5, sigma=0)
-    both = oar_candidates(confidence, angles, widths, 200.0, 8, 20, threshold=0.5, sigma=0, arrows="admissible")
-    assert [c.theta for c in best] == [pytest.approx(bin_to_angle(10, 120))]
-    assert [c.theta for c in both] == [pytest.approx(bin_to_angle(10, 120)), pytest.approx(bin_to_angle(70, 120))]
-    with pytest.raises(PolicyError, match="arrows"):
-        oar_candidates(confidence, angles, widths, 200.0, 8, 20, arrows="every")
