@@ -45,7 +45,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     maximises Q over all of them subject to the jaw-height test (a local maximum alone fails
     whenever its one width puts a jaw on the object). No cap by default: with the 1,000 most confident
     pixels only, a confident object whose widths all fail hid every other object's grasps, and the
-    main job counted 285 of 690 steps as no grasp instead of 115.
+    main job counted 285 of 690 steps as no grasp; without, 115 of 497.
     """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
