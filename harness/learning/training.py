@@ -29,6 +29,9 @@ from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 
 WIDTH_SCALE = {policy.kind: policy.width_scale for policy in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}
 """Pixels that a width output of 1 means: each policy's own scale, so training and inference agree."""
+CHECK_GRIPPER = {policy.kind: policy.plans_for or "three-finger" for policy in (AFFGAPolicy, TrianglePolicy,
+                                                                                 RectanglePolicy)}
+"""The hand each network's physics check runs with: the one it plans for, else paper A's three fingers."""
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,10 @@ class Recipe:
         for name in ("epochs", "batch_size", "crop", "physics_steps"):
             if getattr(self, name) < 1:
                 raise HarnessError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+
+    @property
+    def physics_check(self) -> PhysicsCheck:
+        return PhysicsCheck(steps=self.physics_steps)
 
     @property
     def inputs(self) -> str:
@@ -284,7 +291,7 @@ def _card(recipe: Recipe, data: Path, manifest: dict, history: History, epoch: d
     return {"network": recipe.network, "recipe": asdict(recipe), "training_command": command,
             "data": str(data), "data_command": manifest.get("command", ""), "data_spec": manifest.get("spec", {}),
             "train_scenes": train_scenes, "val_scenes": val_scenes, "epoch": epoch["epoch"],
-            "selected_by": (PhysicsCheck(steps=recipe.physics_steps).describe() if recipe.select_by == "physics"
+            "selected_by": (recipe.physics_check.describe() if recipe.select_by == "physics"
                             else "the image metric"),
             "physics": epoch.get("physics"),
             "val_metric": epoch["val_metric"],
@@ -381,10 +388,9 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
                   "val_metric": metric, "lr": optimiser.param_groups[0]["lr"], "seconds": seconds,
                   "precision": precision}
         if recipe.select_by == "physics":
-            gripper = "parallel" if recipe.network == "rectangle" else "three-finger"
-            record["physics"] = physics_check(recipe.network, network, device, gripper,
+            record["physics"] = physics_check(recipe.network, network, device, CHECK_GRIPPER[recipe.network],
                                               out / "physics" / f"epoch-{epoch + 1}",
-                                              PhysicsCheck(steps=recipe.physics_steps))
+                                              recipe.physics_check)
         history.epochs.append(record)
         if progress:
             physics = (f", physics check {100 * record['physics']['headline']:.1f} % of "
