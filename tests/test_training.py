@@ -13,6 +13,7 @@ from harness.learning import dataset
 from harness.learning.labelling import ANGLE_BINS, ONE_WAY, SYMMETRIC, GraspLabels, angle_bin
 from harness.learning.metrics import grasp_correct, jaccard, rectangle_polygon
 from harness.learning.training import History, Recipe, Warp, random_warp, train, warp_image, warp_labels
+from harness.trials.results import git_commit
 
 
 def _labels(points, theta: float, width: float = 40.0, kind: int = ONE_WAY) -> GraspLabels:
@@ -134,6 +135,7 @@ def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_datas
     out = tmp_path / "run"
     card = train(recipe, tiny_dataset, out, command="python -m harness train ...", progress=False)
     assert card["epoch"] == 1 and card["data_command"] == "test" and card["train_scenes"] == 9
+    assert card["git_commit"] == git_commit()  # the code the weights came from
     assert (out / "rectangle.pt").is_file() and (out / "training_curve.png").is_file()
     policy = make_policy("rectangle", weights=str(out / "rectangle.pt"))
     assert policy.weights_sha256

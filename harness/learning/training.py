@@ -25,6 +25,7 @@ from harness.contract import ANGLE_BINS, HarnessError
 from harness.files import atomic_write
 from harness.learning.labelling import GraspLabels, bin_centres
 from harness.learning.selection import PhysicsCheck, physics_check
+from harness.trials.results import git_commit
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 
 WIDTH_SCALE = {policy.kind: policy.width_scale for policy in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}
@@ -289,6 +290,7 @@ class History:
 def _card(recipe: Recipe, data: Path, manifest: dict, history: History, epoch: dict, command: str,
           train_scenes: int, val_scenes: int) -> dict:
     return {"network": recipe.network, "recipe": asdict(recipe), "training_command": command,
+            "git_commit": git_commit(),
             "data": str(data), "data_command": manifest.get("command", ""), "data_spec": manifest.get("spec", {}),
             "train_scenes": train_scenes, "val_scenes": val_scenes, "epoch": epoch["epoch"],
             "selected_by": (recipe.physics_check.describe() if recipe.select_by == "physics"
