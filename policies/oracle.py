@@ -84,9 +84,11 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
         raise PolicyError("ground-truth candidates need the truth's segmentation and heights; the harness "
                           "passes them to policies that declare needs_ground_truth")
     segmentation, heights = truth.segmentation, np.nan_to_num(truth.heights, nan=truth.floor_z)
-    present = [int(k) for k in np.unique(segmentation[segmentation >= 0])]
-    objects = [truth.target] if truth.target is not None else present
-    tops = {k: float(np.percentile(heights[segmentation == k], 98)) for k in present}
+    # Each object's pixels are looked up inside its bounding box: one pass over the image, not one per object.
+    boxes = {k: box for k, box in enumerate(ndimage.find_objects(segmentation + 1)) if box is not None}
+    pixels = {k: segmentation[box] == k for k, box in boxes.items()}
+    objects = [truth.target] if truth.target is not None else list(boxes)
+    tops = {k: float(np.percentile(heights[box][pixels[k]], 98)) for k, box in boxes.items()}
     highest = max(tops.values(), default=truth.floor_z)
     com_pixels = world_to_pixel(truth.centres_of_mass, observation.intrinsics, observation.camera_pose) \
         if len(truth.centres_of_mass) else np.zeros((0, 2))
@@ -94,21 +96,23 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
     for k in objects:
         if k not in tops:
             continue
-        metres_per_px = float(np.median(observation.depth[segmentation == k])) / observation.intrinsics.fx
+        metres_per_px = float(np.median(observation.depth[boxes[k]][pixels[k]])) / observation.intrinsics.fx
         if not math.isfinite(metres_per_px) or metres_per_px <= 0:
             metres_per_px = float(observation.camera_pose[2, 3] - tops[k]) / observation.intrinsics.fx
-        found = _object_candidates(k, segmentation, heights, com_pixels[k], metres_per_px, jaws, truth.floor_z,
-                                   space)
+        rows, cols = np.nonzero(pixels[k])
+        rows, cols = rows + boxes[k][0].start, cols + boxes[k][1].start
+        found = _object_candidates(k, rows, cols, segmentation, heights, com_pixels[k], metres_per_px, jaws,
+                                   truth.floor_z, space)
         if found is not None:
             found.cost += (highest - tops[k]) / 0.02  # in a pile, the objects on top first
             parts.append(found)
     return Candidates.concatenate(parts)
 
 
-def _object_candidates(k: int, segmentation: np.ndarray, heights: np.ndarray, com_px: np.ndarray, mpp: float,
-                       jaws: JawGeometry, floor_z: float, space: CandidateSpace) -> Candidates | None:
-    mask = segmentation == k
-    rows, cols = np.nonzero(mask)
+def _object_candidates(k: int, rows: np.ndarray, cols: np.ndarray, segmentation: np.ndarray, heights: np.ndarray,
+                       com_px: np.ndarray, mpp: float, jaws: JawGeometry, floor_z: float,
+                       space: CandidateSpace) -> Candidates | None:
+    """``rows``, ``cols``: the object's pixels, in row-major order."""
     if not len(rows):
         return None
     step = max(2, round(space.point_spacing_m / mpp))
@@ -134,9 +138,9 @@ def _object_candidates(k: int, segmentation: np.ndarray, heights: np.ndarray, co
     su, sv = np.rint(samples[..., 0]).astype(int), np.rint(samples[..., 1]).astype(int)
     height_px, width_px = segmentation.shape
     inside = (su >= 0) & (su < width_px) & (sv >= 0) & (sv < height_px)
-    su, sv = np.clip(su, 0, width_px - 1), np.clip(sv, 0, height_px - 1)
-    on_object = mask[sv, su] & inside
-    sample_heights = heights[sv, su]
+    flat = np.clip(sv, 0, height_px - 1) * width_px + np.clip(su, 0, width_px - 1)
+    on_object = (segmentation.ravel()[flat] == k) & inside
+    sample_heights = heights.ravel()[flat]
     point_heights = heights[points[:, 1].astype(int), points[:, 0].astype(int)]
 
     room = _room(segmentation, heights, k, floor_z, rows, cols, half_reach + math.ceil(jaws.d2 / mpp)) * mpp
@@ -223,7 +227,9 @@ class OraclePolicy(Policy):
     inputs = "ground truth (segmentation, heights, centres of mass)"
 
     screen_batch = 64
-    """Candidates screened with the harness's conversion at a time."""
+    """The most candidates screened with the harness's conversion at a time. Batches grow from one to
+    this, since the first candidates are the likeliest to pass and every candidate that passes eq. 11
+    costs a full conversion."""
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0) -> None:
         self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight))
@@ -243,9 +249,11 @@ class OraclePolicy(Policy):
         """The candidates the harness's conversion would execute, in ``order``, screened a batch at a time
         (so that the best are found without converting every candidate)."""
         assert ground_truth.screen is not None
-        for start in range(0, len(order), self.screen_batch):
-            batch = order[start:start + self.screen_batch]
+        start, size = 0, 1
+        while start < len(order):
+            batch = order[start:start + size]
             yield from batch[ground_truth.screen([found.grasp(int(i)) for i in batch])].tolist()
+            start, size = start + size, min(2 * size, self.screen_batch)
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
