@@ -14,15 +14,16 @@ $PY -m harness dataset generate --set train --scenes 1500 --out data/train-verif
 $PY -m harness train --policy affga --data data/train-verified --epochs 5 --lr-halvings 2 --pos-weight 10 \
   --out results/train-affga
 
-# The triangle network and GG-CNN still ship their first weights, trained on the first labeller's data
-# (--first-labeller gives it bit for bit) and kept by the image metric, then computed on the first 60
-# held-out scenes; it is now computed on all of them, so these two commands may keep another epoch.
-# Retraining both as AFFGA-Net was is the next step. The rectangle weights were trained in fp32.
+# The triangle network, on the same data and recipe as AFFGA-Net.
+$PY -m harness train --policy triangle --data data/train-verified --epochs 5 --lr-halvings 2 --pos-weight 10 \
+  --out results/train-triangle
+
+# GG-CNN still ships its first weights, trained on the first labeller's data (--first-labeller gives it
+# bit for bit) and kept by the image metric, then computed on the first 60 held-out scenes; it is now
+# computed on all of them, so this command may keep another epoch. The rectangle weights were trained in fp32.
 $PY -m harness dataset generate --set train --scenes 1500 --out data/train --workers 2 --first-labeller
 $PY -m harness train --policy rectangle --data data/train --epochs 12 --precision fp32 --select-by image \
   --out results/train-rectangle
-$PY -m harness train --policy triangle --data data/train --epochs 3 --threads 1 --select-by image \
-  --out results/train-triangle
 
 for net in affga triangle rectangle; do
   cp "results/train-$net/$net.pt" "results/train-$net/$net.card.json" policies/weights/
