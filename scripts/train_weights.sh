@@ -18,12 +18,11 @@ $PY -m harness train --policy affga --data data/train-verified --epochs 5 --lr-h
 $PY -m harness train --policy triangle --data data/train-verified --epochs 5 --lr-halvings 2 --pos-weight 10 \
   --out results/train-triangle
 
-# GG-CNN still ships its first weights, trained on the first labeller's data (--first-labeller gives it
-# bit for bit) and kept by the image metric, then computed on the first 60 held-out scenes; it is now
-# computed on all of them, so this command may keep another epoch. The rectangle weights were trained in fp32.
-$PY -m harness dataset generate --set train --scenes 1500 --out data/train --workers 2 --first-labeller
-$PY -m harness train --policy rectangle --data data/train --epochs 12 --precision fp32 --select-by image \
-  --out results/train-rectangle
+# GG-CNN, on the same data. A tiny network learns slowly on so few epochs: labelled pixels weighted 20x
+# lift its quality peaks over the 0.5 threshold (at 10x, 10 epochs, it stayed just under it: 33.8 %).
+# The rectangle weights are trained in fp32.
+$PY -m harness train --policy rectangle --data data/train-verified --epochs 12 --lr-halvings 2 --pos-weight 20 \
+  --precision fp32 --out results/train-rectangle
 
 for net in affga triangle rectangle; do
   cp "results/train-$net/$net.pt" "results/train-$net/$net.card.json" policies/weights/
