@@ -507,7 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--precision", choices=["auto", "fp32", "bf16"],
                      help="learned policies' inference precision (default auto: bf16 where the CPU has bf16 units)")
     run.add_argument("--policy-option", action="append", default=[], metavar="KEY=VALUE",
-                     help="a constructor option of the policy, e.g. candidates=peaks for affga or triangle, "
+                     help="a constructor option of the policy, e.g. candidates=peaks for affga, triangle or rectangle, "
                           "url=http://127.0.0.1:8765 for remote (repeatable)")
     run.add_argument("--snapshots", default="none", choices=["none", "failures", "all"],
                      help="save what the policy saw, with the chosen grasp drawn, per attempt (default none); "

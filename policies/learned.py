@@ -140,13 +140,19 @@ def load_checkpoint(path: Path, kind: str):
 class _NetworkPolicy(Policy):
     kind: ClassVar[str]
     input_size: ClassVar[int]
+    default_candidates: ClassVar[str] = "all"
+    """How candidates are read from the confidence map by default: every pixel above 0.5, best first
+    (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum (``max``)."""
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 network=None) -> None:
+                 candidates: str | None = None, network=None) -> None:
         """``network``: a network in memory instead of weights on disk (training validates through the
         same plan code); it runs in fp32 on ``device``."""
         import torch
 
+        self.candidates = candidates or self.default_candidates
+        if self.candidates not in ("all", "peaks", "max"):
+            raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         if network is not None:
             self.network, self.weights, self.weights_sha256, self.precision = network, "(in memory)", "", "fp32"
@@ -206,22 +212,7 @@ def policy_for_network(kind: str, network, device) -> _NetworkPolicy:
     return cls(device=str(device), network=network)
 
 
-class _RegionPolicy(_NetworkPolicy):
-    """A network whose maps mark grasp regions (AFFGA-Net, the triangle network)."""
-
-    candidates: str = "all"
-    """How candidates are read from the confidence map: every pixel above 0.5, best first (paper A's
-    eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum (``max``)."""
-
-    def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 candidates: str = "all", network=None) -> None:
-        if candidates not in ("all", "peaks", "max"):
-            raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
-        super().__init__(weights, device, precision, network)
-        self.candidates = candidates
-
-
-class AFFGAPolicy(_RegionPolicy):
+class AFFGAPolicy(_NetworkPolicy):
     """AFFGA-Net on a 320 x 320 RGB crop: pixel-level OAR-models."""
 
     name = "affga"
@@ -243,7 +234,7 @@ class AFFGAPolicy(_RegionPolicy):
         return self._shift([o.to_image_grasp() for o in oars], top, left)
 
 
-class TrianglePolicy(_RegionPolicy):
+class TrianglePolicy(_NetworkPolicy):
     """Paper B's improved DeeplabV3+ on a 320 x 320 RGB crop: triangles."""
 
     name = "triangle"
@@ -276,6 +267,10 @@ class RectanglePolicy(_NetworkPolicy):
     width_scale = 150.0
     plans_for = "parallel"
     """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
+    default_candidates = "all"
+    """Every pixel above 0.5, as the other networks' maps are read. ``peaks``, the released code's local
+    maxima (at least 20 px apart, above 0.2, at most 20), left 27-40 % of Table V's steps without a
+    usable grasp (a jaw's footprint blocked at every peak); every pixel, 1-10 %."""
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
@@ -286,5 +281,6 @@ class RectanglePolicy(_NetworkPolicy):
         top, left = self._crop(observation)
         depth = depth_input(observation.depth[top:top + self.input_size, left:left + self.input_size])
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
-        rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale)
+        rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale,
+                                          mode=self.candidates)
         return self._shift([r.to_image_grasp() for r in rectangles], top, left)

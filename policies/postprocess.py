@@ -76,13 +76,16 @@ def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.nd
 
 
 def rectangle_candidates(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
-                         width_scale: float = 150.0, jaw_px: float = 20.0, threshold: float = 0.2, sigma: float = 2.0,
-                         min_distance: int = 20, limit: int = 20) -> list[Rectangle]:
-    """GG-CNN maps -> rectangles: blurred quality peaks, theta = atan2(sin, cos) / 2, width x 150 px."""
+                         width_scale: float = 150.0, jaw_px: float = 20.0, mode: str = "peaks", sigma: float = 2.0,
+                         min_distance: int = 20) -> list[Rectangle]:
+    """GG-CNN maps -> rectangles: theta = atan2(sin, cos) / 2, width x 150 px, read at the blurred
+    quality map's peaks as the released code does (above 0.2, at most 20), or with ``mode="all"`` at
+    every pixel above 0.5, best first, as AFFGA-Net's maps are read."""
     if sigma > 0:
         quality = ndimage.gaussian_filter(quality, sigma)
     result = []
-    rows, cols = _peaks(quality, threshold, "peaks", min_distance, limit)
+    threshold, limit = (0.5, None) if mode == "all" else (0.2, 20)
+    rows, cols = _peaks(quality, threshold, mode, min_distance, limit)
     for row, col in zip(rows.tolist(), cols.tolist(), strict=True):
         theta = math.atan2(float(sin2[row, col]), float(cos2[row, col])) / 2
         result.append(Rectangle(float(col), float(row), float(width[row, col] * width_scale), jaw_px, theta,

@@ -110,6 +110,17 @@ def test_a_single_peak_gives_the_expected_rectangle():
     assert rectangle.theta == pytest.approx(angle) and rectangle.w == pytest.approx(30.0)
 
 
+def test_gg_cnn_maps_read_at_peaks_as_released_or_at_every_pixel_above_one_half():
+    quality = np.zeros((60, 60))
+    quality[10, 10], quality[10, 12], quality[40, 40], quality[50, 5] = 0.9, 0.7, 0.8, 0.3
+    cos2, sin2, width = np.ones_like(quality), np.zeros_like(quality), np.full_like(quality, 0.2)
+    peaks = rectangle_candidates(quality, cos2, sin2, width, sigma=0)
+    assert [(r.x, r.y) for r in peaks] == [(10.0, 10.0), (40.0, 40.0), (5.0, 50.0)]  # 20 px apart, above 0.2
+    every = rectangle_candidates(quality, cos2, sin2, width, sigma=0, mode="all")
+    assert [(r.x, r.y) for r in every] == [(10.0, 10.0), (40.0, 40.0), (12.0, 10.0)]
+    assert [r.confidence for r in every] == [0.9, 0.8, 0.7]
+
+
 def test_below_threshold_gives_nothing():
     confidence, angles, widths = _maps(20, 20, 5, 0.2)
     assert oar_candidates(confidence * 0.4, angles, widths, 200.0, 8, 20, sigma=0) == []
