@@ -19,7 +19,7 @@ $PY -m harness train --policy triangle --data data/train-verified --epochs 5 --l
   --out results/train-triangle
 
 # GG-CNN, on the same data. A tiny network learns slowly on so few epochs: labelled pixels weighted 20x
-# lift its quality peaks over the 0.5 threshold (at 10x, 10 epochs, it stayed just under it: 33.8 %).
+# lift its quality map over the 0.5 threshold (at 10x and 10 epochs it stayed just under it: 33.8 %).
 # The rectangle weights are trained in fp32.
 $PY -m harness train --policy rectangle --data data/train-verified --epochs 12 --lr-halvings 2 --pos-weight 20 \
   --precision fp32 --out results/train-rectangle
