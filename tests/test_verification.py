@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+from collections import Counter
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -62,11 +66,19 @@ def test_verified_labels_are_those_near_a_successful_rehearsal_and_the_scene_is_
 
 
 @pytest.mark.slow
-def test_a_verified_dataset_records_its_rehearsals(tmp_path):
+def test_a_verified_dataset_records_its_rehearsals_even_across_an_interruption(tmp_path):
+    root = tmp_path / "data"
     spec = dataset.DatasetSpec("train", 2, seed=5, max_objects=2, verify_probes=1)
-    manifest = dataset.generate(spec, tmp_path / "data", command="test")
+    manifest = dataset.generate(spec, root, command="test")
     assert manifest["spec"]["verify_probes"] == 1
     assert 1 <= sum(manifest["rehearsals"].values()) <= 4
+    # A run stopped after its scenes were stored, before the manifest counted them; then resumed with more.
+    (root / dataset.MANIFEST).write_text(json.dumps({k: v for k, v in manifest.items() if k != "rehearsals"}))
+    resumed = dataset.generate(replace(spec, scenes=3), root, command="test")
+    per_scene = [dataset.load_sample(path).rehearsals for path in dataset.scene_files(root)]
+    assert len(per_scene) == 3
+    assert resumed["rehearsals"] == dict(sum(per_scene, Counter()).most_common())
+    assert sum(resumed["rehearsals"].values()) > sum(per_scene[2].values())  # the first two scenes still count
 
 
 @pytest.mark.slow

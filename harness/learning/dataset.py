@@ -91,7 +91,8 @@ class Sample:
     objects: list[str]
     index: int
     rehearsals: Counter = field(default_factory=Counter)
-    """Outcomes of the verifying rehearsals (empty for geometric labels; not stored with the scene)."""
+    """Outcomes of the verifying rehearsals (empty for geometric labels), stored with the scene so that
+    the manifest's counts survive any interruption."""
 
 
 def scene_path(root: Path, index: int) -> Path:
@@ -169,6 +170,7 @@ def save_sample(sample: Sample, path: Path) -> None:
                              intrinsics.cx, intrinsics.cy]),
         objects=np.array(sample.objects),
         index=np.array(sample.index),
+        rehearsals=np.array(json.dumps(dict(sample.rehearsals))),
         **sample.labels.arrays(),
     )
     atomic_write(path, lambda stream: np.savez_compressed(stream, **arrays))
@@ -181,8 +183,9 @@ def load_sample(path: Path) -> Sample:
             intrinsics = CameraIntrinsics(int(width), int(height), float(fx), float(fy), float(cx), float(cy))
             observation = Observation(data["rgb"], data["depth"].astype(np.float32) / DEPTH_SCALE, intrinsics,
                                       data["camera_pose"], 0.0)
+            rehearsals = Counter(json.loads(str(data["rehearsals"]))) if "rehearsals" in data.files else Counter()
             return Sample(observation, data["segmentation"].astype(np.int32), GraspLabels.from_arrays(data),
-                          [str(o) for o in data["objects"]], int(data["index"]))
+                          [str(o) for o in data["objects"]], int(data["index"]), rehearsals)
     except (OSError, KeyError, ValueError) as exc:
         raise HarnessError(f"{path} is not a readable dataset scene ({exc}); delete it and run generate again") from exc
 
@@ -225,6 +228,8 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "",
                 "purpose": "evaluation" if spec.evaluation_only else "training",
                 "jaws": {"file": JAWS, **{name: getattr(jaws, name) for name in JawGeometry.SCALAR_FIELDS},
                          "parts": [part.name for part in jaws.parts]}}
+    if "rehearsals" in previous:
+        manifest["rehearsals"] = previous["rehearsals"]
     atomic_write(manifest_path, json.dumps(manifest, indent=2))
     arrays = jaws.to_arrays()
     atomic_write(root / JAWS, lambda stream: np.savez(stream, **arrays))
@@ -239,6 +244,9 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "",
                     failures[index] = error
                 rehearsals.update(outcomes)
                 bar.update()
+            if spec.verify_probes:  # the counts so far, should the run stop before its end
+                atomic_write(manifest_path, json.dumps(manifest | {"rehearsals": dict(rehearsals.most_common())},
+                                                       indent=2))
 
         if workers <= 1:
             for chunk in chunks:
@@ -250,10 +258,23 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "",
                     record(future.result())
     manifest["failed_scenes"] = {str(k): v for k, v in sorted(failures.items())}
     if spec.verify_probes:
-        manifest["rehearsals"] = dict(rehearsals.most_common())
+        stored = stored_rehearsals(root)  # exact even where an earlier run stopped between two records
+        manifest["rehearsals"] = dict((stored if stored is not None else rehearsals).most_common())
     manifest["stored_scenes"] = len(list((root / "scenes").glob("scene_*.npz"))) if (root / "scenes").exists() else 0
     atomic_write(manifest_path, json.dumps(manifest, indent=2))
     return manifest
+
+
+def stored_rehearsals(root: Path) -> Counter | None:
+    """The verifying rehearsals' outcomes summed over the stored scenes; None if a scene was stored
+    before scenes kept them."""
+    total: Counter = Counter()
+    for path in scene_files(root):
+        with np.load(path) as data:
+            if "rehearsals" not in data.files:
+                return None
+            total.update(json.loads(str(data["rehearsals"])))
+    return total
 
 
 def stored_jaws(root: Path) -> JawGeometry:
