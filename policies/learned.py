@@ -140,18 +140,17 @@ def load_checkpoint(path: Path, kind: str):
 class _NetworkPolicy(Policy):
     kind: ClassVar[str]
     input_size: ClassVar[int]
-    default_candidates: ClassVar[str] = "all"
-    """How candidates are read from the confidence map by default: every pixel above 0.5, best first
-    (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum (``max``)."""
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 candidates: str | None = None, network=None) -> None:
-        """``network``: a network in memory instead of weights on disk (training validates through the
-        same plan code); it runs in fp32 on ``device``."""
+                 candidates: str = "all", network=None) -> None:
+        """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
+        (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
+        (``max``). ``network``: a network in memory instead of weights on disk (training validates
+        through the same plan code); it runs in fp32 on ``device``."""
         import torch
 
-        self.candidates = candidates or self.default_candidates
-        if self.candidates not in ("all", "peaks", "max"):
+        self.candidates = candidates
+        if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         if network is not None:
@@ -257,7 +256,12 @@ class TrianglePolicy(_NetworkPolicy):
 
 
 class RectanglePolicy(_NetworkPolicy):
-    """GG-CNN on a 300 x 300 depth crop: rectangles for a parallel jaw (the KG-3 uses it as one)."""
+    """GG-CNN on a 300 x 300 depth crop: rectangles for a parallel jaw (the KG-3 uses it as one).
+
+    Its quality map is read at every pixel above 0.5, as the other networks' are. The released code's
+    local maxima (``candidates="peaks"``: at least 20 px apart, above 0.2, at most 20) left 27-40 % of
+    Table V's steps without a usable grasp, a jaw's footprint blocked at every peak.
+    """
 
     name = "rectangle"
     kind = "rectangle"
@@ -267,10 +271,6 @@ class RectanglePolicy(_NetworkPolicy):
     width_scale = 150.0
     plans_for = "parallel"
     """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
-    default_candidates = "all"
-    """Every pixel above 0.5, as the other networks' maps are read. ``peaks``, the released code's local
-    maxima (at least 20 px apart, above 0.2, at most 20), left 27-40 % of Table V's steps without a
-    usable grasp (a jaw's footprint blocked at every peak); every pixel, 1-10 %."""
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
