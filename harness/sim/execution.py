@@ -79,6 +79,10 @@ class ExecutionConfig:
     """A target that moved more than this before being held was pushed."""
     phase_slack: float = 1.0
     """Seconds a motion may take beyond its distance / speed before it is capped."""
+    holding_phases: tuple[str, ...] = ("lift", "hold", "carry", "lower")
+    """Phases in which the hand holds what it grasped: only they run noslip. Through the descent and
+    the close as well it made those steps 2-3 times as dear, and the same attempts' outcomes agree in
+    97.8 % with and without it there (``harness bench --parts fidelity``)."""
     contact_phases: tuple[str, ...] = ("descend", "close")
     """Phases in which the hand can touch things: checked every :attr:`control_dt` and their hand contacts
     recorded (what a blocked or pushed attempt touched); every other phase runs as one stretch of physics."""
@@ -187,6 +191,7 @@ class Executor:
         fine = until is not None or self.on_tick is not None or phase in self.config.contact_phases
         chunk = self.substeps if fine else max(1, steps)
         data = self.scene.data
+        self.scene.noslip(phase in self.config.holding_phases)
         while steps > 0:
             count = min(chunk, steps)
             self.scene.step(count)

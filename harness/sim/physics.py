@@ -31,9 +31,9 @@ class PhysicsOptions:
     impratio: float = 10.0
     """Friction-to-normal impedance ratio; 10 (Menagerie Robotiq) to 20 (robosuite) stop slip."""
     noslip_iterations: int = 10
-    """Post-solve slip removal; cuts creep of a held object about 100x."""
-    settling_noslip_iterations: int = 0
-    """While a dropped pile settles nothing is held, and noslip triples the cost of a step (measured)."""
+    """Post-solve slip removal; cuts creep of a held object about 100x. It runs only while something
+    is held (:meth:`harness.sim.scene.Scene.noslip`): it acts on every contact, the pile's too, and
+    doubles to triples the cost of a step (measured)."""
     solver: str = "Newton"
     iterations: int = 50
     ls_iterations: int = 20

@@ -405,7 +405,7 @@ class Scene:
         calm = 0
         watched = np.array(sorted(self.active), dtype=int)
         end = self.time + max_seconds
-        self.model.opt.noslip_iterations = self.options.settling_noslip_iterations
+        self.noslip(False)
         try:
             while self.time < end:
                 self.step(chunk)
@@ -417,7 +417,12 @@ class Scene:
                     return True
             return False
         finally:
-            self.model.opt.noslip_iterations = self.options.noslip_iterations
+            self.noslip(True)
+
+    def noslip(self, on: bool) -> None:
+        """Noslip's iterations on (what holds a grasped object) or off (nothing held: a pile settling,
+        a hand coming down or closing)."""
+        self.model.opt.noslip_iterations = self.options.noslip_iterations if on else 0
 
 
 def sample_specs(set_name: str, count: int, rng: np.random.Generator) -> list[asset_lib.ObjectSpec]:
