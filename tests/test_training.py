@@ -147,6 +147,7 @@ def test_train_writes_a_loadable_checkpoint_with_its_card_and_resumes(tiny_datas
     longer = Recipe("rectangle", epochs=2, batch_size=2, crop=96, threads=1, select_by="image")
     card = train(longer, tiny_dataset, out, resume=True, progress=False)
     assert [e["epoch"] for e in card["history"]] == [1, 2]
+    assert all(e["git_commit"] == git_commit() for e in card["history"])  # each epoch names its code
 
 
 @pytest.mark.slow

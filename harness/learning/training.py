@@ -388,7 +388,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         record = {"epoch": epoch + 1, "train_loss": sum(totals.values()) / max(1, batches),
                   "train_terms": {k: v / max(1, batches) for k, v in totals.items()}, "val_loss": val_loss,
                   "val_metric": metric, "lr": optimiser.param_groups[0]["lr"], "seconds": seconds,
-                  "precision": precision}
+                  "precision": precision, "git_commit": git_commit()}  # a resumed run: which code trained each epoch
         if recipe.select_by == "physics":
             record["physics"] = physics_check(recipe.network, network, device, CHECK_GRIPPER[recipe.network],
                                               out / "physics" / f"epoch-{epoch + 1}",
