@@ -142,6 +142,21 @@ def test_the_hand_starts_its_descent_clear_of_a_tall_neighbour_and_carries_over_
 
 
 @pytest.mark.slow
+def test_noslip_runs_only_while_the_hand_holds_what_it_grasped():
+    scene = _placed([("061_foam_brick", 0.0, 0.0)])
+    executor = Executor(scene)
+    iterations: dict[str, set[int]] = {}
+    executor.on_tick = lambda phase: iterations.setdefault(phase, set()).add(int(scene.model.opt.noslip_iterations))
+    top = _top(scene, 0)
+    record = executor.attempt(WorldGrasp(np.array([0.0, 0.0, top]), yaw=np.pi / 2, opening=0.095, depth=top - 0.025),
+                              target=0)
+    assert record.outcome is Outcome.SUCCESS, record.detail
+    on = scene.options.noslip_iterations
+    assert on > 0 and {phase: sorted(seen) for phase, seen in iterations.items()} == {
+        "descend": [0], "close": [0], "lift": [on], "carry": [on], "lower": [on], "release": [0]}
+
+
+@pytest.mark.slow
 def test_stepping_on_from_a_restored_state_is_stepping_on_from_the_saved_moment():
     """Sleep is saved with the state: a restored pile sleeps as it did and moves to the last bit as the live one."""
     from harness.sim.scene import sample_specs
