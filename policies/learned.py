@@ -142,14 +142,19 @@ class _NetworkPolicy(Policy):
     input_size: ClassVar[int]
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 candidates: str = "all", network=None) -> None:
+                 candidates: str = "all", widen: float = 1.0, network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
-        (``max``). ``network``: a network in memory instead of weights on disk (training validates
-        through the same plan code); it runs in fp32 on ``device``."""
+        (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
+        sets a jaw on the object, and eq. 11 refuses the grasp). ``network``: a network in memory
+        instead of weights on disk (training validates through the same plan code); it runs in fp32
+        on ``device``."""
         import torch
 
         self.candidates = candidates
+        self.widen = float(widen)
+        if not self.widen > 0:
+            raise HarnessError(f"{self.name}: widen must be a positive factor, got {widen!r}")
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
@@ -200,9 +205,10 @@ class _NetworkPolicy(Policy):
         metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
         return torch.from_numpy(np.ascontiguousarray(crop)).unsqueeze(0), top, left, metres_per_px
 
-    @staticmethod
-    def _shift(grasps: list[ImageGrasp], top: int, left: int) -> list[ImageGrasp]:
-        return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px, g.jaw_sizes_px, g.confidence) for g in grasps]
+    def _shift(self, grasps: list[ImageGrasp], top: int, left: int) -> list[ImageGrasp]:
+        """From the crop to the image, each width widened by :attr:`widen`."""
+        return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * self.widen, g.jaw_sizes_px, g.confidence)
+                for g in grasps]
 
 
 def policy_for_network(kind: str, network, device) -> _NetworkPolicy:

@@ -96,3 +96,17 @@ def test_shipped_weights_load_by_default_and_say_how_they_were_made(kind):
         assert card[key] is not None
     assert card["recipe"]["seed"] is not None and card["data_spec"]["seed"] is not None
     assert torch.load(path, weights_only=False)["card"]["val_metric"] == card["val_metric"]
+
+
+def test_widen_scales_every_proposed_width_and_nothing_else(tmp_path):
+    from harness.contract import ImageGrasp
+
+    weights = str(_checkpoint(tmp_path / "gg.pt", "rectangle"))
+    crop_grasps = [ImageGrasp(10.0, 20.0, 0.5, 40.0, confidence=0.9), ImageGrasp(30.0, 5.0, 2.0, 12.0, confidence=0.7)]
+    plain = make_policy("rectangle", weights=weights)._shift(crop_grasps, 90, 170)
+    wide = make_policy("rectangle", weights=weights, widen=1.3)._shift(crop_grasps, 90, 170)
+    assert [g.width_px for g in wide] == pytest.approx([1.3 * g.width_px for g in plain])
+    assert [(g.u, g.v, g.theta, g.confidence) for g in wide] == [(g.u, g.v, g.theta, g.confidence) for g in plain]
+    assert (plain[0].u, plain[0].v, plain[0].width_px) == (180.0, 110.0, 40.0)  # to the image, width as predicted
+    with pytest.raises(HarnessError, match="widen must be a positive factor"):
+        make_policy("rectangle", weights=weights, widen=0)
