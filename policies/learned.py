@@ -142,17 +142,18 @@ class _NetworkPolicy(Policy):
     input_size: ClassVar[int]
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 candidates: str = "all", widen: float = 1.0, network=None) -> None:
+                 candidates: str = "all", widen: float | None = None, network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
-        sets a jaw on the object, and eq. 11 refuses the grasp). ``network``: a network in memory
+        sets a jaw on the object, and eq. 11 refuses the grasp); by default the weights' card says it
+        (its ``widen``, measured in physics), else 1. ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
 
         self.candidates = candidates
-        self.widen = float(widen)
+        self.widen = 1.0 if widen is None else float(widen)
         if not self.widen > 0:
             raise HarnessError(f"{self.name}: widen must be a positive factor, got {widen!r}")
         if candidates not in ("all", "peaks", "max"):
@@ -168,12 +169,15 @@ class _NetworkPolicy(Policy):
         self.network = load_checkpoint(path, self.kind).to(self.device, memory_format=torch.channels_last)
         self.weights = str(path)
         self.weights_sha256 = file_sha256(path)
-        card = path.with_suffix(".card.json")
-        self.trained_on = (json.loads(card.read_text()).get("data_spec", {}).get("set_name")
-                           if card.is_file() else None)
+        card_path = path.with_suffix(".card.json")
+        card = json.loads(card_path.read_text()) if card_path.is_file() else {}
+        self.trained_on = card.get("data_spec", {}).get("set_name")
+        if widen is None:
+            self.widen = float(card.get("widen", 1.0))
 
     def provenance(self) -> Provenance:
-        return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on)
+        return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on,
+                          {"candidates": self.candidates, "widen": self.widen})
 
     @classmethod
     def default_weights(cls) -> Path:

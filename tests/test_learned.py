@@ -110,3 +110,15 @@ def test_widen_scales_every_proposed_width_and_nothing_else(tmp_path):
     assert (plain[0].u, plain[0].v, plain[0].width_px) == (180.0, 110.0, 40.0)  # to the image, width as predicted
     with pytest.raises(HarnessError, match="widen must be a positive factor"):
         make_policy("rectangle", weights=weights, widen=0)
+
+
+def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp_path):
+    import json
+
+    weights = _checkpoint(tmp_path / "tri.pt", "triangle")
+    assert make_policy("triangle", weights=str(weights)).widen == 1.0  # no card
+    weights.with_suffix(".card.json").write_text(json.dumps({"widen": 1.3}))
+    policy = make_policy("triangle", weights=str(weights))
+    assert policy.widen == 1.3 and policy.provenance().settings["widen"] == 1.3
+    assert make_policy("triangle", weights=str(weights), widen=1.0).widen == 1.0  # an option wins
+    assert make_policy("triangle").widen == 1.3  # the shipped card's calibration

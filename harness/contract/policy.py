@@ -9,7 +9,7 @@ it needs (``inputs``, ``needs_ground_truth``), which gripper its grasps are mean
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
@@ -30,6 +30,9 @@ class Provenance:
     """Inference precision (``fp32``, ``bf16``), where the policy chooses one."""
     trained_on: str | None = None
     """The object set the weights' training data was drawn from (their card says)."""
+    settings: dict[str, float | str] = field(default_factory=dict)
+    """What else shapes its grasps, whether passed as an option or read from the weights' card
+    (e.g. ``widen``)."""
 
 
 class Policy(abc.ABC):
