@@ -174,6 +174,8 @@ class _NetworkPolicy(Policy):
         self.trained_on = card.get("data_spec", {}).get("set_name")
         if widen is None:
             self.widen = float(card.get("widen", 1.0))
+            if not self.widen > 0:
+                raise HarnessError(f"{card_path}: widen must be a positive factor, got {card['widen']!r}")
 
     def provenance(self) -> Provenance:
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on,

@@ -122,3 +122,6 @@ def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp
     assert policy.widen == 1.3 and policy.provenance().settings["widen"] == 1.3
     assert make_policy("triangle", weights=str(weights), widen=1.0).widen == 1.0  # an option wins
     assert make_policy("triangle").widen == 1.3  # the shipped card's calibration
+    weights.with_suffix(".card.json").write_text(json.dumps({"widen": -1}))
+    with pytest.raises(HarnessError, match=r"tri.card.json: widen must be a positive factor"):
+        make_policy("triangle", weights=str(weights))
