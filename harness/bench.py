@@ -123,7 +123,8 @@ def trial_figures(protocol_name: str, policy_name: str, gripper: str, attempts: 
     """Where a step's wall time goes, from a real set run by the protocol runner, ``repeats`` times.
 
     physics: inside ``mj_step``; rendering: the overhead camera; policy: ``plan``; overhead: all
-    else (control and checks per tick, conversion, checkpoints, rows). The harness's physics rate
+    else (control and checks per tick, the depth sensor's noise, the harness's depth filter,
+    conversion, checkpoints, rows). The harness's physics rate
     is steps per second of everything but rendering and policy; its ratio to the rate inside
     ``mj_step`` (the raw rate of the same scenes, in the same run) says what the harness costs.
     Figures are medians over the repeats: one slow disk write or VM pause moves a single run by
@@ -157,12 +158,13 @@ def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts:
         (out / "sets").mkdir()
         runner = SetRunner(spec, out, lambda: make_policy(policy_name, **(options or {})))
         scene, camera = runner.scene, runner.camera
-        scene.physics_seconds, scene.physics_steps, camera.render_seconds = 0.0, 0, 0.0
+        scene.physics_seconds, scene.physics_steps, camera.render_seconds, camera.noise_seconds = 0.0, 0, 0.0, 0.0
         start = time.perf_counter()
         runner.run()
         wall = time.perf_counter() - start
         rows = pd.read_csv(runner.rows_path)
         steps, physics, rendering = scene.physics_steps, scene.physics_seconds, camera.render_seconds
+        noise = camera.noise_seconds
         policy = float(rows["planning_seconds"].sum())
         tight_steps = 1000
         tight_start = time.perf_counter()
@@ -181,6 +183,7 @@ def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts:
         "policy_seconds_per_step": policy / count,
         "overhead_seconds_per_step": overhead / count,
         "overhead_fraction": overhead / wall,
+        "depth_noise_seconds_per_step": noise / count,
         "physics_steps_per_step": steps / count,
         "raw_mj_step_per_second_in_loop": steps / physics,
         "harness_physics_steps_per_second": steps / stepping,
@@ -191,8 +194,9 @@ def _one_trial_run(protocol_name: str, policy_name: str, gripper: str, attempts:
     }
 
 
-TARGETS = {"overhead_fraction": 0.10, "harness_over_raw_physics_time": 1.5, "peak_rss_mb": 1536.0}
-"""Issue 7's targets on the 2-core machine: overhead share, physics time against raw ``mj_step``, memory."""
+TARGETS = {"overhead_fraction": 0.03, "harness_over_raw_physics_time": 1.5, "peak_rss_mb": 1536.0}
+"""The targets on the 2-core machine: overhead share (issue 17's 3 %; issue 7 asked 10 %), physics
+time against raw ``mj_step`` and memory (issue 7's)."""
 
 
 def trial_table(figures: dict) -> list[dict]:
@@ -210,6 +214,7 @@ def trial_table(figures: dict) -> list[dict]:
             "render ms": round(1000 * case["rendering_seconds_per_step"], 1),
             "policy ms": round(1000 * case["policy_seconds_per_step"], 1),
             "overhead ms": round(1000 * case["overhead_seconds_per_step"], 1),
+            "of which depth noise ms": round(1000 * case.get("depth_noise_seconds_per_step", 0.0), 1),
             "overhead %": round(100 * case["overhead_fraction"], 1),
             "each run %": " ".join(f"{100 * f:.1f}" for f in case["overhead_fraction_each_run"]),
             "physics / raw": round(case["harness_over_raw_physics_time"], 2),

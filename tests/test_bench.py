@@ -18,6 +18,7 @@ def test_trial_figures_account_for_every_second_of_a_step():
     assert figures["physics_seconds_per_step"] > 0 and figures["physics_steps_per_step"] > 0
     assert figures["raw_mj_step_per_second_in_loop"] > figures["harness_physics_steps_per_second"]
     assert len(figures["overhead_fraction_each_run"]) == 2
+    assert 0 < figures["depth_noise_seconds_per_step"] < figures["overhead_seconds_per_step"]  # a part of it
 
 
 def test_the_trial_table_checks_each_target():
@@ -26,8 +27,8 @@ def test_the_trial_table_checks_each_target():
             "policy_seconds_per_step": 0.01, "overhead_seconds_per_step": 0.03, "overhead_fraction": 0.1,
             "overhead_fraction_each_run": [0.09, 0.1, 0.11], "harness_over_raw_physics_time": 1.1,
             "peak_rss_mb": 900.0}
-    assert not bench.trial_table({"trial_a": case})[0]["targets met"]  # 10 % is not under 10 %
-    row = bench.trial_table({"trial_a": {**case, "overhead_fraction": 0.099}, "machine": {}})
-    assert len(row) == 1 and row[0]["targets met"] and row[0]["overhead %"] == 9.9
-    heavy = {**case, "overhead_fraction": 0.05, "peak_rss_mb": 2000.0}
+    assert not bench.trial_table({"trial_a": {**case, "overhead_fraction": 0.03}})[0]["targets met"]  # not under 3 %
+    row = bench.trial_table({"trial_a": {**case, "overhead_fraction": 0.029}, "machine": {}})
+    assert len(row) == 1 and row[0]["targets met"] and row[0]["overhead %"] == 2.9
+    heavy = {**case, "overhead_fraction": 0.02, "peak_rss_mb": 2000.0}
     assert not bench.trial_table({"trial_a": heavy})[0]["targets met"]

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation
+from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation, WorldGrasp
 from harness.trials.conversion import ConversionSettings, image_to_world
 
 K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
@@ -137,3 +137,45 @@ def test_the_vectorised_eq11_screen_refuses_exactly_what_eq11_refuses():
                for c, p in zip(conversions, past_eq11, strict=True) if p]
     assert sum(c.ok for c in conversions) > 50 and refused_by_eq11.sum() > 500
     assert min(margins) < 0.0065  # some pass eq. 11 by little more than its 5 mm
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_selection_screens_in_rank_order_and_chooses_as_converting_every_candidate_would(seed):
+    """The executed grasp is the best-ranked one above the threshold that converts, and the refusals
+    explained are the first ten, whether the screen is asked for a few candidates or for all."""
+    from harness.trials.conversion import Conversion
+    from harness.trials.trial import select_grasp
+
+    rng = np.random.default_rng(seed)
+    count = int(rng.integers(1, 3000))
+    world = WorldGrasp(np.zeros(3), 0.0, 0.05, 0.0)
+    confidence = rng.uniform(0, 1, count)
+    confidence[rng.random(count) < 0.01] = math.nan
+    converts = rng.random(count) < [0.0, 0.001, 0.02, 0.3, 0.0, 1.0][seed]
+    candidates = [ImageGrasp(float(i), 0.0, 0.0, 10.0, confidence=float(c)) for i, c in enumerate(confidence)]
+
+    def convert(grasp):
+        i = int(grasp.u)
+        return Conversion(world if converts[i] else None, "" if converts[i] else f"refused {i}")
+
+    asked: list[int] = []
+
+    def screen(batch):
+        asked.extend(int(g.u) for g in batch)
+        return np.array([converts[int(g.u)] or rng.random() < 0.3 for g in batch])  # sure refusals only
+
+    index, conversion, rejections = select_grasp(candidates, convert, 0.5, screen=screen)
+    ranked = [i for i in np.argsort(-confidence, kind="stable") if confidence[i] > 0.5]
+    expected = next((i for i in ranked if converts[i]), None)
+    assert index == expected and (conversion is not None) == (expected is not None)
+    before = ranked if expected is None else ranked[:ranked.index(expected)]
+    refused = [f"#{i}: refused {i}" for i in before][:10]
+    assert rejections[:len(refused)] == refused
+    if expected is None:
+        below = [int(i) for i in np.argsort(-confidence, kind="stable") if not confidence[i] > 0.5]
+        assert [int(r[1:r.index(":")]) for r in rejections[len(refused):]] == below[:10 - len(refused)]
+    else:
+        assert len(rejections) == len(refused)
+        assert len(asked) == len(set(asked)) and set(asked) <= set(ranked[10:])
+        assert ranked.index(expected) < 10 or expected in asked
+        assert ranked.index(expected) >= 74 or len(asked) <= 64

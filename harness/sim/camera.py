@@ -55,18 +55,20 @@ def denoise_depth(depth: np.ndarray) -> np.ndarray:
 
 def _median5(image: np.ndarray, axis: int) -> np.ndarray:
     """Median of each pixel and its two neighbours either side along ``axis`` (edges repeated), by
-    min/max alone: median(a, b, c, d, e) = median(e, max(min(a, b), min(c, d)), min(max(a, b), max(c, d)))."""
+    min/max alone: median(a, b, c, d, e) = median(e, max(min(a, b), min(c, d)), min(max(a, b), max(c, d))).
+    Each neighbour pair's min and max serve two windows, so they are computed once."""
     padded = np.pad(image, [(2, 2) if k == axis else (0, 0) for k in range(image.ndim)], mode="edge")
     size = image.shape[axis]
-    window = [slice(None)] * image.ndim
-    shifted = []
-    for offset in range(5):
-        window[axis] = slice(offset, offset + size)
-        shifted.append(padded[tuple(window)])
-    a, b, c, d, e = shifted
-    low = np.maximum(np.minimum(a, b), np.minimum(c, d))
-    high = np.minimum(np.maximum(a, b), np.maximum(c, d))
-    return np.maximum(np.minimum(low, high), np.minimum(np.maximum(low, high), e))
+
+    def span(array: np.ndarray, start: int, length: int) -> np.ndarray:
+        return array[(slice(None),) * axis + (slice(start, start + length),)]
+
+    first, second = span(padded, 0, size + 3), span(padded, 1, size + 3)
+    pair_low, pair_high = np.minimum(first, second), np.maximum(first, second)
+    low = np.maximum(span(pair_low, 0, size), span(pair_low, 2, size))
+    high = np.minimum(span(pair_high, 0, size), span(pair_high, 2, size))
+    last = span(padded, 4, size)
+    return np.maximum(np.minimum(low, high), np.minimum(np.maximum(low, high), last))
 
 
 class OverheadCamera:
@@ -80,6 +82,8 @@ class OverheadCamera:
         self.camera_id = scene.model.camera(CAMERA_NAME).id
         self.render_seconds = 0.0
         """Wall seconds spent rendering (for the speed benchmark)."""
+        self.noise_seconds = 0.0
+        """Wall seconds spent drawing the depth noise (for the speed benchmark, which counts it as overhead)."""
         try:
             self.renderer = mujoco.Renderer(scene.model, height=self.intrinsics.height, width=self.intrinsics.width)
         except Exception as exc:  # GL failures surface as several exception types
@@ -115,7 +119,12 @@ class OverheadCamera:
         model's error drawn from ``rng`` (default: the camera's own generator); ``clean``: without
         noise (ground truth only)."""
         depth = self._render(depth=True).astype(np.float32)
-        return self.noise.apply(depth, self.rng if rng is None else rng) if self.noise and not clean else depth
+        if self.noise is None or clean:
+            return depth
+        start = time.perf_counter()
+        noisy = self.noise.apply(depth, self.rng if rng is None else rng)
+        self.noise_seconds += time.perf_counter() - start
+        return noisy
 
     def observe(self, rgb: bool = True, rng: np.random.Generator | None = None) -> Observation:
         """What a policy receives. ``rgb=False`` skips the colour render for depth-only policies;

@@ -185,27 +185,30 @@ class Executor:
         While the hand may touch things (:attr:`ExecutionConfig.contact_phases`), with an ``until``
         or a tick observer, it checks every control interval; otherwise the whole stretch is one
         ``mj_step`` call. Non-finite or runaway state shows as MuJoCo's own bad-qpos/qvel/qacc
-        warnings, which ``mj_step`` raises (and counts across an automatic reset) in every step.
+        warnings, which ``mj_step`` raises (and counts across an automatic reset) in every step; they
+        are read at the end of the run, which then fails the attempt.
         """
         steps = max(0, round(seconds / self.scene.model.opt.timestep))
         fine = until is not None or self.on_tick is not None or phase in self.config.contact_phases
         chunk = self.substeps if fine else max(1, steps)
         data = self.scene.data
+        contacts = phase in self.config.contact_phases
         self.scene.noslip(phase in self.config.holding_phases)
-        while steps > 0:
+        came_true = False
+        while steps > 0 and not came_true:
             count = min(chunk, steps)
             self.scene.step(count)
             steps -= count
-            bad = _INSTABILITY_WARNINGS[data.warning.number[_INSTABILITY_WARNINGS] > 0]
-            if bad.size:
-                raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(int(bad[0])).name} during {phase}")
-            if data.ncon and phase in self.config.contact_phases:
+            if contacts and data.ncon:
                 self._note_contacts(phase)
             if self.on_tick:
                 self.on_tick(phase)
-            if until is not None and until():
-                return True
-        return False
+            came_true = until is not None and until()
+        # Once per run of steps: a warning stays counted until the next attempt clears the counts.
+        bad = _INSTABILITY_WARNINGS[data.warning.number[_INSTABILITY_WARNINGS] > 0]
+        if bad.size:
+            raise PhysicsInvalid(f"MuJoCo warning {mujoco.mjtWarning(int(bad[0])).name} during {phase}")
+        return came_true
 
     def _note_contacts(self, phase: str) -> None:
         """Record each new (phase, thing the hand touched, hand part) triple."""

@@ -109,11 +109,13 @@ def eq11_screen(grasps: list[ImageGrasp], observation: Observation, floor_z: flo
     possible = np.isfinite(u) & np.isfinite(v) & np.isfinite(theta) & np.isfinite(width) & (width > 0)
     possible &= (u >= 0) & (u <= intrinsics.width - 1) & (v >= 0) & (v <= intrinsics.height - 1)
     u, v, theta, width = (np.where(possible, x, 0.0) for x in (u, v, theta, width))
-    radius = 2
-    padded = np.pad(np.where((depth > 0) & np.isfinite(depth), depth, np.nan), radius, constant_values=np.nan)
-    offsets = np.arange(2 * radius + 1)
-    iu, iv = np.rint(u).astype(int), np.rint(v).astype(int)
-    windows = padded[(iv[:, None] + offsets)[:, :, None], (iu[:, None] + offsets)[:, None, :]].reshape(len(u), -1)
+    offsets = np.arange(-2, 3)  # _median_depth's window, cut at the image's edges
+    rows = (np.rint(v).astype(int)[:, None] + offsets)[:, :, None]
+    cols = (np.rint(u).astype(int)[:, None] + offsets)[:, None, :]
+    inside = (rows >= 0) & (rows < depth.shape[0]) & (cols >= 0) & (cols < depth.shape[1])
+    windows = depth[np.clip(rows, 0, depth.shape[0] - 1), np.clip(cols, 0, depth.shape[1] - 1)]  # a copy
+    windows[~inside | ~(windows > 0) | ~np.isfinite(windows)] = np.nan
+    windows = windows.reshape(len(u), -1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows: no depth, refused below
         point_depth = np.nanmedian(windows, axis=1)

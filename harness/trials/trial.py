@@ -55,27 +55,42 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
 
     ``screen`` (candidates -> bool array, e.g. :func:`harness.trials.conversion.eq11_screen`) skips the
     candidates that cannot convert without converting them one by one; the first ``reasons``
-    refusals are still explained exactly.
+    refusals are still explained exactly. It is asked in rank order, in batches that grow
+    (:data:`SCREEN_BATCHES`): a dense network's ten thousand candidates are seldom all needed.
     """
     rejections: list[str] = []
-    confidence = np.array([c.confidence for c in candidates], dtype=float)
-    ranked = np.argsort(-confidence, kind="stable").tolist()  # NaN last
-    above = [i for i in ranked if confidence[i] > confidence_threshold]
-    possible = dict(zip(above, screen([candidates[i] for i in above]), strict=True)) if screen is not None else {}
-    for index in ranked:
-        candidate = candidates[index]
-        if not confidence[index] > confidence_threshold:
-            if len(rejections) < reasons:
-                rejections.append(f"#{index}: confidence {candidate.confidence:.2f} <= {confidence_threshold}")
+    confidence = np.fromiter((c.confidence for c in candidates), dtype=float, count=len(candidates))
+    ranked = np.argsort(-confidence, kind="stable")  # NaN last
+    above = int(np.count_nonzero(confidence[ranked] > confidence_threshold))
+    possible = np.ones(above, bool)
+    screened = 0
+    for position in range(above):
+        if screen is not None and position == screened and len(rejections) >= reasons:
+            batch = ranked[screened:min(above, screened + _screen_batch(screened))].tolist()
+            possible[screened:screened + len(batch)] = screen([candidates[i] for i in batch])
+            screened += len(batch)
+        if not possible[position] and len(rejections) >= reasons:
             continue
-        if not possible.get(index, True) and len(rejections) >= reasons:
-            continue
-        conversion = conversion_for(candidate)
+        index = int(ranked[position])
+        conversion = conversion_for(candidates[index])
         if conversion.ok:
             return index, conversion, rejections
         if len(rejections) < reasons:
             rejections.append(f"#{index}: {conversion.reason}")
+        if screened <= position:
+            screened = position + 1  # explained exactly: the screen need not see it
+    for index in ranked[above:above + max(0, reasons - len(rejections))].tolist():
+        rejections.append(f"#{index}: confidence {candidates[index].confidence:.2f} <= {confidence_threshold}")
     return None, None, rejections
+
+
+SCREEN_BATCHES = (64, 4)
+"""The first screened batch, and the factor each next one grows by."""
+
+
+def _screen_batch(screened: int) -> int:
+    first, growth = SCREEN_BATCHES
+    return max(first, screened * (growth - 1))
 
 
 class PolicyTimeout(BaseException):
