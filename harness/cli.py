@@ -400,6 +400,29 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from harness.learning.calibration import WidthCalibration, calibrate
+    from harness.trials.campaign import typed_command
+    from policies.registry import make_policy
+
+    policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
+    weights = Path(policy.provenance().weights or "")
+    calibration = WidthCalibration(factors=tuple(args.factors)) if args.factors else WidthCalibration()
+    out = Path(args.out or f"results/calibrate-{args.policy}")
+    from harness.sim.grippers import GRIPPERS
+
+    grippers = tuple(sorted(GRIPPERS)) if args.gripper == "all" else (args.gripper,)
+    if not set(grippers) <= set(GRIPPERS):
+        raise HarnessError(f"unknown gripper {args.gripper!r}; available: {', '.join(sorted(GRIPPERS))}, all")
+    record = calibrate(args.policy, grippers, weights.resolve(), out, calibration, args.workers, args.resume,
+                       " ".join(typed_command(sys.argv)))
+    for factor, figures in record["by_widen"].items():
+        print(f"widen {factor}: headline {100 * figures['headline']:.1f} % of {figures['steps']} steps, "
+              f"no_grasp {figures['no_grasp']}")
+    print(f"chose widen {record['chosen']:g}; written on {weights.with_suffix('.card.json')}; trials in {out}")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from harness.learning import dataset
     from harness.learning.metrics import detection_metric
@@ -616,6 +639,18 @@ def build_parser() -> argparse.ArgumentParser:
     training.add_argument("--seed", type=int)
     training.add_argument("--resume", action="store_true")
     training.set_defaults(func=cmd_train)
+
+    calibration = commands.add_parser(
+        "calibrate", help="choose a learned policy's width factor in physics on the train objects; writes its card")
+    calibration.add_argument("--policy", required=True, choices=["affga", "triangle", "rectangle"])
+    calibration.add_argument("--weights", help="weights with a card beside them (default: the shipped ones)")
+    calibration.add_argument("--gripper", default="three-finger",
+                             help="three-finger, parallel or all: the hands the policy is reported with")
+    calibration.add_argument("--factors", type=float, nargs="+", help="width factors to try (default 1 1.15 1.3 1.45)")
+    calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")
+    calibration.add_argument("--out", help="trials folder (default results/calibrate-POLICY)")
+    calibration.add_argument("--resume", action="store_true", help="continue an interrupted calibration in --out")
+    calibration.set_defaults(func=cmd_calibrate)
 
     evaluate = commands.add_parser("evaluate", help="the detection metric of a policy on a dataset's scenes")
     evaluate.add_argument("--policy", required=True)

@@ -29,14 +29,9 @@ for net in affga triangle rectangle; do
   cp "results/train-$net/training_curve.png" "policies/weights/$net.training_curve.png"
 done
 
-# The triangle network predicts widths too narrow (a jaw lands on the object and eq. 11 refuses it):
-# its card's "widen" (1.3) was chosen among 1.0, 1.15, 1.3 and 1.45 by these runs on the 'train'
-# objects, never the evaluation seeds; its widen_calibration holds their rates. Add "widen" to the
-# copied card by hand once chosen. AFFGA-Net and GG-CNN lost rate when widened and keep 1.
-for widen in 1.0 1.15 1.3 1.45; do
-  for protocol in single clutter5; do
-    $PY -m harness run --protocol $protocol --policy triangle --gripper three-finger --objects train --seed 101 \
-      --override successes_per_object=3 --override max_attempts=150 --override max_attempts_per_object=10 \
-      --policy-option widen=$widen --out "results/widen-triangle-$widen-$protocol"
-  done
-done
+# Each network's width factor, chosen in physics on the 'train' objects (never the evaluation seeds)
+# among 1, 1.15, 1.3 and 1.45, and written on its card as "widen" with every factor's figures in
+# "widen_calibration", with the hands each is reported with (AFFGA-Net: both; GG-CNN: the parallel jaw).
+$PY -m harness calibrate --policy affga --gripper all --workers 2 --out results/calibrate-affga
+$PY -m harness calibrate --policy triangle --gripper three-finger --workers 2 --out results/calibrate-triangle
+$PY -m harness calibrate --policy rectangle --gripper parallel --workers 2 --out results/calibrate-rectangle

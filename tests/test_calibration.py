@@ -1,0 +1,69 @@
+"""A learned policy's width factor: chosen in physics on the calibration trials and written on its card."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from harness.contract import HarnessError
+from harness.learning.calibration import WidthCalibration, calibrate, calibration_specs, choose
+from policies.learned import build_network
+from policies.registry import make_policy
+
+
+def _weights(path):
+    torch.manual_seed(0)
+    torch.save({"network": "rectangle", "backbone": "resnet18", "options": {},
+                "state_dict": build_network("rectangle", "resnet18").state_dict(), "card": {}}, path)
+    path.with_suffix(".card.json").write_text(json.dumps({"network": "rectangle", "epoch": 3}))
+    return path
+
+
+def test_the_best_headline_wins_and_a_tie_goes_to_the_factor_nearest_one():
+    figures = {"1": {"headline": 0.70}, "1.3": {"headline": 0.84}, "1.45": {"headline": 0.75}}
+    assert choose(figures) == "1.3"
+    assert choose({"0.8": {"headline": 0.5}, "1": {"headline": 0.5}, "1.3": {"headline": 0.5}}) == "1"
+    assert choose({"1.45": {"headline": 0.6}, "1.15": {"headline": 0.6}, "0.7": {"headline": 0.2}}) == "1.15"
+
+
+@pytest.mark.parametrize("factors", [(), (1.0, 0.0), (1.3, -1.0), (1.0, 1.0)])
+def test_bad_width_factors_are_refused(factors):
+    with pytest.raises(HarnessError, match="width factors must"):
+        WidthCalibration(factors=factors)
+
+
+def test_every_factor_runs_the_same_trials_on_training_objects_only(tmp_path):
+    weights = _weights(tmp_path / "gg.pt")
+    calibration = WidthCalibration()
+    plain, wide = (calibration_specs("rectangle", ("parallel", "three-finger"), weights, f, calibration)
+                   for f in (1.0, 1.3))
+    assert [s.set_id for s in plain] == [s.set_id for s in wide] and len(plain) == 4
+    assert {s.group for s in plain} == {"train"} and {s.seed for s in plain} == {101}
+    assert dict(wide[0].policy_options) == {"weights": str(weights), "widen": "1.3"}
+
+
+def test_weights_without_a_card_are_refused(tmp_path):
+    weights = _weights(tmp_path / "gg.pt")
+    weights.with_suffix(".card.json").unlink()
+    with pytest.raises(HarnessError, match="has no card"):
+        calibrate("rectangle", ("parallel",), weights, tmp_path / "out")
+
+
+@pytest.mark.slow
+def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_card(tmp_path):
+    weights = _weights(tmp_path / "gg.pt")
+    calibration = WidthCalibration(factors=(1.0, 1.5), protocols=("smoke",), group="known",
+                                   successes_per_object=1, max_attempts=2, max_attempts_per_object=1)
+    record = calibrate("rectangle", ("parallel",), weights, tmp_path / "out", calibration, command="calibrate it")
+    card = json.loads(weights.with_suffix(".card.json").read_text())
+    assert card["epoch"] == 3  # what training wrote stays
+    assert card["widen_calibration"] == record
+    assert set(record["by_widen"]) == {"1", "1.5"} and all(f["steps"] == 2 for f in record["by_widen"].values())
+    assert card["widen"] == record["chosen"] == float(choose(record["by_widen"]))
+    assert record["command"] == "calibrate it" and record["calibration"]["protocols"] == ["smoke"]
+    assert set(record["by_widen"]["1.5"]["by_set"]) == {"smoke / parallel"}
+    assert make_policy("rectangle", weights=str(weights)).widen == card["widen"]
+    manifest = json.loads((tmp_path / "out" / "widen-1.5" / "manifest.json").read_text())
+    assert manifest["policy_provenance"]["settings"]["widen"] == 1.5
