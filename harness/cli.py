@@ -646,7 +646,8 @@ def build_parser() -> argparse.ArgumentParser:
     calibration.add_argument("--weights", help="weights with a card beside them (default: the shipped ones)")
     calibration.add_argument("--gripper", default="three-finger",
                              help="three-finger, parallel or all: the hands the policy is reported with")
-    calibration.add_argument("--factors", type=float, nargs="+", help="width factors to try (default 1 1.15 1.3 1.45)")
+    calibration.add_argument("--factors", type=float, nargs="+",
+                             help="width factors to try (default 0.7 0.85 1 1.15 1.3 1.45)")
     calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")
     calibration.add_argument("--out", help="trials folder (default results/calibrate-POLICY)")
     calibration.add_argument("--resume", action="store_true", help="continue an interrupted calibration in --out")

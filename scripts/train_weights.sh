@@ -30,7 +30,7 @@ for net in affga triangle rectangle; do
 done
 
 # Each network's width factor, chosen in physics on the 'train' objects (never the evaluation seeds)
-# among 1, 1.15, 1.3 and 1.45, and written on its card as "widen" with every factor's figures in
+# among 0.7, 0.85, 1, 1.15, 1.3 and 1.45, and written on its card as "widen" with every factor's figures in
 # "widen_calibration", with the hands each is reported with (AFFGA-Net: both; GG-CNN: the parallel jaw).
 $PY -m harness calibrate --policy affga --gripper all --workers 2 --out results/calibrate-affga
 $PY -m harness calibrate --policy triangle --gripper three-finger --workers 2 --out results/calibrate-triangle

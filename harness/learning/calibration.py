@@ -26,7 +26,7 @@ CALIBRATION_SEED = 101
 
 @dataclass(frozen=True)
 class WidthCalibration:
-    factors: tuple[float, ...] = (1.0, 1.15, 1.3, 1.45)
+    factors: tuple[float, ...] = (0.7, 0.85, 1.0, 1.15, 1.3, 1.45)
     protocols: tuple[str, ...] = ("single", "clutter5")
     group: str = "train"
     seed: int = CALIBRATION_SEED
