@@ -96,6 +96,12 @@ def test_shipped_weights_load_by_default_and_say_how_they_were_made(kind):
         assert card[key] is not None
     assert card["recipe"]["seed"] is not None and card["data_spec"]["seed"] is not None
     assert torch.load(path, weights_only=False)["card"]["val_metric"] == card["val_metric"]
+    from harness.learning.calibration import choose
+
+    calibration = card["widen_calibration"]  # the width factor was chosen by the calibration command
+    assert calibration["command"].startswith("python -m harness calibrate --policy " + kind)
+    assert card["widen"] == calibration["chosen"] == float(choose(calibration["by_widen"])) == policy.widen
+    assert calibration["calibration"]["group"] == "train"
 
 
 def test_widen_scales_every_proposed_width_and_nothing_else(tmp_path):
