@@ -214,7 +214,6 @@ def _print_summary(summary) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from harness.sim.grippers import GRIPPERS
     from harness.trials import protocols
     from harness.trials.campaign import run_campaign
     from harness.trials.runner import SetSpec
@@ -226,10 +225,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         options += (("precision", args.precision),)
     options += _policy_options(args.policy_option)
     make_policy(args.policy, **dict(options))  # bad names, options or weights fail here, before any work
-    grippers = sorted(GRIPPERS) if args.gripper == "all" else [args.gripper]
-    for gripper in grippers:
-        if gripper not in GRIPPERS:
-            raise HarnessError(f"unknown gripper {gripper!r}; available: {', '.join(sorted(GRIPPERS))}, all")
+    grippers = _grippers(args.gripper)
     groups = args.objects or list(protocol.groups)
     for group in groups:
         assets.load_object_set(group)
@@ -281,6 +277,17 @@ def _campaign_options(parser: argparse.ArgumentParser, out_default: str, overrid
     parser.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     parser.add_argument("--override", action="append", default=[], metavar="FIELD=VALUE",
                         help=f"{override}, e.g. successes_per_object=2 (repeatable)")
+
+
+def _grippers(text: str) -> tuple[str, ...]:
+    """``--gripper``: one gripper's name, or ``all`` of them."""
+    from harness.sim.grippers import GRIPPERS
+
+    if text == "all":
+        return tuple(sorted(GRIPPERS))
+    if text not in GRIPPERS:
+        raise HarnessError(f"unknown gripper {text!r}; available: {', '.join(sorted(GRIPPERS))}, all")
+    return (text,)
 
 
 def _positive(text: str) -> int:
@@ -409,12 +416,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     weights = Path(policy.provenance().weights or "")
     calibration = WidthCalibration(factors=tuple(args.factors)) if args.factors else WidthCalibration()
     out = Path(args.out or f"results/calibrate-{args.policy}")
-    from harness.sim.grippers import GRIPPERS
-
-    grippers = tuple(sorted(GRIPPERS)) if args.gripper == "all" else (args.gripper,)
-    if not set(grippers) <= set(GRIPPERS):
-        raise HarnessError(f"unknown gripper {args.gripper!r}; available: {', '.join(sorted(GRIPPERS))}, all")
-    record = calibrate(args.policy, grippers, weights.resolve(), out, calibration, args.workers, args.resume,
+    record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,
+                       args.resume,
                        " ".join(typed_command(sys.argv)))
     for factor, figures in record["by_widen"].items():
         print(f"widen {factor}: headline {100 * figures['headline']:.1f} % of {figures['steps']} steps, "

@@ -17,7 +17,7 @@ from pathlib import Path
 from harness.contract import HarnessError
 from harness.files import atomic_write
 from harness.trials.protocols import load
-from harness.trials.results import git_commit
+from harness.trials.results import git_commit, pooled
 from harness.trials.runner import SetSpec
 
 CALIBRATION_SEED = 101
@@ -57,7 +57,7 @@ def calibration_specs(policy: str, grippers: tuple[str, ...], weights: Path, fac
 
 def choose(figures: dict[str, dict]) -> str:
     """The factor with the highest headline; a tie goes to the factor nearest 1 (the network's own widths)."""
-    return max(figures, key=lambda f: (round(figures[f]["headline"], 9), -abs(float(f) - 1.0)))
+    return max(figures, key=lambda f: (figures[f]["headline"], -abs(float(f) - 1.0)))
 
 
 def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
@@ -75,10 +75,8 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
         folder = out / f"widen-{factor:g}"
         result = run_campaign(calibration_specs(policy, grippers, weights, factor, calibration), folder,
                               workers=workers, resume=resume)
-        summary = result.summary
-        steps, successes = int(summary["steps"].sum()), int(summary["successes"].sum())
-        figures[f"{factor:g}"] = {"headline": round(successes / steps, 4) if steps else 0.0, "steps": steps,
-                                  "successes": successes, "no_grasp": int(summary["failures_no_grasp"].sum()),
+        summary, figure = result.summary, pooled(result.summary)
+        figures[f"{factor:g}"] = {**figure, "headline": round(figure["headline"], 4),
                                   "by_set": {f"{row.protocol} / {row.gripper}": round(float(row.success_rate), 4)
                                              for row in summary.itertuples()}}
     chosen = choose(figures)

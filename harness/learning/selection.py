@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from harness.trials.protocols import load
-from harness.trials.results import assemble_trials, summarize
+from harness.trials.results import assemble_trials, pooled, summarize
 from harness.trials.runner import SetRunner, SetSpec
 
 VALIDATION_SEED = 100
@@ -52,8 +52,6 @@ def physics_check(kind: str, network, device, gripper: str, out: Path, check: Ph
     for spec in specs:
         SetRunner(spec, out, lambda: policy_for_network(kind, network, device)).run()
     summary = summarize(assemble_trials(out, [s.set_id for s in specs]), {s.protocol.name: s.protocol for s in specs})
-    steps, successes = int(summary["steps"].sum()), int(summary["successes"].sum())
-    return {"headline": successes / steps if steps else 0.0, "steps": steps, "successes": successes,
-            "no_grasp": int(summary["failures_no_grasp"].sum()),
+    return {**pooled(summary),
             "by_protocol": dict(zip(summary["protocol"], summary["success_rate"].round(4), strict=True)),
             "check": asdict(check)}

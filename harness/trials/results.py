@@ -90,6 +90,14 @@ def summarize(trials: pd.DataFrame, protocols: dict[str, Protocol]) -> pd.DataFr
     return pd.DataFrame(rows)
 
 
+def pooled(summary: pd.DataFrame) -> dict:
+    """A summary's cells as one: the headline (successes over every counted step), its counts and the
+    ``no_grasp`` steps, as the physics check and the width calibration choose by them."""
+    steps, successes = int(summary["steps"].sum()), int(summary["successes"].sum())
+    return {"headline": successes / steps if steps else 0.0, "steps": steps, "successes": successes,
+            "no_grasp": int(summary["failures_no_grasp"].sum())}
+
+
 def write_summary(out: Path, summary: pd.DataFrame) -> Path:
     path = out / "summary.csv"
     atomic_write(path, summary.to_csv(index=False))
