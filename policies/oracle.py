@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import ndimage
@@ -56,6 +56,8 @@ class Candidates:
     width_px: np.ndarray
     obj: np.ndarray
     cost: np.ndarray
+    terms: dict[str, np.ndarray] = field(default_factory=dict)
+    """What the cost is made of, one value per candidate and name (which explains a ranking)."""
 
     def __len__(self) -> int:
         return len(self.u)
@@ -73,8 +75,9 @@ class Candidates:
         if not parts:
             empty = np.zeros(0)
             return cls(empty, empty, empty, empty, np.zeros(0, int), empty)
+        terms = {name: np.concatenate([p.terms[name] for p in parts]) for name in parts[0].terms}
         return cls(*(np.concatenate([getattr(p, name) for p in parts])
-                     for name in ("u", "v", "theta", "width_px", "obj", "cost")))
+                     for name in ("u", "v", "theta", "width_px", "obj", "cost")), terms=terms)
 
 
 def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: GroundTruth,
@@ -105,8 +108,33 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
                                    truth.floor_z, space)
         if found is not None:
             found.cost += (highest - tops[k]) / 0.02  # in a pile, the objects on top first
+            n = len(found)
+            found.terms.update(below_top_m=np.full(n, highest - tops[k]), top_m=np.full(n, tops[k] - truth.floor_z),
+                               support_m=np.full(n, _lowest(truth, k) - truth.floor_z),
+                               area_m2=np.full(n, len(rows) * metres_per_px ** 2),
+                               **_shape_terms(found, rows, cols, heights, tops[k]))
             parts.append(found)
     return Candidates.concatenate(parts)
+
+
+def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights: np.ndarray,
+                 top: float) -> dict[str, np.ndarray]:
+    """Where on its object each grasp lies: how far below the object's top its point is, how far the
+    jaws close along the object's long axis in the image (0: across it), and how long the object is."""
+    iu = np.clip(np.rint(found.u).astype(int), 0, heights.shape[1] - 1)
+    iv = np.clip(np.rint(found.v).astype(int), 0, heights.shape[0] - 1)
+    spread = np.cov(np.stack([cols, rows]).astype(float)) if len(rows) > 2 else np.eye(2)
+    values, vectors = np.linalg.eigh(spread)
+    closing = np.stack([np.cos(found.theta), -np.sin(found.theta)], 1)
+    n = len(found)
+    return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
+            "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
+
+
+def _lowest(truth: GroundTruth, k: int) -> float:
+    """World z of object ``k``'s lowest collision point (NaN if the truth has no meshes)."""
+    hulls = truth.collision_vertices
+    return float(hulls[k][:, 2].min()) if k < len(hulls) and len(hulls[k]) else math.nan
 
 
 def _object_candidates(k: int, rows: np.ndarray, cols: np.ndarray, segmentation: np.ndarray, heights: np.ndarray,
@@ -172,8 +200,13 @@ def _object_candidates(k: int, rows: np.ndarray, cols: np.ndarray, segmentation:
                         - np.clip(margin, -0.03, 0.01) / 0.005 + level + 0.5 * (extra > 0))
                 theta = np.broadcast_to((angles + math.pi * flip)[None, :], u.shape)
                 fits = (width * mpp <= jaws.max_opening) & (chord > 0)
+                terms = {"offset_m": offset, "width_m": width * mpp, "margin_d1_m": _read(room, d1u, d1v),
+                         "margin_d2_m": _read(room, d2u, d2v), "margin_m": margin,
+                         "level": np.full(u.shape, float(level)), "wider": np.full(u.shape, float(extra > 0)),
+                         "chord_m": np.broadcast_to(chord * mpp, u.shape)}
                 results.append(Candidates(u[fits], v[fits], theta[fits] % (2 * math.pi), width[fits],
-                                          np.full(int(fits.sum()), k), cost[fits]))
+                                          np.full(int(fits.sum()), k), cost[fits],
+                                          {name: values[fits] for name, values in terms.items()}))
     return Candidates.concatenate(results)
 
 
