@@ -4,46 +4,57 @@ Each step of the study runs the oracle's ranking, rehearses the first ``--top`` 
 conversion would execute and ``--sampled`` more drawn from the next ``--deep``, and writes one JSON
 line per rehearsed candidate (its cost terms, a few shape features, the outcome). The step then
 executes the oracle's own choice, so the scenes evolve as under the oracle. The lines are what the
-oracle's cost weights are fitted to (``--fit``); the study runs on the ``train`` objects at seeds no
-table uses.
+oracle's success score (:mod:`policies.oracle_score`) is fitted to (``--fit --write``); the study
+runs at seeds no table uses.
 
-    python bench/oracle_study.py --out /tmp/study --shard 0/2 &
-    python bench/oracle_study.py --out /tmp/study --shard 1/2
-    python bench/oracle_study.py --out /tmp/study --fit
+    python bench/oracle_study.py --out /tmp/study --shard 0/2 --groups train known unknown &
+    python bench/oracle_study.py --out /tmp/study --shard 1/2 --groups train known unknown
+    python bench/oracle_study.py --out /tmp/study --fit --write policies/weights/oracle_score.json
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import os
+import sys
+from collections import Counter
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
 from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation
+from harness.files import atomic_write
 from harness.trials.protocols import load
+from harness.trials.results import git_commit
 from harness.trials.runner import SetSpec, run_set
 from policies import registry
 from policies.oracle import OraclePolicy
+from policies.oracle_score import FEATURES, SuccessScore
 
 STUDY_SEEDS = (201, 202, 203)
 QUOTA = {"successes_per_object": "3", "max_attempts_per_object": "12", "max_attempts": "150"}
 
 
 class StudyPolicy(OraclePolicy):
+    """The oracle's own ranking (its cost alone), rehearsing as it goes."""
+
     name = "oracle-study"
     log: Path | None = None
     top, sampled, deep = 4, 4, 120
     context: ClassVar[dict[str, str]] = {}
+
+    def __init__(self) -> None:
+        super().__init__(score="geometric")
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         found, order = self.candidates(observation, jaws, ground_truth)
         assert ground_truth is not None and ground_truth.rehearse is not None
         executable: list[int] = []
-        for index in self.executable(found, order, ground_truth):
+        for index in self.screened(found, order, ground_truth):
             executable.append(index)
             if len(executable) >= self.top + self.deep:
                 break
@@ -79,6 +90,9 @@ def specs(groups: tuple[str, ...]) -> list[SetSpec]:
 def run(out: Path, shard: int, shards: int, groups: tuple[str, ...], grippers: tuple[str, ...]) -> None:
     registry.BUILTIN[StudyPolicy.name] = StudyPolicy
     out.mkdir(parents=True, exist_ok=True)
+    record = {"git_commit": git_commit(), "command": "python bench/oracle_study.py " + " ".join(sys.argv[1:])}
+    manifest = out / f"manifest-{shard}.json"
+    atomic_write(manifest, json.dumps(record, indent=1).encode())
     StudyPolicy.log = out / f"candidates-{shard}.jsonl"
     for number, spec in enumerate(s for s in specs(groups) if s.gripper in grippers):
         if number % shards != shard:
@@ -91,84 +105,88 @@ def run(out: Path, shard: int, shards: int, groups: tuple[str, ...], grippers: t
         print(f"done {spec.set_id}", flush=True)
 
 
-FEATURES = ("offset_m", "width_m", "margin_m", "margin_d1_m", "margin_d2_m", "level", "wider", "chord_m",
-            "below_top_m", "top_m", "support_m", "area_m2", "point_below_top_m", "closing_along_major", "elongation")
-
-
 def read_lines(out: Path) -> list[dict]:
-    """Every logged candidate, with ``step`` numbering the plan call it came from (its rank 0 starts one)."""
-    lines, step = [], -1
-    for path in sorted(out.glob("candidates-*.jsonl")):
-        for text in path.open():
-            if text.strip():
-                line = json.loads(text)
-                step += line["rank"] == 0
-                lines.append({**line, "step": step})
+    """Every logged candidate, with ``step`` naming the plan call it came from (its rank 0 starts one)."""
+    lines = []
+    for path in sorted([*out.glob("candidates-*.jsonl"), *out.glob("candidates-*.jsonl.gz")]):
+        step = -1
+        with gzip.open(path, "rt") if path.suffix == ".gz" else path.open() as handle:
+            for text in handle:
+                if text.strip():
+                    line = json.loads(text)
+                    step += line["rank"] == 0
+                    lines.append({**line, "step": f"{path.name.split('.')[0]}:{step}"})
     return lines
 
 
 def offline_choice(lines: list[dict], score: np.ndarray) -> float:
     """Success rate if each step executed its rehearsed candidate of the highest ``score``."""
-    best: dict[int, tuple[float, bool]] = {}
+    best: dict[str, tuple[float, bool]] = {}
     for line, value in zip(lines, score, strict=True):
         if line["step"] not in best or value > best[line["step"]][0]:
             best[line["step"]] = (float(value), bool(line["success"]))
     return float(np.mean([ok for _, ok in best.values()]))
 
 
-def logistic(x: np.ndarray, y: np.ndarray, ridge: float = 1.0, iterations: int = 50) -> np.ndarray:
-    """Weights (intercept first) of a ridge-penalised logistic regression, by Newton's method."""
-    design = np.hstack([np.ones((len(x), 1)), x])
-    weights = np.zeros(design.shape[1])
-    penalty = np.full(design.shape[1], ridge)
-    penalty[0] = 0.0
-    for _ in range(iterations):
-        p = 1.0 / (1.0 + np.exp(-design @ weights))
-        gradient = design.T @ (y - p) - penalty * weights
-        hessian = (design * (p * (1 - p))[:, None]).T @ design + np.diag(penalty)
-        weights += np.linalg.solve(hessian, gradient)
-    return weights
-
-
-def fit(out: Path, gripper: str | None) -> None:
-    lines = [line for line in read_lines(out) if gripper is None or line["gripper"] == gripper]
-    y = np.array([line["success"] for line in lines], float)
-    x = np.array([[line[name] for name in FEATURES] for line in lines], float)
-    x = np.nan_to_num(x, nan=0.0)
-    mean, scale = x.mean(0), x.std(0) + 1e-12
-    weights = logistic((x - mean) / scale, y)
-    print(f"{len(lines)} rehearsed candidates, {int(y.sum())} succeeded ({y.mean():.1%}); "
-          f"first ranked: {np.mean([line['success'] for line in lines if line['rank'] == 0]):.1%}")
-    from collections import Counter
-    print("failures:", Counter(line["outcome"] for line in lines if not line["success"]).most_common())
-    steps = sorted({line["step"] for line in lines})
-    any_ok = np.mean([any(line["success"] for line in lines if line["step"] == step) for step in steps])
-    rank = np.array([-line["rank"] for line in lines], float)
-    print(f"steps {len(steps)}: the oracle's choice {offline_choice(lines, rank):.1%}, "
-          f"some rehearsed candidate {any_ok:.1%}")
-    seeds = sorted({line["seed"] for line in lines})
+def fit(out: Path, write: Path | None, command: str) -> dict:
+    """Fit the success score to every logged rehearsal; check it with each (group, seed) held out in turn."""
+    lines = read_lines(out)
+    if not lines:
+        raise SystemExit(f"no study lines under {out}: run the study first")
+    terms = {name: np.array([line[name] for line in lines], float) for name in FEATURES}
+    success = np.array([line["success"] for line in lines], bool)
+    folds = np.array([f"{line['group']}-{line['seed']}" for line in lines])
     held_out = np.zeros(len(lines))
-    for seed in seeds:  # each seed scored by weights fitted on the others
-        train = np.array([line["seed"] != seed for line in lines])
-        w = logistic((x[train] - mean) / scale, y[train])
-        held_out[~train] = ((x[~train] - mean) / scale) @ w[1:]
-    print(f"the fitted score, each seed held out: {offline_choice(lines, held_out):.1%}")
-    print(f"{'feature':<22}{'weight/sd':>10}{'weight/unit':>14}{'mean ok':>10}{'mean fail':>10}")
-    for name, w, sd, column in zip(FEATURES, weights[1:], scale, x.T, strict=True):
-        print(f"{name:<22}{w:>10.3f}{w / sd:>14.3f}{column[y == 1].mean():>10.4f}{column[y == 0].mean():>10.4f}")
+    for fold in sorted(set(folds)):
+        train = folds != fold
+        model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train])
+        held_out[~train] = model({name: values[~train] for name, values in terms.items()})
+    rank = -np.array([line["rank"] for line in lines], float)
+    figures: dict = {"rehearsed": len(lines), "steps": len({line["step"] for line in lines}),
+                     "outcomes": dict(Counter(line["outcome"] for line in lines).most_common())}
+    top = -rank < OraclePolicy().rerank
+    for gripper in sorted({line["gripper"] for line in lines}):
+        mine = np.array([line["gripper"] == gripper for line in lines])
+        chosen = [line for line, keep in zip(lines, mine, strict=True) if keep]
+        first = [line for line, keep in zip(lines, mine & top, strict=True) if keep]
+        figures[gripper] = {"cost_order": round(offline_choice(chosen, rank[mine]), 4),
+                            "score_held_out": round(offline_choice(chosen, held_out[mine]), 4),
+                            "score_held_out_first_rerank": round(offline_choice(first, held_out[mine & top]), 4),
+                            "any_rehearsed": round(float(np.mean([any(line["success"] for line in chosen
+                                                                      if line["step"] == step)
+                                                                  for step in {line["step"] for line in chosen}])), 4)}
+    print(json.dumps(figures, indent=1))
+    if write is not None:
+        model = SuccessScore.fit(terms, success)
+        groups = sorted({line["group"] for line in lines})
+        study = [json.loads(path.read_text()) for path in sorted(out.glob("manifest-*.json"))]
+        model.card = {"fit_command": command, "data": str(out), "data_manifests": study,
+                      "fitted_on": f"rehearsals of the oracle's candidates in clutter5 and clutter10 on the "
+                                   f"{', '.join(groups)} objects at seeds {', '.join(map(str, STUDY_SEEDS))}",
+                      "git_commit": git_commit(), "study": {"seeds": list(STUDY_SEEDS), "quota": QUOTA,
+                                                            "top": StudyPolicy.top, "sampled": StudyPolicy.sampled,
+                                                            "deep": StudyPolicy.deep},
+                      "offline": figures,
+                      "offline_note": "success rate if each step of the study executed, of the candidates it "
+                                      "rehearsed, the first in the cost's order (cost_order) or the highest "
+                                      "scored by a fit without that step's group and seed (score_held_out; "
+                                      "_first_rerank: among the first rerank only, as the oracle does)"}
+        atomic_write(write, (json.dumps(model.to_json(), indent=None) + "\n").encode())
+        print(f"wrote {write}")
+    return figures
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--shard", default="0/1")
-    parser.add_argument("--fit", action="store_true", help="fit the weights to what the study logged")
-    parser.add_argument("--gripper", default=None, help="fit one gripper's candidates only")
+    parser.add_argument("--fit", action="store_true", help="fit the success score to what the study logged")
+    parser.add_argument("--write", type=Path, default=None, help="with --fit: write the score there")
     parser.add_argument("--groups", nargs="+", default=["train"])
     parser.add_argument("--grippers", nargs="+", default=["parallel", "three-finger"])
     args = parser.parse_args()
     if args.fit:
-        fit(args.out, args.gripper)
+        fit(args.out, args.write, "python bench/oracle_study.py " + " ".join(sys.argv[1:]))
         return
     shard, shards = (int(x) for x in args.shard.split("/"))
     os.environ.setdefault("OMP_NUM_THREADS", "1")

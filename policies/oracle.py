@@ -8,20 +8,35 @@ jaw's own width (the d2 pair's 8.3 cm takes in a banana's curve), plus a wider o
 candidate is ranked by how far it grasps from the centre of mass, how wide it opens, how much room
 both jaws have to come down (the wider d2 jaw is put on the side with more room) and how high its
 object lies in the pile; ties are broken with the step's generator, so a grasp that was blocked is
-not repeated unchanged. The harness's image-to-world conversion (paper A, eq. 11, and the jaw
-footprints) then takes the first that it can execute, as for every policy.
+not repeated unchanged. Of the candidates the harness's image-to-world conversion (paper A, eq. 11,
+and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
+success score fitted to rehearsals (:mod:`policies.oracle_score`), which weighs what the rules
+cannot (a small light object is pushed where a heavy one is held); ``score="geometric"`` keeps the
+cost's order alone.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
 
-from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, Policy, PolicyError, world_to_pixel
+from harness.contract import (
+    GroundTruth,
+    ImageGrasp,
+    JawGeometry,
+    Observation,
+    Policy,
+    PolicyError,
+    Provenance,
+    world_to_pixel,
+)
+from policies.oracle_score import DEFAULT_PATH, SuccessScore
 
 
 @dataclass(frozen=True)
@@ -75,9 +90,10 @@ class Candidates:
         if not parts:
             empty = np.zeros(0)
             return cls(empty, empty, empty, empty, np.zeros(0, int), empty)
+        u, v, theta, width_px, obj, cost = (np.concatenate([getattr(p, name) for p in parts])
+                                            for name in ("u", "v", "theta", "width_px", "obj", "cost"))
         terms = {name: np.concatenate([p.terms[name] for p in parts]) for name in parts[0].terms}
-        return cls(*(np.concatenate([getattr(p, name) for p in parts])
-                     for name in ("u", "v", "theta", "width_px", "obj", "cost")), terms=terms)
+        return cls(u, v, theta, width_px, obj, cost, terms)
 
 
 def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: GroundTruth,
@@ -254,6 +270,18 @@ def _read(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.where(inside, image[np.clip(iv, 0, height - 1), np.clip(iu, 0, width - 1)], 0.0)
 
 
+def _load_score(score: str) -> SuccessScore | None:
+    """``learned``: the shipped success score; ``geometric``: none; else a score file's path."""
+    if score == "geometric":
+        return None
+    path = DEFAULT_PATH if score == "learned" else Path(score)
+    try:
+        return SuccessScore.load(path)
+    except (OSError, ValueError, KeyError) as exc:
+        raise PolicyError(f"cannot read the oracle's success score {path}: {exc}; score= takes learned, "
+                          "geometric or a score file's path") from exc
+
+
 class OraclePolicy(Policy):
     name = "oracle"
     needs_ground_truth = True
@@ -264,10 +292,25 @@ class OraclePolicy(Policy):
     this, since the first candidates are the likeliest to pass and every candidate that passes eq. 11
     costs a full conversion."""
 
-    def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0) -> None:
+    def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0,
+                 score: str = "learned", rerank: int = 4, score_jitter: float = 0.5) -> None:
         self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight))
         self.jitter = float(jitter)
         """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
+        self.score = _load_score(str(score))
+        """The success score that re-orders the first executable candidates (None: the cost's order alone)."""
+        self.rerank = int(rerank)
+        if self.rerank < 1:
+            raise PolicyError(f"rerank must be at least 1, got {rerank}")
+        self.score_jitter = float(score_jitter)
+        """Random log-odds added to each score, so that a grasp that failed is not repeated unchanged."""
+
+    def provenance(self) -> Provenance:
+        if self.score is None:
+            return Provenance(settings={"score": "geometric"})
+        return Provenance(str(self.score.path), self.score.sha256,
+                          settings={"score": "learned", "rerank": self.rerank, "score_jitter": self.score_jitter,
+                                    "score_fitted_on": self.score.card.get("fitted_on", "")})
 
     def candidates(self, observation: Observation, jaws: JawGeometry,
                    ground_truth: GroundTruth | None) -> tuple[Candidates, np.ndarray]:
@@ -278,7 +321,7 @@ class OraclePolicy(Policy):
         found = ground_truth_candidates(observation, jaws, ground_truth, self.space)
         return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
-    def executable(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
+    def screened(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
         """The candidates the harness's conversion would execute, in ``order``, screened a batch at a time
         (so that the best are found without converting every candidate)."""
         assert ground_truth.screen is not None
@@ -287,6 +330,18 @@ class OraclePolicy(Policy):
             batch = order[start:start + size]
             yield from batch[ground_truth.screen([found.grasp(int(i)) for i in batch])].tolist()
             start, size = start + size, min(2 * size, self.screen_batch)
+
+    def executable(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
+        """The executable candidates best first: the first :attr:`rerank` of the cost's order sorted by the
+        success score, then the rest in the cost's order."""
+        screened = self.screened(found, order, ground_truth)
+        if self.score is not None:
+            first = np.array(list(itertools.islice(screened, self.rerank)), int)
+            if len(first):
+                logit = self.score({name: values[first] for name, values in found.terms.items()})
+                logit = logit + self.rng.uniform(0.0, self.score_jitter, len(first))
+                yield from first[np.argsort(-logit, kind="stable")].tolist()
+        yield from screened
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:

@@ -150,7 +150,7 @@ def test_with_the_harness_conversion_the_oracle_proposes_its_best_executable_gra
 
     physics = _Physics(succeeds_from=None, refuse_every=2)
     observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05)])
-    oracle = OraclePolicy()
+    oracle = OraclePolicy(score="geometric")
     oracle.reset(np.random.default_rng(1))
     found, order = oracle.candidates(observation, JAWS, truth)
     oracle.reset(np.random.default_rng(1))
@@ -159,3 +159,45 @@ def test_with_the_harness_conversion_the_oracle_proposes_its_best_executable_gra
     first = next(g for g, ok in zip(ranked, physics.screen(ranked), strict=True) if ok)
     assert len(plan) == 1 and (plan[0].u, plan[0].v, plan[0].theta) == (first.u, first.v, first.theta)
     assert physics.rehearsed == []  # the oracle never rehearses
+
+
+def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_the_rest_in_cost_order():
+    from dataclasses import replace
+
+    physics = _Physics(succeeds_from=None, refuse_every=2)
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05), (0.1, 0.05, 0.03, 0.02, 0.06)])
+    truth = replace(truth, screen=physics.screen)
+    oracle = OraclePolicy(rerank=10, score_jitter=0.0)
+    oracle.reset(np.random.default_rng(3))
+    found, order = oracle.candidates(observation, JAWS, truth)
+    assert oracle.score is not None
+    screened = list(oracle.screened(found, order, truth))
+    executable = list(oracle.executable(found, order, truth))
+    assert sorted(executable) == sorted(screened) and executable[10:] == screened[10:]
+    score = oracle.score({name: values[screened[:10]] for name, values in found.terms.items()})
+    assert executable[:10] == [screened[i] for i in np.argsort(-score, kind="stable")]
+    oracle.reset(np.random.default_rng(3))
+    best = oracle.plan(observation, JAWS, truth)[0]
+    assert (best.u, best.v, best.theta) == (found.u[executable[0]], found.v[executable[0]], found.theta[executable[0]])
+
+
+def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(tmp_path):
+    import json
+
+    from policies.oracle_score import FEATURES, SuccessScore
+
+    rng = np.random.default_rng(0)
+    terms = {name: rng.normal(size=2000) for name in FEATURES}
+    success = terms["offset_m"] < 0.3  # grasps near the centre of mass succeed
+    model = SuccessScore.fit(terms, success, iterations=300)
+    assert np.mean((model(terms) > 0) == success) > 0.95
+    path = tmp_path / "score.json"
+    path.write_text(json.dumps(model.to_json()))
+    assert np.allclose(SuccessScore.load(path)(terms), model(terms))
+    data = model.to_json()
+    data["features"] = data["features"][:-1]
+    path.write_text(json.dumps(data))
+    with pytest.raises(PolicyError, match="terms"):
+        OraclePolicy(score=str(path))
+    with pytest.raises(PolicyError, match="cannot read"):
+        OraclePolicy(score=str(tmp_path / "missing.json"))
