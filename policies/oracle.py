@@ -10,9 +10,9 @@ both jaws have to come down (the wider d2 jaw is put on the side with more room)
 object lies in the pile; ties are broken with the step's generator, so a grasp that was blocked is
 not repeated unchanged. Of the candidates the harness's image-to-world conversion (paper A, eq. 11,
 and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
-success score fitted to rehearsals (:mod:`policies.oracle_score`), which weighs what the rules
-cannot (a small light object is pushed where a heavy one is held); ``score="geometric"`` keeps the
-cost's order alone.
+success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
+rules cannot (a small light object is pushed where a heavy one is held); ``score="geometric"``, and
+every step with a target named, keep the cost's order alone.
 """
 
 from __future__ import annotations
@@ -332,10 +332,11 @@ class OraclePolicy(Policy):
             start, size = start + size, min(2 * size, self.screen_batch)
 
     def executable(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
-        """The executable candidates best first: the first :attr:`rerank` of the cost's order sorted by the
-        success score, then the rest in the cost's order."""
+        """The executable candidates best first: in a pile, the first :attr:`rerank` of the cost's order
+        sorted by the success score, then the rest in the cost's order. With a target named (one object
+        alone) the cost's order stands: the score was fitted to piles only."""
         screened = self.screened(found, order, ground_truth)
-        if self.score is not None:
+        if self.score is not None and ground_truth.target is None:
             first = np.array(list(itertools.islice(screened, self.rerank)), int)
             if len(first):
                 logit = self.score({name: values[first] for name, values in found.terms.items()})

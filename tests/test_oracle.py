@@ -179,6 +179,9 @@ def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_th
     oracle.reset(np.random.default_rng(3))
     best = oracle.plan(observation, JAWS, truth)[0]
     assert (best.u, best.v, best.theta) == (found.u[executable[0]], found.v[executable[0]], found.theta[executable[0]])
+    alone = replace(truth, target=1)  # one object named: the score, fitted to piles, stays out of it
+    found, order = oracle.candidates(observation, JAWS, alone)
+    assert list(oracle.executable(found, order, alone)) == list(oracle.screened(found, order, alone))
 
 
 def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(tmp_path):
