@@ -1,11 +1,11 @@
 """What makes an oracle grasp fail: rehearse many of its candidates per step and log their features.
 
-Each step of the study runs the oracle's ranking, rehearses the first ``--top`` candidates the
-conversion would execute and ``--sampled`` more drawn from the next ``--deep``, and writes one JSON
-line per rehearsed candidate (its cost terms, a few shape features, the outcome). The step then
-executes the oracle's own choice, so the scenes evolve as under the oracle. The lines are what the
-oracle's success score (:mod:`policies.oracle_score`) is fitted to (``--fit --write``); the study
-runs at seeds no table uses.
+Each step of the study runs the oracle's ranking (its cost alone), rehearses the first ``top`` (4)
+candidates the conversion would execute and ``sampled`` (4) more drawn from the next ``deep`` (120),
+and writes one JSON line per rehearsed candidate (its terms and the outcome). The step then executes
+the oracle's own choice, so the scenes evolve as under the oracle. The lines are what the oracle's
+success score (:mod:`policies.oracle_score`) is fitted to (``--fit --write``); the study runs at
+seeds no table uses. Run it into an empty ``--out``: a resumed set would log its interrupted step twice.
 
     python bench/oracle_study.py --out /tmp/study --shard 0/2 --groups train known unknown &
     python bench/oracle_study.py --out /tmp/study --shard 1/2 --groups train known unknown
@@ -62,9 +62,8 @@ class StudyPolicy(OraclePolicy):
             return []
         pick_rng = np.random.default_rng(len(found) * 7919 + len(executable))
         rest = list(range(self.top, len(executable)))
-        chosen = list(range(min(self.top, len(executable)))) + sorted(
-            pick_rng.choice(rest, min(self.sampled, len(rest)), replace=False).tolist()) if rest else \
-            list(range(len(executable)))
+        drawn = pick_rng.choice(rest, min(self.sampled, len(rest)), replace=False).tolist() if rest else []
+        chosen = list(range(min(self.top, len(executable)))) + sorted(drawn)
         lines = []
         for rank in chosen:
             index = executable[rank]
