@@ -64,7 +64,7 @@ class SuccessScore:
         sizes = (len(FEATURES), hidden, hidden, 1)
         layers = [(rng.normal(0, 1 / np.sqrt(a), (a, b)), np.zeros(b)) for a, b in itertools.pairwise(sizes)]
         model = cls(mean, scale, layers, {})
-        inputs, y = (x - mean) / scale, np.asarray(success, float)[:, None]
+        inputs, y = model.inputs(terms), np.asarray(success, float)[:, None]
         params = [p for layer in layers for p in layer]
         first = [np.zeros_like(p) for p in params]
         second = [np.zeros_like(p) for p in params]
