@@ -240,7 +240,7 @@ class AFFGAPolicy(_NetworkPolicy):
 
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor)
-        oars = oar_candidates(_sigmoid(confidence[0]), _sigmoid(angles), _sigmoid(width[0]), self.width_scale,
+        oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates)
         return self._shift([o.to_image_grasp() for o in oars], top, left)
 
@@ -262,7 +262,7 @@ class TrianglePolicy(_NetworkPolicy):
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor)
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
-        triangles = triangle_candidates(grasp_probability, _sigmoid(angles), width[0], self.width_scale,
+        triangles = triangle_candidates(grasp_probability, angles, width[0], self.width_scale,
                                         jaws.d2 / metres_per_px, mode=self.candidates)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)
 

@@ -39,7 +39,8 @@ def bin_to_angle(index: int, bins: int) -> float:
 def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
                    min_distance: int = 2, limit: int | None = None) -> list[OAR]:
-    """AFFGA-Net maps (sigmoid outputs: confidence HxW, angles KxHxW, width HxW in [0, 1]) -> OARs.
+    """AFFGA-Net maps (sigmoid outputs: confidence HxW and width HxW in [0, 1]; angles KxHxW, the bins'
+    logits or their sigmoids: only the best bin at each candidate pixel is read) -> OARs.
 
     ``mode="all"``: every pixel above the threshold is an OAR-model, best first, as paper A's eq. 11
     maximises Q over all of them subject to the jaw-height test (a local maximum alone fails
@@ -62,7 +63,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                         base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
                         min_distance: int = 2, limit: int | None = None) -> list[Triangle]:
-    """Triangle-network maps (grasp-class probability, angle sigmoids, width) -> triangles.
+    """Triangle-network maps (grasp-class probability, angle logits or sigmoids, width) -> triangles.
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
     half the width behind it, away from the apex.

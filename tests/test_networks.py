@@ -85,6 +85,16 @@ def test_every_pixel_above_the_threshold_means_all_of_them_not_the_first_thousan
     assert (candidates[-1].x, candidates[-1].y) == (63.0, 63.0)
 
 
+def test_angle_logits_choose_the_same_bins_as_their_sigmoids():
+    # The policies pass the angle head's logits: the sigmoid of a 120 x H x W map cost more than the network.
+    rng = np.random.default_rng(3)
+    confidence, widths = rng.uniform(0, 1, (32, 32)), rng.uniform(0, 1, (32, 32))
+    logits = rng.normal(0, 4, (120, 32, 32)).astype(np.float32)
+    from_logits = oar_candidates(confidence, logits, widths, 200.0, 8, 20)
+    from_sigmoids = oar_candidates(confidence, 1 / (1 + np.exp(-logits)), widths, 200.0, 8, 20)
+    assert len(from_logits) > 100 and from_logits == from_sigmoids
+
+
 def test_angle_bins_wrap_at_0_and_2pi():
     assert bin_to_angle(0, 120) == 0.0
     assert bin_to_angle(119, 120) == pytest.approx(2 * math.pi * 119 / 120)
