@@ -193,13 +193,15 @@ class _NetworkPolicy(Policy):
             raise HarnessError(f"{self.name} needs at least {size} x {size} images, got {width} x {height}")
         return (height - size) // 2, (width - size) // 2
 
-    def _run(self, tensor):
+    def _run(self, tensor, gathered: tuple[int, ...] = ()) -> list:
+        """The network's output maps as float32 numpy, those numbered in ``gathered`` as
+        :class:`_Gathered` maps (converted only where they are read)."""
         import torch
 
         with torch.no_grad(), torch.autocast(self.device.type, dtype=torch.bfloat16,
                                              enabled=self.precision == "bf16"):
             outputs = self.network(tensor.to(self.device, memory_format=torch.channels_last))
-            return [t.float().cpu().numpy()[0] for t in outputs]
+            return [_Gathered(t[0]) if k in gathered else t.float().cpu().numpy()[0] for k, t in enumerate(outputs)]
 
     def _rgb_input(self, observation: Observation):
         """The centred RGB crop as the released code feeds it (pixels / 255 minus the crop's mean), its
@@ -215,6 +217,18 @@ class _NetworkPolicy(Policy):
         """From the crop to the image, each width widened by :attr:`widen`."""
         return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * self.widen, g.jaw_sizes_px, g.confidence)
                 for g in grasps]
+
+
+class _Gathered:
+    """A network's output map converted to float32 numpy only where it is indexed: the candidates read
+    the 120-bin angle map at a few thousand pixels, and converting all of it cost 18 ms a step."""
+
+    def __init__(self, tensor) -> None:
+        self.tensor = tensor
+        self.shape = tuple(tensor.shape)
+
+    def __getitem__(self, key) -> np.ndarray:
+        return self.tensor[key].float().cpu().numpy()
 
 
 def policy_for_network(kind: str, network, device) -> _NetworkPolicy:
@@ -239,7 +253,7 @@ class AFFGAPolicy(_NetworkPolicy):
         from policies.postprocess import oar_candidates
 
         tensor, top, left, metres_per_px = self._rgb_input(observation)
-        confidence, angles, width = self._run(tensor)
+        confidence, angles, width = self._run(tensor, gathered=(1,))
         oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates)
         return self._shift([o.to_image_grasp() for o in oars], top, left)
@@ -260,7 +274,7 @@ class TrianglePolicy(_NetworkPolicy):
         from policies.postprocess import triangle_candidates
 
         tensor, top, left, metres_per_px = self._rgb_input(observation)
-        confidence, angles, width = self._run(tensor)
+        confidence, angles, width = self._run(tensor, gathered=(1,))
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
         triangles = triangle_candidates(grasp_probability, angles, width[0], self.width_scale,
                                         jaws.d2 / metres_per_px, mode=self.candidates)

@@ -40,7 +40,8 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
                    min_distance: int = 2, limit: int | None = None) -> list[OAR]:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW and width HxW in [0, 1]; angles KxHxW, the bins'
-    logits or their sigmoids: only the best bin at each candidate pixel is read) -> OARs.
+    logits or their sigmoids, read only as ``angles[:, rows, cols]`` for the best bin at each candidate
+    pixel, so a map that converts only what is indexed serves) -> OARs.
 
     ``mode="all"``: every pixel above the threshold is an OAR-model, best first, as paper A's eq. 11
     maximises Q over all of them subject to the jaw-height test (a local maximum alone fails

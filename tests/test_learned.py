@@ -6,6 +6,7 @@ executed grasps, not any success rate.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -131,3 +132,14 @@ def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp
     weights.with_suffix(".card.json").write_text(json.dumps({"widen": -1}))
     with pytest.raises(HarnessError, match=r"tri.card.json: widen must be a positive factor"):
         make_policy("triangle", weights=str(weights))
+
+
+def test_a_gathered_map_reads_as_the_whole_map_converted():
+    # The angle map is converted to numpy only at the candidates' pixels: the same values as converting it whole.
+    from policies.learned import _Gathered
+
+    tensor = torch.randn(120, 40, 50).to(torch.bfloat16)
+    rows, cols = np.array([0, 7, 39, 7]), np.array([49, 3, 0, 3])
+    gathered = _Gathered(tensor)
+    assert gathered.shape == (120, 40, 50)
+    np.testing.assert_array_equal(gathered[:, rows, cols], tensor.float().numpy()[:, rows, cols])
