@@ -31,7 +31,7 @@ from harness.trials.protocols import load
 from harness.trials.results import git_commit
 from harness.trials.runner import SetSpec, run_set
 from policies import registry
-from policies.oracle import OraclePolicy
+from policies.oracle import OraclePolicy, pad_terms
 from policies.oracle_score import FEATURES, SuccessScore
 
 STUDY_SEEDS = (201, 202, 203)
@@ -65,12 +65,14 @@ class StudyPolicy(OraclePolicy):
         drawn = pick_rng.choice(rest, min(self.sampled, len(rest)), replace=False).tolist() if rest else []
         chosen = list(range(min(self.top, len(executable)))) + sorted(drawn)
         lines = []
-        for rank in chosen:
+        pads = pad_terms(found, np.array([executable[rank] for rank in chosen]), observation, jaws, ground_truth)
+        for number, rank in enumerate(chosen):
             index = executable[rank]
             result = ground_truth.rehearse(found.grasp(index))
             line = {**self.context, "rank": rank, "object": ground_truth.names[int(found.obj[index])],
                     "cost": float(found.cost[index]), "outcome": result.outcome, "success": result.success,
-                    **{name: float(values[index]) for name, values in found.terms.items()}}
+                    **{name: float(values[index]) for name, values in found.terms.items()},
+                    **{name: float(values[number]) for name, values in pads.items()}}
             lines.append(json.dumps(line))
         if self.log is not None:
             with self.log.open("a") as handle:
@@ -143,7 +145,7 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
     rank = -np.array([line["rank"] for line in lines], float)
     figures: dict = {"rehearsed": len(lines), "steps": len({line["step"] for line in lines}),
                      "outcomes": dict(Counter(line["outcome"] for line in lines).most_common())}
-    top = -rank < OraclePolicy().rerank
+    top = -rank < OraclePolicy(score="geometric").rerank
     for gripper in sorted({line["gripper"] for line in lines}):
         mine = np.array([line["gripper"] == gripper for line in lines])
         chosen = [line for line, keep in zip(lines, mine, strict=True) if keep]

@@ -9,7 +9,7 @@ import pytest
 
 from harness.contract import CameraIntrinsics, GroundTruth, JawGeometry, Observation, PolicyError, Rehearsal
 from policies.ceiling import CeilingPolicy
-from policies.oracle import OraclePolicy, _chord, ground_truth_candidates
+from policies.oracle import OraclePolicy, _chord, ground_truth_candidates, pad_terms
 
 FLOOR = 0.02
 CAMERA_HEIGHT = 0.85
@@ -172,16 +172,18 @@ def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_th
     found, order = oracle.candidates(observation, JAWS, truth)
     assert oracle.score is not None
     screened = list(oracle.screened(found, order, truth))
-    executable = list(oracle.executable(found, order, truth))
+    executable = list(oracle.executable(found, order, observation, JAWS, truth))
     assert sorted(executable) == sorted(screened) and executable[10:] == screened[10:]
-    score = oracle.score({name: values[screened[:10]] for name, values in found.terms.items()})
+    first = np.array(screened[:10])
+    score = oracle.score({**{name: values[first] for name, values in found.terms.items()},
+                          **pad_terms(found, first, observation, JAWS, truth)})
     assert executable[:10] == [screened[i] for i in np.argsort(-score, kind="stable")]
     oracle.reset(np.random.default_rng(3))
     best = oracle.plan(observation, JAWS, truth)[0]
     assert (best.u, best.v, best.theta) == (found.u[executable[0]], found.v[executable[0]], found.theta[executable[0]])
     alone = replace(truth, target=1)  # one object named: the score, fitted to piles, stays out of it
     found, order = oracle.candidates(observation, JAWS, alone)
-    assert list(oracle.executable(found, order, alone)) == list(oracle.screened(found, order, alone))
+    assert list(oracle.executable(found, order, observation, JAWS, alone)) == list(oracle.screened(found, order, alone))
 
 
 def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(tmp_path):

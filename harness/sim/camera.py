@@ -39,11 +39,14 @@ class DepthNoise:
         return self.subpixel / (self.focal_px * self.baseline_m)
 
     def apply(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        noise = rng.standard_normal(depth.shape, dtype=np.float32) * np.float32(self.sigma_at_1m)
-        noisy = depth + noise * depth**2
+        """``depth`` (float32) plus its error, computed in the noise's own array (no temporaries)."""
+        noisy = rng.standard_normal(depth.shape, dtype=np.float32)
+        noisy *= np.float32(self.sigma_at_1m)
+        noisy *= np.square(depth, dtype=np.float32)
+        noisy += depth
         if self.dropout > 0:
             noisy[rng.random(depth.shape) < self.dropout] = 0.0
-        return noisy.astype(np.float32)
+        return noisy
 
 
 def denoise_depth(depth: np.ndarray) -> np.ndarray:
@@ -138,10 +141,10 @@ class OverheadCamera:
         """(H, W) object index per pixel, -1 for everything that is not an object (ground truth only)."""
         ids = self._render(segmentation=True)
         geom_ids, types = ids[..., 0], ids[..., 1]
-        result = np.full(geom_ids.shape, -1, dtype=np.int32)
+        # One gather through the object of every geom, with a last entry (-1) for what is not a geom.
+        lookup = np.append(self.scene.geom_object, -1).astype(np.int32)
         is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)
-        result[is_geom] = self.scene.geom_object[geom_ids[is_geom]]
-        return result
+        return lookup[np.where(is_geom, geom_ids, -1)]
 
     def close(self) -> None:
         self.renderer.close()
