@@ -69,6 +69,29 @@ def test_the_wide_d2_jaw_goes_to_the_side_with_room():
     assert math.cos(found.theta[across_x[0]]) > 0.99  # the arrow (to the d1 jaw) points at the neighbour
 
 
+def test_pad_terms_read_the_box_the_pads_close_on_in_3d():
+    from dataclasses import replace
+
+    box = (0.01, 0.0, 0.02, 0.04, 0.05)
+    observation, truth = _view([box], target=0)
+    grid = np.linspace(-1, 1, 21)
+    x, y, z = np.meshgrid(grid * box[2] + box[0], grid * box[3] + box[1], np.linspace(FLOOR, box[4], 21), indexing="ij")
+    on_surface = (np.abs(x - box[0]) >= box[2] - 1e-9) | (np.abs(y - box[1]) >= box[3] - 1e-9) | (z >= box[4] - 1e-9)
+    surface = np.stack([x[on_surface], y[on_surface], z[on_surface]], 1)
+    truth = replace(truth, vertices=(surface,))
+    found = ground_truth_candidates(observation, JAWS, truth)
+    best = int(found.ranked()[0])
+    terms = {name: float(values[0]) for name, values in pad_terms(found, np.array([best]), observation, JAWS,
+                                                                   truth).items()}
+    assert terms["pad_chord_m"] == pytest.approx(0.04, abs=1e-6)  # across x, the 4 cm side
+    assert terms["pad_room_m"] == pytest.approx(found.terms["width_m"][best] - 0.04, abs=1e-6)
+    assert terms["contact_height_m"] == pytest.approx(box[4] - FLOOR, abs=1e-6)  # the whole side, under 4 cm
+    assert terms["com_below_m"] == pytest.approx(box[4] - (FLOOR + box[4]) / 2, abs=2e-3)
+    assert terms["com_across_m"] < 0.004 and terms["com_along_m"] < 0.004
+    assert all(math.isnan(v) for v in pad_terms(found, np.array([best]), observation, JAWS,
+                                                replace(truth, vertices=()))["pad_chord_m"])
+
+
 def test_the_chord_is_the_run_through_the_point_widened_by_the_side_lines():
     occupied = np.zeros((1, 1, 3, 11), bool)
     occupied[0, 0, 0, 3:8] = True  # centre line: samples 3..7 around the centre sample 5
