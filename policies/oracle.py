@@ -11,8 +11,9 @@ object lies in the pile; ties are broken with the step's generator, so a grasp t
 not repeated unchanged. Of the candidates the harness's image-to-world conversion (paper A, eq. 11,
 and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
 success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
-rules cannot (a small light object is pushed where a heavy one is held); ``score="geometric"``, and
-every step with a target named, keep the cost's order alone.
+rules cannot (a small light object is pushed where a heavy one is held) and what the pads meet in 3-D
+(:func:`pad_terms`); ``score="geometric"``, and every step with a target named, keep the cost's order
+alone.
 """
 
 from __future__ import annotations
