@@ -50,7 +50,7 @@ class SensitivityPolicy(OraclePolicy):
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         found, order = self.candidates(observation, jaws, ground_truth)
         assert ground_truth is not None and ground_truth.rehearse is not None
-        best = next(self.executable(found, order, observation, jaws, ground_truth), None)
+        best = next(self.executable(found, order, ground_truth), None)
         if best is None:
             return []
         chosen = found.grasp(best, 1.0)

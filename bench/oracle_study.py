@@ -31,7 +31,7 @@ from harness.trials.protocols import load
 from harness.trials.results import git_commit
 from harness.trials.runner import SetSpec, run_set
 from policies import registry
-from policies.oracle import OraclePolicy, pad_terms
+from policies.oracle import OraclePolicy
 from policies.oracle_score import FEATURES, SuccessScore
 
 STUDY_SEEDS = (201, 202, 203)
@@ -65,14 +65,12 @@ class StudyPolicy(OraclePolicy):
         drawn = pick_rng.choice(rest, min(self.sampled, len(rest)), replace=False).tolist() if rest else []
         chosen = list(range(min(self.top, len(executable)))) + sorted(drawn)
         lines = []
-        pads = pad_terms(found, np.array([executable[rank] for rank in chosen]), observation, jaws, ground_truth)
-        for number, rank in enumerate(chosen):
+        for rank in chosen:
             index = executable[rank]
             result = ground_truth.rehearse(found.grasp(index))
             line = {**self.context, "rank": rank, "object": ground_truth.names[int(found.obj[index])],
                     "cost": float(found.cost[index]), "outcome": result.outcome, "success": result.success,
-                    **{name: float(values[index]) for name, values in found.terms.items()},
-                    **{name: float(values[number]) for name, values in pads.items()}}
+                    **{name: float(values[index]) for name, values in found.terms.items()}}
             lines.append(json.dumps(line))
         if self.log is not None:
             with self.log.open("a") as handle:

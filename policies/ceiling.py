@@ -37,7 +37,7 @@ class CeilingPolicy(OraclePolicy):
                               "with the ground truth")
         failed: list[int] = []
         best: int | None = None
-        for index in self.executable(found, order, observation, jaws, ground_truth):
+        for index in self.executable(found, order, ground_truth):
             if best is None:
                 best = index
             if any(_alike(found, index, other) for other in failed):

@@ -11,9 +11,8 @@ object lies in the pile; ties are broken with the step's generator, so a grasp t
 not repeated unchanged. Of the candidates the harness's image-to-world conversion (paper A, eq. 11,
 and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
 success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
-rules cannot (a small light object is pushed where a heavy one is held) and what the pads meet in 3-D
-(:func:`pad_terms`); ``score="geometric"``, and every step with a target named, keep the cost's order
-alone.
+rules cannot (a small light object is pushed where a heavy one is held); ``score="geometric"``, and
+every step with a target named, keep the cost's order alone.
 """
 
 from __future__ import annotations
@@ -37,7 +36,7 @@ from harness.contract import (
     Provenance,
     world_to_pixel,
 )
-from policies.oracle_score import DEFAULT_PATH, PAD_TERMS, SuccessScore
+from policies.oracle_score import DEFAULT_PATH, SuccessScore
 
 
 @dataclass(frozen=True)
@@ -146,52 +145,6 @@ def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights:
     n = len(found)
     return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
             "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
-
-
-PAD_BAND_M = 0.04
-"""How far below the grasp point the pads close: the band of the object's surface they can meet."""
-
-
-def pad_terms(found: Candidates, indices: np.ndarray, observation: Observation, jaws: JawGeometry,
-              truth: GroundTruth) -> dict[str, np.ndarray]:
-    """What the pads meet, from the object's mesh in 3-D (which the height map cannot see), for the
-    candidates ``indices``: the object's extent along the jaw line within the pads' width and
-    :data:`PAD_BAND_M` below the point (``pad_chord_m``) and the opening's room beyond it
-    (``pad_room_m``); how tall the surface the pads meet is, at the shorter side (``contact_height_m``:
-    a point contact lets a heavy object pivot out); and where the centre of mass lies from the grasp
-    centre, across and along the jaw line and below the point (the lever gravity has about the jaws).
-    Computed for a few candidates only: every vertex against every candidate costs too much."""
-    indices = np.asarray(indices, int)
-    terms = {name: np.full(len(indices), np.nan) for name in PAD_TERMS}
-    if not len(indices) or truth.heights is None:
-        return terms
-    intrinsics, pose = observation.intrinsics, observation.camera_pose
-    u, v, theta = found.u[indices], found.v[indices], found.theta[indices]
-    height_px, width_px = truth.heights.shape
-    iu, iv = np.clip(np.rint(u).astype(int), 0, width_px - 1), np.clip(np.rint(v).astype(int), 0, height_px - 1)
-    z = np.nan_to_num(truth.heights[iv, iu], nan=truth.floor_z)
-    rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, np.ones_like(u)], 1)
-    rays = rays @ pose[:3, :3].T
-    centres = pose[:3, 3] + ((z - pose[2, 3]) / rays[:, 2])[:, None] * rays
-    axes = np.stack([np.cos(theta) / intrinsics.fx, -np.sin(theta) / intrinsics.fy, np.zeros_like(theta)], 1)
-    axes = (axes @ pose[:3, :3].T)[:, :2]
-    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    for j, (k, centre, axis) in enumerate(zip(found.obj[indices].tolist(), centres, axes, strict=True)):
-        across = np.array([-axis[1], axis[0]])
-        com = truth.centres_of_mass[k] - centre
-        terms["com_across_m"][j], terms["com_along_m"][j] = abs(com[:2] @ across), abs(com[:2] @ axis)
-        terms["com_below_m"][j] = -com[2]
-        points = truth.vertices[k] - centre if k < len(truth.vertices) else np.zeros((0, 3))
-        along, side = points[:, :2] @ axis, points[:, :2] @ across
-        band = (np.abs(side) <= jaws.d1 / 2) & (points[:, 2] <= 0) & (points[:, 2] >= -PAD_BAND_M)
-        if band.sum() < 2:
-            continue
-        along, heights = along[band], points[band, 2]
-        terms["pad_chord_m"][j] = along.max() - along.min()
-        terms["pad_room_m"][j] = found.terms["width_m"][indices[j]] - terms["pad_chord_m"][j]
-        contact = [heights[along >= along.max() - 0.005], heights[along <= along.min() + 0.005]]
-        terms["contact_height_m"][j] = min(float(h.max() - h.min()) for h in contact)
-    return terms
 
 
 def _lowest(truth: GroundTruth, k: int) -> float:
@@ -378,8 +331,7 @@ class OraclePolicy(Policy):
             yield from batch[ground_truth.screen([found.grasp(int(i)) for i in batch])].tolist()
             start, size = start + size, min(2 * size, self.screen_batch)
 
-    def executable(self, found: Candidates, order: np.ndarray, observation: Observation, jaws: JawGeometry,
-                   ground_truth: GroundTruth) -> Iterator[int]:
+    def executable(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
         """The executable candidates best first: in a pile, the first :attr:`rerank` of the cost's order
         sorted by the success score, then the rest in the cost's order. With a target named (one object
         alone) the cost's order stands: the score was fitted to piles only."""
@@ -387,8 +339,7 @@ class OraclePolicy(Policy):
         if self.score is not None and ground_truth.target is None:
             first = np.array(list(itertools.islice(screened, self.rerank)), int)
             if len(first):
-                terms = {name: values[first] for name, values in found.terms.items()}
-                logit = self.score({**terms, **pad_terms(found, first, observation, jaws, ground_truth)})
+                logit = self.score({name: values[first] for name, values in found.terms.items()})
                 logit = logit + self.rng.uniform(0.0, self.score_jitter, len(first))
                 yield from first[np.argsort(-logit, kind="stable")].tolist()
         yield from screened
@@ -400,7 +351,7 @@ class OraclePolicy(Policy):
         found, order = self.candidates(observation, jaws, ground_truth)
         assert ground_truth is not None  # candidates() refuses a missing truth
         if ground_truth.screen is not None:
-            best = next(self.executable(found, order, observation, jaws, ground_truth), None)
+            best = next(self.executable(found, order, ground_truth), None)
             return [found.grasp(best, 1.0)] if best is not None else []
         confidence = np.linspace(1.0, 0.51, max(len(order), 1))
         return [found.grasp(int(i), float(c)) for i, c in zip(order, confidence, strict=False)]

@@ -20,8 +20,6 @@ from pathlib import Path
 
 import numpy as np
 
-PAD_TERMS = ("pad_chord_m", "pad_room_m", "contact_height_m", "com_across_m", "com_along_m", "com_below_m")
-"""What the pads meet in 3-D (:func:`policies.oracle.pad_terms`), computed for the candidates scored only."""
 FEATURES = ("offset_m", "width_m", "margin_m", "margin_d1_m", "margin_d2_m", "level", "wider", "chord_m",
             "below_top_m", "top_m", "support_m", "area_m2", "point_below_top_m", "closing_along_major", "elongation")
 """The terms of :class:`policies.oracle.Candidates` the network reads."""

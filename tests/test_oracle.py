@@ -9,7 +9,7 @@ import pytest
 
 from harness.contract import CameraIntrinsics, GroundTruth, JawGeometry, Observation, PolicyError, Rehearsal
 from policies.ceiling import CeilingPolicy
-from policies.oracle import OraclePolicy, _chord, ground_truth_candidates, pad_terms
+from policies.oracle import OraclePolicy, _chord, ground_truth_candidates
 
 FLOOR = 0.02
 CAMERA_HEIGHT = 0.85
@@ -67,29 +67,6 @@ def test_the_wide_d2_jaw_goes_to_the_side_with_room():
     found, order = _best([(0.0, 0.0, 0.02, 0.03, 0.05), (0.055, 0.0, 0.005, 0.06, 0.09)], target=0)
     across_x = [i for i in order if abs(math.cos(found.theta[i])) > 0.99]
     assert math.cos(found.theta[across_x[0]]) > 0.99  # the arrow (to the d1 jaw) points at the neighbour
-
-
-def test_pad_terms_read_the_box_the_pads_close_on_in_3d():
-    from dataclasses import replace
-
-    box = (0.01, 0.0, 0.02, 0.04, 0.05)
-    observation, truth = _view([box], target=0)
-    grid = np.linspace(-1, 1, 21)
-    x, y, z = np.meshgrid(grid * box[2] + box[0], grid * box[3] + box[1], np.linspace(FLOOR, box[4], 21), indexing="ij")
-    on_surface = (np.abs(x - box[0]) >= box[2] - 1e-9) | (np.abs(y - box[1]) >= box[3] - 1e-9) | (z >= box[4] - 1e-9)
-    surface = np.stack([x[on_surface], y[on_surface], z[on_surface]], 1)
-    truth = replace(truth, vertices=(surface,))
-    found = ground_truth_candidates(observation, JAWS, truth)
-    best = int(found.ranked()[0])
-    terms = {name: float(values[0]) for name, values in pad_terms(found, np.array([best]), observation, JAWS,
-                                                                   truth).items()}
-    assert terms["pad_chord_m"] == pytest.approx(0.04, abs=1e-6)  # across x, the 4 cm side
-    assert terms["pad_room_m"] == pytest.approx(found.terms["width_m"][best] - 0.04, abs=1e-6)
-    assert terms["contact_height_m"] == pytest.approx(box[4] - FLOOR, abs=1e-6)  # the whole side, under 4 cm
-    assert terms["com_below_m"] == pytest.approx(box[4] - (FLOOR + box[4]) / 2, abs=2e-3)
-    assert terms["com_across_m"] < 0.004 and terms["com_along_m"] < 0.004
-    assert all(math.isnan(v) for v in pad_terms(found, np.array([best]), observation, JAWS,
-                                                replace(truth, vertices=()))["pad_chord_m"])
 
 
 def test_the_chord_is_the_run_through_the_point_widened_by_the_side_lines():
@@ -195,18 +172,16 @@ def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_th
     found, order = oracle.candidates(observation, JAWS, truth)
     assert oracle.score is not None
     screened = list(oracle.screened(found, order, truth))
-    executable = list(oracle.executable(found, order, observation, JAWS, truth))
+    executable = list(oracle.executable(found, order, truth))
     assert sorted(executable) == sorted(screened) and executable[10:] == screened[10:]
-    first = np.array(screened[:10])
-    score = oracle.score({**{name: values[first] for name, values in found.terms.items()},
-                          **pad_terms(found, first, observation, JAWS, truth)})
+    score = oracle.score({name: values[screened[:10]] for name, values in found.terms.items()})
     assert executable[:10] == [screened[i] for i in np.argsort(-score, kind="stable")]
     oracle.reset(np.random.default_rng(3))
     best = oracle.plan(observation, JAWS, truth)[0]
     assert (best.u, best.v, best.theta) == (found.u[executable[0]], found.v[executable[0]], found.theta[executable[0]])
     alone = replace(truth, target=1)  # one object named: the score, fitted to piles, stays out of it
     found, order = oracle.candidates(observation, JAWS, alone)
-    assert list(oracle.executable(found, order, observation, JAWS, alone)) == list(oracle.screened(found, order, alone))
+    assert list(oracle.executable(found, order, alone)) == list(oracle.screened(found, order, alone))
 
 
 def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(tmp_path):
