@@ -10,7 +10,7 @@ of the grasp and the pose, it fails as well, and a better oracle must see what p
 
     python bench/oracle_sensitivity.py --out /tmp/sensitivity --shard 0/2 &
     python bench/oracle_sensitivity.py --out /tmp/sensitivity --shard 1/2
-    python bench/oracle_sensitivity.py --out /tmp/sensitivity --summary results/reference/oracle_sensitivity.csv
+    python bench/oracle_sensitivity.py --out /tmp/sensitivity --summary results/reference/oracle_sensitivity/summary.csv
 """
 
 from __future__ import annotations

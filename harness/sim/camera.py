@@ -83,6 +83,8 @@ class OverheadCamera:
         self.noise = noise
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.camera_id = scene.model.camera(CAMERA_NAME).id
+        self._object_of_geom = np.append(scene.geom_object, -1).astype(np.int32)
+        """Each geom's object (-1: none), and a last entry -1 for segmentation pixels that are not geoms."""
         self.render_seconds = 0.0
         """Wall seconds spent rendering (for the speed benchmark)."""
         self.noise_seconds = 0.0
@@ -141,10 +143,8 @@ class OverheadCamera:
         """(H, W) object index per pixel, -1 for everything that is not an object (ground truth only)."""
         ids = self._render(segmentation=True)
         geom_ids, types = ids[..., 0], ids[..., 1]
-        # One gather through the object of every geom, with a last entry (-1) for what is not a geom.
-        lookup = np.append(self.scene.geom_object, -1).astype(np.int32)
         is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)
-        return lookup[np.where(is_geom, geom_ids, -1)]
+        return self._object_of_geom[np.where(is_geom, geom_ids, -1)]
 
     def close(self) -> None:
         self.renderer.close()
