@@ -105,6 +105,28 @@ def test_a_round_part_gets_any_angle_labels_at_its_centre():
     assert np.hypot(labels.cols - INTRINSICS.cx, labels.rows - INTRINSICS.cy).max() * metres_per_px <= 0.0055
 
 
+def test_a_cup_gets_one_way_labels_across_its_rim_pointing_inside():
+    # A cup seen from above: a 45 mm rim round a 35 mm hollow whose bottom lies 70 mm below the rim,
+    # out of the pads' reach. A grasp at its centre would be refused (eq. 11: the jaws land on the rim).
+    outer, inner, top = 0.045, 0.035, 0.08
+    observation, segmentation = _world([], discs=[(0.0, 0.0, outer, top)])
+    metres_per_px = (CAMERA_Z - FLOOR_Z - top) / INTRINSICS.fx
+    v, u = np.mgrid[0:INTRINSICS.height, 0:INTRINSICS.width].astype(float)
+    hollow = np.hypot(u - INTRINSICS.cx, v - INTRINSICS.cy) * metres_per_px <= inner
+    depth = observation.depth.copy()
+    depth[hollow] = CAMERA_Z - FLOOR_Z - 0.01
+    labels = label_observation(replace(observation, depth=depth), segmentation, JAWS, FLOOR_Z)
+    assert len(labels) > 50 and set(labels.kind.tolist()) == {ONE_WAY}
+    offset_u, offset_v = labels.cols - INTRINSICS.cx, labels.rows - INTRINSICS.cy
+    radius = np.hypot(offset_u, offset_v) * metres_per_px
+    assert radius.min() >= inner - 2 * metres_per_px and radius.max() <= outer + 2 * metres_per_px
+    # The arrow points from the rim toward the cup's centre (image angles: counter-clockwise from +u, up is -v).
+    inward = np.arctan2(offset_v, -offset_u)
+    assert np.all(np.cos(labels.theta - inward) > np.cos(np.radians(10)))
+    wall_px = (outer - inner) / metres_per_px
+    assert np.all(labels.width_px > wall_px) and np.all(labels.width_px * metres_per_px < 0.05)
+
+
 def test_parts_wider_than_the_hand_opens_get_no_label():
     observation, segmentation = _world([(-0.09, 0.09, -0.08, 0.08, 0.03)])
     assert len(label_observation(observation, segmentation, JAWS, FLOOR_Z)) == 0

@@ -9,7 +9,9 @@ directions are tried with the harness's own image-to-world conversion (eq. 11, t
 the palm), which is paper A's free-space rule with s_th = d2, from the middle and both edges of the
 region: both pass -> a symmetric label, one passes -> a one-way label whose arrow points at the d1 jaw (the side
 with less room), none -> no label there; when nothing across the narrowest direction converts, the
-next narrowest directions are tried. Round parts (all chords through the centre within
+next narrowest directions are tried. A hollow part (a mug or a cup standing up: its centre lies
+deeper than the pads reach, so every grasp through it is refused) gets one-way labels across its rim
+instead, the d1 jaw inside, as a person grasps a mug by its rim. Round parts (all chords through the centre within
 ``round_ratio``) get an any-angle label at their centre if every direction converts. The grasp
 region is at most ``region_width_m`` (L = 1 cm) wide across the axis.
 
@@ -191,6 +193,12 @@ def _label_object(observation: Observation, mask: np.ndarray, index: int, height
     narrowest = float(angles[np.argmin(np.where(valid, chords, np.inf))])
     half_region = settings.region_width_m / metres_per_px / 2
 
+    iu, iv = int(np.rint(centre[0])), int(np.rint(centre[1]))
+    if mask[iv, iu] and not part[iv, iu]:  # hollow, seen from above: a mug's or a cup's rim round its inside
+        labels = _rim_labels(points, rows, cols, centre, index, half_region, settings, try_grasp)
+        if labels is not None:
+            return labels
+
     if valid.all() and chords.max() / chords.min() < settings.round_ratio:
         width = (float(chords.max()) + 1 + 2 * (settings.width_pad_px + half_region)) * (1 + settings.width_tolerance)
         thetas = 2 * np.pi * np.arange(settings.round_directions) / settings.round_directions
@@ -216,6 +224,51 @@ def _label_object(observation: Observation, mask: np.ndarray, index: int, height
         if labels is not None:
             return labels
     return None
+
+
+def _rim_labels(points, rows, cols, centre, index, half_region, settings, try_grasp):
+    """One-way labels across the wall of a hollow part, the arrow (the d1 jaw) pointing inside.
+
+    The rim is cut into ``round_directions`` sectors round the centre; in each, the wall is the first
+    run of the part's pixels outward along the sector's ray, and its width is padded as an axis
+    step's chord is. A sector is labelled where the grasp converts from its middle and, with
+    ``band_edges``, from both its tangential edges.
+    """
+    offsets = points - centre
+    selected: list[np.ndarray] = []
+    thetas, widths = [], []
+    for k in range(settings.round_directions):
+        bearing = 2 * np.pi * k / settings.round_directions
+        s, t = offsets @ _direction(bearing), offsets @ _direction(bearing + np.pi / 2)
+        along_ray = np.sort(s[(np.abs(t) <= 0.75) & (s > 0)])
+        if len(along_ray) < 2:
+            continue
+        breaks = np.nonzero(np.diff(along_ray) > 1.5)[0]
+        inner, outer = float(along_ray[0]), float(along_ray[breaks[0]] if len(breaks) else along_ray[-1])
+        width = (outer - inner + 1 + 2 * (settings.width_pad_px + half_region)) * (1 + settings.width_tolerance)
+        mid = centre + _direction(bearing) * (inner + outer) / 2
+        half_sector = max((inner + outer) / 2 * np.pi / settings.round_directions, 0.5)
+        tangent = _direction(bearing + np.pi / 2) * half_sector
+        theta = bearing + np.pi
+        band_points = (mid, mid + tangent, mid - tangent) if settings.band_edges else (mid,)
+        if not all(try_grasp(p[0], p[1], theta, width) for p in band_points):
+            continue
+        band = (np.abs(t) <= half_sector) & (s >= inner - 0.5) & (s <= outer + 0.5)
+        if band.any():
+            selected.append(np.nonzero(band)[0])
+            thetas.append(theta % (2 * np.pi))
+            widths.append(width)
+    if not selected:
+        return None
+    members = np.concatenate(selected)
+    counts = [len(m) for m in selected]
+    theta = np.repeat(np.array(thetas, np.float32), counts)
+    bins = np.zeros((len(members), ANGLE_BINS), bool)
+    bins[np.arange(len(members)), [angle_bin(th) for th in theta]] = True
+    _, first = np.unique(members, return_index=True)  # a pixel on two sectors keeps its first label
+    return GraspLabels(rows[members[first]].astype(np.int16), cols[members[first]].astype(np.int16), bins[first],
+                       np.repeat(np.array(widths, np.float32), counts)[first],
+                       np.full(len(first), ONE_WAY, np.int8), theta[first], np.full(len(first), index, np.int16))
 
 
 def _walk_axis(points, rows, cols, centre, angle, index, metres_per_px, half_region, settings, try_grasp):
