@@ -13,7 +13,7 @@ for set in known unknown; do
     $PY -m harness dataset generate --set $set --scenes 150 --seed 1 --out data/eval_$set --workers 2 --evaluation-only
 done
 for net in affga triangle rectangle; do
-  for data in "data/train-verified --split val" "data/eval_known" "data/eval_unknown"; do
+  for data in "data/train-rims --split val" "data/eval_known" "data/eval_unknown"; do
     $PY -m harness evaluate --policy $net --data $data | tee -a results/eval/detection.txt
   done
 done

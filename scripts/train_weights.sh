@@ -8,20 +8,21 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 
-# AFFGA-Net: labels widened by the width tolerance (0.15), checked from both edges of each band and
-# verified in physics (two rehearsed grasps per object); the epoch kept by the physics check.
-$PY -m harness dataset generate --set train --scenes 1500 --out data/train-verified --workers 2 --verify
-$PY -m harness train --policy affga --data data/train-verified --epochs 5 --lr-halvings 2 --pos-weight 10 \
+# AFFGA-Net: labels widened by the width tolerance (0.15), checked from both edges of each band, across
+# the rim of a hollow part (an upright mug or cup), and verified in physics (two rehearsed grasps per
+# object); the epoch kept by the physics check.
+$PY -m harness dataset generate --set train --scenes 1500 --out data/train-rims --workers 2 --verify
+$PY -m harness train --policy affga --data data/train-rims --epochs 5 --lr-halvings 2 --pos-weight 10 \
   --out results/train-affga
 
 # The triangle network, on the same data and recipe as AFFGA-Net.
-$PY -m harness train --policy triangle --data data/train-verified --epochs 5 --lr-halvings 2 --pos-weight 10 \
+$PY -m harness train --policy triangle --data data/train-rims --epochs 5 --lr-halvings 2 --pos-weight 10 \
   --out results/train-triangle
 
 # GG-CNN, on the same data. A tiny network learns slowly on so few epochs: labelled pixels weighted 20x
 # lift its quality map over the 0.5 threshold (at 10x and 10 epochs it stayed just under it: 33.8 %).
 # The rectangle weights are trained in fp32.
-$PY -m harness train --policy rectangle --data data/train-verified --epochs 12 --lr-halvings 2 --pos-weight 20 \
+$PY -m harness train --policy rectangle --data data/train-rims --epochs 12 --lr-halvings 2 --pos-weight 20 \
   --precision fp32 --out results/train-rectangle
 
 for net in affga triangle rectangle; do
