@@ -106,7 +106,7 @@ def test_a_round_part_gets_any_angle_labels_at_its_centre():
 
 
 def test_a_cup_gets_one_way_labels_across_its_rim_pointing_inside():
-    # A cup seen from above: a 45 mm rim round a 35 mm hollow whose bottom lies 70 mm below the rim,
+    # A cup seen from above: a rim 35-45 mm from its centre round a hollow whose bottom lies 70 mm below it,
     # out of the pads' reach. A grasp at its centre would be refused (eq. 11: the jaws land on the rim).
     outer, inner, top = 0.045, 0.035, 0.08
     observation, segmentation = _world([], discs=[(0.0, 0.0, outer, top)])
