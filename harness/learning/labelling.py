@@ -260,15 +260,7 @@ def _rim_labels(points, rows, cols, centre, index, half_region, settings, try_gr
             widths.append(width)
     if not selected:
         return None
-    members = np.concatenate(selected)
-    counts = [len(m) for m in selected]
-    theta = np.repeat(np.array(thetas, np.float32), counts)
-    bins = np.zeros((len(members), ANGLE_BINS), bool)
-    bins[np.arange(len(members)), [angle_bin(th) for th in theta]] = True
-    _, first = np.unique(members, return_index=True)  # a pixel on two sectors keeps its first label
-    return GraspLabels(rows[members[first]].astype(np.int16), cols[members[first]].astype(np.int16), bins[first],
-                       np.repeat(np.array(widths, np.float32), counts)[first],
-                       np.full(len(first), ONE_WAY, np.int8), theta[first], np.full(len(first), index, np.int16))
+    return _band_labels(rows, cols, selected, [ONE_WAY] * len(selected), thetas, widths, index)
 
 
 def _walk_axis(points, rows, cols, centre, angle, index, metres_per_px, half_region, settings, try_grasp):
@@ -300,16 +292,21 @@ def _walk_axis(points, rows, cols, centre, angle, index, metres_per_px, half_reg
         widths.append(width)
     if not selected:
         return None
-    members = np.concatenate(selected)
-    counts = [len(m) for m in selected]
+    return _band_labels(rows, cols, selected, kinds, thetas_out, widths, index)
+
+
+def _band_labels(rows, cols, bands, kinds, thetas, widths, index) -> GraspLabels:
+    """The labels of every pixel of each band (indices into ``rows`` and ``cols``), a band's kind, arrow
+    angle and width on each of its pixels; a pixel on two bands keeps its first band's label."""
+    members = np.concatenate(bands)
+    counts = [len(m) for m in bands]
     kind = np.repeat(np.array(kinds, np.int8), counts)
-    theta = np.repeat(np.array(thetas_out, np.float32), counts)
+    theta = np.repeat(np.array(thetas, np.float32), counts)
     bins = np.zeros((len(members), ANGLE_BINS), bool)
     for row, (k, th) in enumerate(zip(kind, theta, strict=True)):
         bins[row, angle_bin(th)] = True
         if k == SYMMETRIC:
             bins[row, angle_bin(th + np.pi)] = True
-    # A pixel on two steps' bands keeps its first label.
     _, first = np.unique(members, return_index=True)
     return GraspLabels(rows[members[first]].astype(np.int16), cols[members[first]].astype(np.int16), bins[first],
                        np.repeat(np.array(widths, np.float32), counts)[first], kind[first],
