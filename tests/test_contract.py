@@ -57,19 +57,3 @@ def test_every_public_name_of_every_module_imports(module):
     public = getattr(loaded, "__all__", [n for n in vars(loaded) if not n.startswith("_")])
     for name in public:
         assert getattr(loaded, name) is not None or name.isupper(), f"{module}.{name}"
-
-
-def test_the_jaw_geometry_keeps_its_parts_cell_size_through_arrays():
-    import numpy as np
-
-    from harness.contract import HandPart, JawGeometry
-
-    cells = np.array([[[0.01, -0.05, -0.004]], [[0.012, -0.05, -0.006]]])
-    jaws = JawGeometry(d1=0.02, d2=0.08, jaw_thickness=0.02, max_opening=0.1, reach_below_tcp=0.02,
-                       parts=(HandPart("finger 3", np.array([0.03, 0.09]), cells, 0.0015),))
-    arrays = jaws.to_arrays()
-    back = JawGeometry.from_arrays(arrays)
-    assert back.parts[0].cell == 0.0015 and np.array_equal(back.parts[0].cells, cells)
-    # Geometry saved before parts had a cell size reads as it was made: centres only.
-    del arrays["part_0_cell"]
-    assert JawGeometry.from_arrays(arrays).parts[0].cell == 0.0

@@ -38,30 +38,7 @@ def _side_finger(across: tuple[float, float], along: tuple[float, float], z: flo
     """A part hanging ``z`` from the TCP over a jaw-frame rectangle, the same at every opening."""
     xs, ys = np.meshgrid(np.arange(*along, 0.0015), np.arange(*across, 0.0015), indexing="ij")
     cells = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, z)])
-    return HandPart("finger 3", np.array([0.0, 0.2]), np.stack([cells, cells]), 0.0015)
-
-
-def test_a_wall_under_a_part_cells_edge_but_not_its_centre_is_refused():
-    cell, y, z = 0.006, -0.05, -0.005
-    part = HandPart("finger 3", np.array([0.0, 0.2]), np.array([[[0.0, y, z]], [[0.0, y, z]]]), cell)
-    jaws = JawGeometry(d1=0.02, d2=0.06, jaw_thickness=0.02, max_opening=0.12, reach_below_tcp=0.015,
-                       palm_clearance=0.04, parts=(part,))
-    # The grasp point's depth sets the scale: 3.75 mm a pixel. The cell's centre falls on a floor pixel
-    # and the square's outer corners on the next row, where a wall 60 mm tall begins (world -y is image +v).
-    metres_per_px = (CAMERA_Z - 0.05) / K.fy
-    centre_row = round(K.cy - y / metres_per_px)
-    wall_row = round(K.cy - (y - cell / 2) / metres_per_px)
-    assert wall_row == centre_row + 1
-    wall_top = -(wall_row - 0.45 - K.cy) * (CAMERA_Z - 0.06) / K.fy
-    observation = _boxes([(-0.02, 0.02, -0.02, 0.02, 0.05), (-0.03, 0.03, wall_top - 0.02, wall_top, 0.06)])
-    assert observation.depth[centre_row, round(K.cx)] == pytest.approx(CAMERA_Z)
-    assert observation.depth[wall_row, round(K.cx)] == pytest.approx(CAMERA_Z - 0.06)
-    grasp = ImageGrasp(u=K.cx, v=K.cy, theta=0.0, width_px=0.04 / metres_per_px)
-    checked = image_to_world(grasp, observation, jaws, floor_z=0.0)
-    assert not checked.ok and "finger 3" in checked.reason
-    # The same part read under its centres alone passes the wall by a fraction of a pixel.
-    centres_only = dataclasses.replace(jaws, parts=(dataclasses.replace(part, cell=0.0),))
-    assert image_to_world(grasp, observation, centres_only, floor_z=0.0).ok
+    return HandPart("finger 3", np.array([0.0, 0.2]), np.stack([cells, cells]))
 
 
 def test_a_neighbour_that_only_a_side_finger_lands_on_is_refused_naming_it():

@@ -68,9 +68,6 @@ class HandPart:
     cells: np.ndarray
     """(openings, cells, 3): jaw-frame x, y of each cell's centre and the part's lowest z over it
     (NaN for padding where an opening has fewer cells)."""
-    cell: float = 0.0
-    """Side of a cell's square, metres. The part covers the whole square, so the conversion reads the
-    surface under its corners as well as its centre (0: under the centres only)."""
 
     def at(self, opening: float) -> np.ndarray:
         """Cells at a pad gap: the union of the two tabulated gaps around it, so never fewer."""
@@ -106,14 +103,11 @@ class JawGeometry:
         arrays["part_names"] = np.array([part.name for part in self.parts])
         for index, part in enumerate(self.parts):
             arrays[f"part_{index}_openings"], arrays[f"part_{index}_cells"] = part.openings, part.cells
-            arrays[f"part_{index}_cell"] = np.asarray(part.cell, float)
         return arrays
 
     @classmethod
     def from_arrays(cls, arrays) -> JawGeometry:
-        # Geometry saved before cells had a size reads as centres only, as it was made.
         parts = tuple(HandPart(str(name), np.asarray(arrays[f"part_{index}_openings"]),
-                               np.asarray(arrays[f"part_{index}_cells"]),
-                               float(arrays[f"part_{index}_cell"]) if f"part_{index}_cell" in arrays else 0.0)
+                               np.asarray(arrays[f"part_{index}_cells"]))
                       for index, name in enumerate(arrays["part_names"]))
         return cls(**{name: float(arrays[name]) for name in cls.SCALAR_FIELDS}, parts=parts)

@@ -513,7 +513,7 @@ class KinovaKG3(Gripper):
             table = np.full((len(cells), max(len(c) for c in cells), 3), np.nan)
             for row, c in enumerate(cells):
                 table[row, :len(c)] = c
-            parts.append(HandPart(f"finger {finger}", self._gaps[order], table[order], self.part_cell))
+            parts.append(HandPart(f"finger {finger}", self._gaps[order], table[order]))
         return tuple(parts)
 
     def angle_for_opening(self, width: float) -> float:

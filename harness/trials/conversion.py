@@ -79,24 +79,17 @@ def _footprint_top(observation: Observation, heights: np.ndarray, centre: np.nda
     return float(np.nanmax(heights[rows, cols]))
 
 
-def _part_lowest_tcp(cells: np.ndarray, cell: float, heights: np.ndarray, centre: np.ndarray, axis: np.ndarray,
-                     left: np.ndarray, metres_per_px: float) -> float:
-    """Lowest TCP height at which no cell of a hand part is below the surface under it (inf off the image).
-
-    The surface is read under each cell's centre and its square's four corners: read at the centre
-    alone, a cell whose square reaches over a bin wall's pixel would pass it by less than a millimetre.
-    """
+def _part_lowest_tcp(cells: np.ndarray, heights: np.ndarray, centre: np.ndarray, axis: np.ndarray, left: np.ndarray,
+                     metres_per_px: float) -> float:
+    """Lowest TCP height at which no cell of a hand part is below the surface under it (inf off the image)."""
     if not len(cells):
         return -math.inf
-    corners = np.array([[0.0, 0.0], [-1, -1], [-1, 1], [1, -1], [1, 1]]) * (cell / 2)
-    x = (cells[:, None, 0] + corners[None, :, 0]).ravel()
-    y = (cells[:, None, 1] + corners[None, :, 1]).ravel()
-    points = centre + (np.outer(x, axis) + np.outer(y, left)) / metres_per_px
+    points = centre + (np.outer(cells[:, 0], axis) + np.outer(cells[:, 1], left)) / metres_per_px
     cols, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
     height, width = heights.shape
     if not ((cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)).all():
         return math.inf
-    clearance = heights[rows, cols] - np.repeat(cells[:, 2], len(corners))
+    clearance = heights[rows, cols] - cells[:, 2]
     return float(np.nanmax(clearance)) if np.isfinite(clearance).any() else -math.inf
 
 
@@ -234,8 +227,8 @@ def image_to_world(
     stopped_by = ""
     left = np.array([axis[1], -axis[0]])  # the arrow's left in the image of a camera looking down
     for part in jaws.parts:
-        lowest_tcp = _part_lowest_tcp(part.at(opening), part.cell, heights, np.array([grasp.u, grasp.v]), axis,
-                                      left, metres_per_px) + settings.floor_margin_m
+        lowest_tcp = _part_lowest_tcp(part.at(opening), heights, np.array([grasp.u, grasp.v]), axis, left,
+                                      metres_per_px) + settings.floor_margin_m
         record[f"lowest_tcp_{part.name.replace(' ', '_')}"] = lowest_tcp - floor_z
         if lowest_tcp > tcp_z:
             tcp_z, stopped_by = lowest_tcp, part.name
