@@ -12,9 +12,7 @@ not repeated unchanged. Of the candidates the harness's image-to-world conversio
 and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
 success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
 rules cannot (a small light object is pushed where a heavy one is held); ``score="geometric"``, and
-every step with a target named, keep the cost's order alone. A candidate that repeats a grasp that
-failed on the same object since it was placed (the harness says which: ``GroundTruth.failures``)
-comes after every other, so that paper A's five failures in a row are five different grasps.
+every step with a target named, keep the cost's order alone.
 """
 
 from __future__ import annotations
@@ -36,8 +34,6 @@ from harness.contract import (
     Policy,
     PolicyError,
     Provenance,
-    invert_transform,
-    transform_points,
     world_to_pixel,
 )
 from policies.oracle_score import DEFAULT_PATH, SuccessScore
@@ -149,31 +145,6 @@ def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights:
     n = len(found)
     return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
             "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
-
-
-REPEAT_COST = 1e6
-"""Added to the cost of a candidate that repeats a failed grasp: after every other candidate."""
-
-
-def repeats_failure(found: Candidates, observation: Observation, truth: GroundTruth, radius_m: float,
-                    angle: float) -> np.ndarray:
-    """Which candidates lie on an object within ``radius_m`` and ``angle`` (radians, the jaw line either
-    way) of a grasp that failed on it (:attr:`GroundTruth.failures`), as the image shows them."""
-    repeat = np.zeros(len(found), bool)
-    camera_from_world = invert_transform(observation.camera_pose)
-    for failure in truth.failures:
-        on = found.obj == failure.object
-        if not on.any():
-            continue
-        ends = np.array([failure.point, failure.point + 0.01 * failure.axis])
-        pixel, tip = world_to_pixel(ends, observation.intrinsics, observation.camera_pose)
-        theta = math.atan2(-(tip[1] - pixel[1]), tip[0] - pixel[0])
-        depth = float(transform_points(camera_from_world, failure.point[None])[0, 2])
-        radius_px = radius_m * observation.intrinsics.fx / depth
-        near = np.hypot(found.u - pixel[0], found.v - pixel[1]) <= radius_px
-        turned = np.abs((found.theta - theta + math.pi / 2) % math.pi - math.pi / 2)
-        repeat |= on & near & (turned <= angle)
-    return repeat
 
 
 def _lowest(truth: GroundTruth, k: int) -> float:
@@ -322,12 +293,8 @@ class OraclePolicy(Policy):
     costs a full conversion."""
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0,
-                 score: str = "learned", rerank: int = 4, score_jitter: float = 0.5, avoid_radius_m: float = 0.015,
-                 avoid_angle_deg: float = 20.0) -> None:
+                 score: str = "learned", rerank: int = 4, score_jitter: float = 0.5) -> None:
         self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight))
-        self.avoid_radius_m, self.avoid_angle_deg = float(avoid_radius_m), float(avoid_angle_deg)
-        """A candidate on the same object within this distance and angle (either arrow) of a grasp that
-        failed there comes after every other (0 m: failures are repeated as the cost says)."""
         self.jitter = float(jitter)
         """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
         self.score = _load_score(str(score))
@@ -340,12 +307,10 @@ class OraclePolicy(Policy):
 
     def provenance(self) -> Provenance:
         if self.score is None:
-            return Provenance(settings={"score": "geometric", "avoid_radius_m": self.avoid_radius_m,
-                                        "avoid_angle_deg": self.avoid_angle_deg})
+            return Provenance(settings={"score": "geometric"})
         return Provenance(str(self.score.path), self.score.sha256,
                           settings={"score": "learned", "rerank": self.rerank, "score_jitter": self.score_jitter,
-                                    "score_fitted_on": self.score.card.get("fitted_on", ""),
-                                    "avoid_radius_m": self.avoid_radius_m, "avoid_angle_deg": self.avoid_angle_deg})
+                                    "score_fitted_on": self.score.card.get("fitted_on", "")})
 
     def candidates(self, observation: Observation, jaws: JawGeometry,
                    ground_truth: GroundTruth | None) -> tuple[Candidates, np.ndarray]:
@@ -354,11 +319,7 @@ class OraclePolicy(Policy):
             raise PolicyError("the oracle needs ground truth; the harness passes it to policies that declare "
                               "needs_ground_truth")
         found = ground_truth_candidates(observation, jaws, ground_truth, self.space)
-        jitter = self.rng.uniform(0.0, self.jitter, len(found))
-        if self.avoid_radius_m > 0:
-            found.cost[repeats_failure(found, observation, ground_truth, self.avoid_radius_m,
-                                       math.radians(self.avoid_angle_deg))] += REPEAT_COST
-        return found, found.ranked(jitter)
+        return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
     def screened(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
         """The candidates the harness's conversion would execute, in ``order``, screened a batch at a time

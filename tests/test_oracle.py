@@ -204,37 +204,3 @@ def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(t
         OraclePolicy(score=str(path))
     with pytest.raises(PolicyError, match="cannot read"):
         OraclePolicy(score=str(tmp_path / "missing.json"))
-
-
-def test_a_grasp_that_failed_on_an_object_is_not_repeated():
-    from dataclasses import replace
-
-    from harness.contract import FailedGrasp, world_to_pixel
-
-    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05), (0.12, 0.0, 0.02, 0.04, 0.05)], target=0)
-    oracle = OraclePolicy()
-    oracle.reset(np.random.default_rng(0))
-    first = oracle.plan(observation, JAWS, truth)[0]
-    metres_per_px = (CAMERA_HEIGHT - 0.05) / INTRINSICS.fx
-    point = np.array([(first.u - INTRINSICS.cx) * metres_per_px, -(first.v - INTRINSICS.cy) * metres_per_px, 0.05])
-    # The arrow's world direction: image theta runs from +u toward -v, world x along u and y against v.
-    axis = np.array([math.cos(first.theta), math.sin(first.theta), 0.0])
-    failed = FailedGrasp(0, point, axis, "dropped")
-
-    def plan(*failures: FailedGrasp):
-        oracle.reset(np.random.default_rng(0))
-        return oracle.plan(observation, JAWS, replace(truth, failures=failures))[0]
-
-    again = plan(failed)
-    pixel = world_to_pixel(point[None], INTRINSICS, POSE)[0]
-    moved = math.hypot(again.u - pixel[0], again.v - pixel[1]) * metres_per_px
-    turned = abs((again.theta - first.theta + math.pi / 2) % math.pi - math.pi / 2)
-    assert moved > 0.015 or turned > math.radians(20)
-    # The same grasp failed on another object, or the arrow reversed on this one: neither matters / both do.
-    assert plan(replace(failed, object=1)) == first
-    assert plan(replace(failed, axis=-axis)) == again
-    # Every grasp left repeats a failure: the best of them is still proposed, not nothing.
-    everywhere = [FailedGrasp(0, np.array([x, y, 0.05]), np.array([math.cos(a), math.sin(a), 0.0]), "pushed")
-                  for x in np.arange(-0.03, 0.031, 0.01) for y in np.arange(-0.05, 0.051, 0.01)
-                  for a in np.radians(np.arange(0, 180, 15))]
-    assert plan(*everywhere) is not None

@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -117,32 +116,6 @@ def test_a_double_grasp_sends_exactly_one_object_to_the_receptacle(tmp_path, mon
     assert set_runner.counters.successes[row["credited"]] == 1 and set_runner.counters.successes[other] == 0
     assert scene.in_bin(set_runner.names.index(other))
     assert set_runner.names.index(row["credited"]) not in scene.active
-
-
-@pytest.mark.slow
-def test_a_privileged_policy_is_told_what_failed_until_the_objects_are_placed_again(tmp_path, monkeypatch):
-    real = runner.run_trial
-    seen: list[tuple] = []
-
-    def always_dropped(executor, camera, policy, **kwargs):
-        """The oracle's real plan, executed as a drop of its target; records what it was told."""
-        seen.append(kwargs["failures"])
-        result = real(executor, camera, policy, **kwargs)
-        assert result.conversion is not None and result.target is not None
-        return replace(result, outcome=Outcome.DROPPED.value,
-                       attempt=replace(result.attempt, outcome=Outcome.DROPPED))
-
-    monkeypatch.setattr(runner, "run_trial", always_dropped)
-    specs = _specs("smoke", overrides={"max_attempts": "7"})
-    set_runner = runner.SetRunner(specs[0], tmp_path, lambda: registry.make_policy("oracle"))
-    set_runner.run()
-    rows = pd.read_csv(set_runner.rows_path, keep_default_na=False)
-    assert [len(failures) for failures in seen] == [0, 1, 2, 3, 4, 0, 1]  # five in a row: placed again
-    target = set_runner.names.index(rows["target"][0])
-    assert all(f.object == target and f.outcome == "dropped" for f in seen[4])
-    # A resumed run reads the memory from the checkpoint: the state written after the last step holds it.
-    again = runner.SetRunner(specs[0], tmp_path, lambda: registry.make_policy("oracle"))
-    assert again._load() and len(again.failures) == 2
 
 
 @pytest.mark.slow

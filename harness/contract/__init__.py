@@ -12,7 +12,6 @@ from harness.contract.errors import (
 from harness.contract.grasps import ANGLE_BINS, HandPart, ImageGrasp, JawGeometry, WorldGrasp
 from harness.contract.observation import (
     CameraIntrinsics,
-    FailedGrasp,
     GroundTruth,
     Observation,
     Rehearsal,
@@ -31,7 +30,6 @@ __all__ = [
     "ANGLE_BINS",
     "AssetError",
     "CameraIntrinsics",
-    "FailedGrasp",
     "GroundTruth",
     "HandPart",
     "HarnessError",

@@ -73,21 +73,6 @@ class Observation:
         raise ValueError(f"frame must be 'world' or 'camera', got {frame!r}")
 
 
-@dataclass(frozen=True, eq=False)  # arrays: compared by identity
-class FailedGrasp:
-    """A grasp that failed on an object since it was last placed, moved with the object since (a
-    pushed or dropped object takes the grasp along), so that a privileged policy can try another."""
-
-    object: int
-    """Index into :attr:`GroundTruth.names`."""
-    point: np.ndarray
-    """The grasp point in the world frame, where it lies on the object now."""
-    axis: np.ndarray
-    """Unit vector of the arrow (toward the d1 jaw) in the world frame, turned with the object."""
-    outcome: str
-    """How it failed (``dropped``, ``pushed``...)."""
-
-
 @dataclass(frozen=True)
 class GroundTruth:
     """Simulator truth, for oracles and labels only: what a real robot's policy never sees."""
@@ -112,9 +97,6 @@ class GroundTruth:
     """``rehearse(candidate, stop_early=True)``: run the candidate's attempt in a copy of the current
     physics state and say how it went (stopping at the first sign of failure unless told not to); the
     real scene is untouched. The harness's code, handed to privileged policies only."""
-    failures: tuple[FailedGrasp, ...] = ()
-    """The grasps that failed on the objects in view since each was last placed (the harness's record
-    of the set; cleared for an object when it is grasped or placed again)."""
 
 
 @dataclass(frozen=True)

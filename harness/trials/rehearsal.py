@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from harness.contract import FailedGrasp, GroundTruth, ImageGrasp, Observation, Rehearsal, surface_heights
+from harness.contract import GroundTruth, ImageGrasp, Observation, Rehearsal, surface_heights
 from harness.sim.camera import OverheadCamera
 from harness.sim.execution import Executor, Outcome
 from harness.trials.conversion import Conversion
@@ -95,16 +95,14 @@ def screen_for(convert: Callable[[ImageGrasp], Conversion],
 
 def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Observation, target: int | None,
                      segmentation: np.ndarray, screen: Callable[[Sequence[ImageGrasp]], np.ndarray],
-                     rehearsals: Rehearsals, failures: Sequence[FailedGrasp] = ()) -> GroundTruth:
+                     rehearsals: Rehearsals) -> GroundTruth:
     """The scene's ground truth with the view's segmentation and noise-free heights (indexed as the
-    truth's objects are), the conversion, rehearsals and the failed grasps (given by scene index)."""
+    truth's objects are), the conversion and rehearsals."""
     scene = executor.scene
     truth = scene.ground_truth(target)
     listed = sorted(scene.active)
     lookup = np.full(len(scene.objects) + 1, -1, np.int32)  # the last entry maps -1 (no object) to -1
     lookup[listed] = np.arange(len(listed))
     clean = replace(observation, depth=camera.depth(clean=True))
-    in_view = tuple(replace(failure, object=int(lookup[failure.object])) for failure in failures
-                    if lookup[failure.object] >= 0)
     return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean), screen=screen,
-                   rehearse=rehearsals, failures=in_view)
+                   rehearse=rehearsals)

@@ -27,7 +27,6 @@ from harness.seeding import DEPTH_NOISE, POLICY, stream
 from harness.sim import assets
 from harness.sim.world import build_world
 from harness.trials.conversion import ConversionSettings
-from harness.trials.failures import FailureMemory
 from harness.trials.protocol import Protocol
 from harness.trials.rules import Counters, Verdict, rules_for
 from harness.trials.trial import TrialResult, run_trial
@@ -165,8 +164,6 @@ class SetRunner:
         self.names = [s.name for s in self.specs]
         self.workspace = _Workspace(self.scene, self.rng)
         self.rules = rules_for(self.protocol)(self.protocol, self.names, self.rng)
-        self.failures = FailureMemory()
-        """What failed on each object, for a privileged policy (checkpointed, so a resumed run sees it too)."""
 
     # ------------------------------------------------------------ checkpoint
 
@@ -176,7 +173,7 @@ class SetRunner:
         state = self.scene.save_state()
         self.scene.restore_state(state)
         meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
-                "active": sorted(self.scene.active), "pending_row": pending_row, "failures": self.failures.state()}
+                "active": sorted(self.scene.active), "pending_row": pending_row}
         buffer = io.BytesIO()
         np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
         _atomic_write(self.state_path, buffer.getvalue())
@@ -190,7 +187,6 @@ class SetRunner:
         self.rules.state = Counters(**meta["counters"])
         self.rng.bit_generator.state = meta["rng"]
         self.scene.active = set(meta["active"])
-        self.failures.load(meta.get("failures", []))
         written = self._rows_written()
         if meta["pending_row"] is not None and written < self.counters.attempt:
             self._append(meta["pending_row"])
@@ -242,29 +238,13 @@ class SetRunner:
         protocol = self.protocol
         target = self.rules.begin(self.workspace)
         self.policy.reset(stream(POLICY, self.spec.seed, self.counters.attempt))
-        poses = {i: (self.scene.object_position(i), self.scene.object_quaternion(i)) for i in self.scene.active} \
-            if self.policy.needs_ground_truth else {}
         result = run_trial(self.executor, self.camera, self.policy, target=target,
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
-                           require_target=protocol.require_target, depth_rng=self._depth_rng(),
-                           failures=self.failures.in_world(poses))
+                           require_target=protocol.require_target, depth_rng=self._depth_rng())
         verdict = self.rules.settle(result, self.workspace)
-        if self.policy.needs_ground_truth:
-            self._remember(result, verdict, poses)
         self._snapshot(result, verdict.credited is not None)
         return self._row(result, verdict)
-
-    def _remember(self, result: TrialResult, verdict: Verdict, poses: dict) -> None:
-        """A failed grasp is remembered on the object it was planned on; an object grasped or placed
-        again starts afresh."""
-        grasp = result.conversion.grasp if result.conversion else None
-        if verdict.credited is None and grasp is not None and result.target in self.names:
-            index = self.names.index(result.target)
-            if index in poses:
-                self.failures.remember(index, grasp, result.outcome, poses[index])
-        placed = [*verdict.replaced, *verdict.retired, *([verdict.credited] if verdict.credited else [])]
-        self.failures.forget({self.names.index(name) for name in placed if name in self.names})
 
     def _snapshot(self, result: TrialResult, success: bool) -> None:
         """``--snapshots failures|all``: what the policy saw, with the chosen grasp drawn on it."""
