@@ -8,6 +8,7 @@ import shutil
 import sys
 from collections.abc import Callable
 from concurrent.futures import as_completed
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
@@ -349,6 +350,10 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
         raise HarnessError(f"--verify takes a number of rehearsals per object (at least 1), got {args.verify}")
     command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["dataset"] else ""
     settings = dataset.LabelSettings.first() if args.first_labeller else dataset.LabelSettings()
+    if args.axis_half_length is not None:
+        if not args.axis_half_length > 0:
+            raise HarnessError(f"--axis-half-length takes a distance in metres above 0, got {args.axis_half_length}")
+        settings = replace(settings, axis_half_length_m=args.axis_half_length)
     manifest = dataset.generate(spec, Path(args.out), args.workers, command, settings)
     if args.text:
         for path in dataset.scene_files(Path(args.out)):
@@ -598,6 +603,9 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--first-labeller", action="store_true",
                           help="label as the first shipped weights' data was labelled: no width tolerance, "
                                "the conversion checked from the middle of each labelled band only")
+    generate.add_argument("--axis-half-length", type=float, metavar="M",
+                          help="label grasps at most this far from a part's centre along its axis, metres "
+                               "(default: the labeller's own, 3 cm)")
     generate.add_argument("--text", action="store_true",
                           help="also write each scene's labels in the released text format")
     generate.set_defaults(func=cmd_dataset_generate)
