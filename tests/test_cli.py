@@ -31,6 +31,12 @@ def test_bad_input_gives_a_message_not_a_traceback(tmp_path, capsys):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
+def test_a_label_axis_that_is_not_a_length_is_refused_before_any_scene(tmp_path, capsys):
+    out = tmp_path / "data"
+    assert main(["dataset", "generate", "--scenes", "1", "--out", str(out), "--axis-half-length", "0"]) == 2
+    assert "--axis-half-length" in capsys.readouterr().err and not out.exists()
+
+
 def test_assets_list_shows_every_default_set(capsys):
     assert main(["assets", "list"]) == 0
     out = capsys.readouterr().out

@@ -63,6 +63,11 @@ def test_a_free_bar_gets_symmetric_labels_across_it_along_its_axis():
     assert np.allclose(labels.width_px * metres_per_px, padded * (1 + LabelSettings().width_tolerance), atol=0.003)
     first = label_observation(observation, segmentation, JAWS, FLOOR_Z, LabelSettings.first())
     assert np.allclose(first.width_px * metres_per_px, padded, atol=0.003)
+    # A shorter axis: grasps nearer the centre only (a parallel jaw drops a bar grasped far from its centre).
+    shorter = replace(LabelSettings(), axis_half_length_m=0.015)
+    near = label_observation(observation, segmentation, JAWS, FLOOR_Z, shorter)
+    near_along = np.abs(near.cols - INTRINSICS.cx) * metres_per_px
+    assert near_along.max() <= 0.015 + 2 * metres_per_px < along.max()
     for row in range(len(labels)):
         assert labels.angles[row].sum() == 2
         assert labels.angles[row, angle_bin(labels.theta[row])]
