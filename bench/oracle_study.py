@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import argparse
 import gzip
+import itertools
 import json
+import math
 import os
 import sys
 from collections import Counter
@@ -175,15 +177,44 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
     return figures
 
 
+OFFSET_BINS_M = (0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05)
+
+
+def offsets(out: Path, write: Path | None) -> list[dict]:
+    """Rehearsed success by hand and by how far the grasp point lies from the object's centre of mass:
+    how far from it a label may put a grasp."""
+    lines = read_lines(out)
+    rows = []
+    for gripper in sorted({line["gripper"] for line in lines}):
+        for low, high in itertools.pairwise((*OFFSET_BINS_M, float("inf"))):
+            picked = [line for line in lines if line["gripper"] == gripper and low <= line["offset_m"] < high]
+            if picked:
+                rows.append({"gripper": gripper, "offset_from_mm": round(1000 * low), "offset_to_mm": round(1000 * high)
+                             if math.isfinite(high) else "", "rehearsals": len(picked),
+                             "success": round(float(np.mean([line["success"] for line in picked])), 4),
+                             "dropped": round(float(np.mean([line["outcome"] == "dropped" for line in picked])), 4)})
+    text = "\n".join([",".join(rows[0]), *(",".join(str(v) for v in row.values()) for row in rows)]) + "\n"
+    if write is not None:
+        write.write_text(text)
+    print(text, end="")
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--shard", default="0/1")
     parser.add_argument("--fit", action="store_true", help="fit the success score to what the study logged")
-    parser.add_argument("--write", type=Path, default=None, help="with --fit: write the score there")
+    parser.add_argument("--write", type=Path, default=None,
+                        help="with --fit: write the score there; with --offsets: the table")
+    parser.add_argument("--offsets", action="store_true",
+                        help="success by hand and distance from the centre of mass, from what the study logged")
     parser.add_argument("--groups", nargs="+", default=["train"])
     parser.add_argument("--grippers", nargs="+", default=["parallel", "three-finger"])
     args = parser.parse_args()
+    if args.offsets:
+        offsets(args.out, args.write)
+        return
     if args.fit:
         fit(args.out, args.write, "python bench/oracle_study.py " + " ".join(sys.argv[1:]))
         return
