@@ -11,10 +11,14 @@ from concurrent.futures import as_completed
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from harness.contract import HarnessError
 from harness.sim import assets
 from harness.workers import worker_pool
+
+if TYPE_CHECKING:
+    from harness.learning.labelling import LabelSettings
 
 DEFAULT_SETS = ("train", "known", "unknown", "common", "adversarial")
 
@@ -341,6 +345,21 @@ def cmd_policies(args: argparse.Namespace) -> int:
     return 0
 
 
+def _label_settings(args: argparse.Namespace, settings: LabelSettings) -> LabelSettings:
+    """The labeller's settings with ``--axis-half-length`` applied."""
+    if args.axis_half_length is None:
+        return settings
+    if not args.axis_half_length > 0:
+        raise HarnessError(f"--axis-half-length takes a distance in metres above 0, got {args.axis_half_length}")
+    return replace(settings, axis_half_length_m=args.axis_half_length)
+
+
+def _add_label_axis_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--axis-half-length", type=float, metavar="M",
+                        help="label grasps at most this far from a part's centre along its axis, metres "
+                             "(default: the labeller's own, 3 cm)")
+
+
 def cmd_dataset_generate(args: argparse.Namespace) -> int:
     from harness.learning import dataset
 
@@ -349,11 +368,7 @@ def cmd_dataset_generate(args: argparse.Namespace) -> int:
     if args.verify < 0:
         raise HarnessError(f"--verify takes a number of rehearsals per object (at least 1), got {args.verify}")
     command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["dataset"] else ""
-    settings = dataset.LabelSettings.first() if args.first_labeller else dataset.LabelSettings()
-    if args.axis_half_length is not None:
-        if not args.axis_half_length > 0:
-            raise HarnessError(f"--axis-half-length takes a distance in metres above 0, got {args.axis_half_length}")
-        settings = replace(settings, axis_half_length_m=args.axis_half_length)
+    settings = _label_settings(args, dataset.LabelSettings.first() if args.first_labeller else dataset.LabelSettings())
     manifest = dataset.generate(spec, Path(args.out), args.workers, command, settings)
     if args.text:
         for path in dataset.scene_files(Path(args.out)):
@@ -383,8 +398,10 @@ def cmd_dataset_show(args: argparse.Namespace) -> int:
 
 def cmd_dataset_precision(args: argparse.Namespace) -> int:
     from harness.learning.label_precision import measure, summarize
+    from harness.learning.labelling import LabelSettings
 
-    rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed, args.verify)
+    rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed, args.verify,
+                   _label_settings(args, LabelSettings()))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows.to_csv(out, index=False)
@@ -603,9 +620,7 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--first-labeller", action="store_true",
                           help="label as the first shipped weights' data was labelled: no width tolerance, "
                                "the conversion checked from the middle of each labelled band only")
-    generate.add_argument("--axis-half-length", type=float, metavar="M",
-                          help="label grasps at most this far from a part's centre along its axis, metres "
-                               "(default: the labeller's own, 3 cm)")
+    _add_label_axis_argument(generate)
     generate.add_argument("--text", action="store_true",
                           help="also write each scene's labels in the released text format")
     generate.set_defaults(func=cmd_dataset_generate)
@@ -625,6 +640,7 @@ def build_parser() -> argparse.ArgumentParser:
     precision.add_argument("--verify", type=int, nargs="?", const=2, default=0, metavar="PROBES",
                            help="verify the labels as `dataset generate --verify` does, then execute labels "
                                 "other than the rehearsed ones")
+    _add_label_axis_argument(precision)
     precision.add_argument("--out", default="results/label_precision.csv")
     precision.set_defaults(func=cmd_dataset_precision)
 

@@ -17,12 +17,12 @@ import math
 import numpy as np
 
 from harness import seeding
-from harness.learning.labelling import KIND_NAMES, SYMMETRIC, bin_centres
+from harness.learning.labelling import KIND_NAMES, SYMMETRIC, LabelSettings, bin_centres
 from harness.sim import assets
 
 
 def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "three-finger", seed: int = 0,
-            verify_probes: int = 0):
+            verify_probes: int = 0, settings: LabelSettings = LabelSettings()):
     import pandas as pd
     from tqdm import tqdm
 
@@ -48,7 +48,7 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
             observation = world.camera.observe()
             segmentation = world.camera.segmentation()
         jaws = world.gripper.jaws()
-        labels = label_observation(observation, segmentation, jaws, scene.arena.floor_z)
+        labels = label_observation(observation, segmentation, jaws, scene.arena.floor_z, settings)
         drawable = np.ones(len(labels), bool)
         if verify_probes:
             from harness.learning.verification import verify_labels
