@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import argparse
 import gzip
-import itertools
 import json
-import math
 import os
 import sys
 from collections import Counter
@@ -178,26 +176,24 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
 
 
 OFFSET_BINS_M = (0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05)
+"""Lower edges of the distance bins (the last runs on)."""
 
 
-def offsets(out: Path, write: Path | None) -> list[dict]:
+def offsets(out: Path, write: Path | None):
     """Rehearsed success by hand and by how far the grasp point lies from the object's centre of mass:
     how far from it a label may put a grasp."""
-    lines = read_lines(out)
-    rows = []
-    for gripper in sorted({line["gripper"] for line in lines}):
-        for low, high in itertools.pairwise((*OFFSET_BINS_M, float("inf"))):
-            picked = [line for line in lines if line["gripper"] == gripper and low <= line["offset_m"] < high]
-            if picked:
-                rows.append({"gripper": gripper, "offset_from_mm": round(1000 * low), "offset_to_mm": round(1000 * high)
-                             if math.isfinite(high) else "", "rehearsals": len(picked),
-                             "success": round(float(np.mean([line["success"] for line in picked])), 4),
-                             "dropped": round(float(np.mean([line["outcome"] == "dropped" for line in picked])), 4)})
-    text = "\n".join([",".join(rows[0]), *(",".join(str(v) for v in row.values()) for row in rows)]) + "\n"
+    import pandas as pd
+
+    frame = pd.DataFrame(read_lines(out))
+    edges = np.array(OFFSET_BINS_M)
+    frame["offset_from_mm"] = np.rint(1000 * edges[np.digitize(frame["offset_m"], edges) - 1]).astype(int)
+    table = frame.groupby(["gripper", "offset_from_mm"]).agg(
+        rehearsals=("success", "size"), success=("success", "mean"),
+        dropped=("outcome", lambda outcome: (outcome == "dropped").mean())).round(4).reset_index()
     if write is not None:
-        write.write_text(text)
-    print(text, end="")
-    return rows
+        table.to_csv(write, index=False)
+    print(table.to_string(index=False))
+    return table
 
 
 def main() -> None:
