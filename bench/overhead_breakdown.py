@@ -4,7 +4,7 @@
 the policy; this says what that is. It puts a wall-clock timer around each function below and runs
 one real set through the protocol runner. Times are inclusive (a function's time holds what it calls,
 rendering and physics included where it renders or steps), and the timers add about a microsecond
-a call. "Python in the attempt" is an attempt's time less the physics steps inside it.
+a call. "Python in the attempt" is an attempt's time less the physics the scene counted inside it.
 
     python bench/overhead_breakdown.py [--protocol single] [--policy oracle] [--gripper three-finger] \\
         [--attempts 20] [--out breakdown.csv]
@@ -51,31 +51,19 @@ def _time(owner, name: str, label: str, totals: Counter, calls: Counter) -> None
 
 
 def _time_attempts(totals: Counter) -> None:
-    """Physics steps inside an attempt and outside it, so that the attempt's own Python shows."""
+    """An attempt's wall time less the physics inside it (the scene's own count), so that its Python shows."""
     from harness.sim.execution import Executor
-    from harness.sim.scene import Scene
 
-    attempt, step = Executor.attempt, Scene.step
-    inside: list[bool] = []
+    attempt = Executor.attempt
 
     def timed_attempt(self, *args, **kwargs):
-        inside.append(True)
-        start = time.perf_counter()
+        start, physics = time.perf_counter(), self.scene.physics_seconds
         try:
             return attempt(self, *args, **kwargs)
         finally:
-            totals["attempt"] += time.perf_counter() - start
-            inside.pop()
+            totals["Python in the attempt"] += time.perf_counter() - start - (self.scene.physics_seconds - physics)
 
-    def timed_step(self, *args, **kwargs):
-        start = time.perf_counter()
-        try:
-            return step(self, *args, **kwargs)
-        finally:
-            totals["physics in the attempt" if inside else "physics outside the attempt"] += \
-                time.perf_counter() - start
-
-    Executor.attempt, Scene.step = timed_attempt, timed_step
+    Executor.attempt = timed_attempt
 
 
 def breakdown(protocol: str, policy: str, gripper: str, attempts: int) -> list[dict]:
@@ -101,7 +89,7 @@ def breakdown(protocol: str, policy: str, gripper: str, attempts: int) -> list[d
             for name, key in (("step (wall)", "wall"), ("physics (mj_step)", "physics"),
                               ("rendering", "rendering"), ("policy", "policy"), ("overhead", "overhead"))]
     rows.append({"part": "Python in the attempt", "calls_per_step": "",
-                 "ms_per_step": round(1000 * (totals["attempt"] - totals["physics in the attempt"]) / steps, 2)})
+                 "ms_per_step": round(1000 * totals["Python in the attempt"] / steps, 2)})
     rows += [{"part": label, "ms_per_step": round(1000 * totals[label] / steps, 2),
               "calls_per_step": round(calls[label] / steps, 2)} for _, _, label in TIMED]
     return rows
