@@ -430,21 +430,21 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from harness.learning.calibration import WidthCalibration, calibrate
+    from harness.learning.calibration import Calibration, calibrate
     from harness.trials.campaign import typed_command
     from policies.registry import make_policy
 
     policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
     weights = Path(policy.provenance().weights or "")
-    calibration = WidthCalibration(factors=tuple(args.factors)) if args.factors else WidthCalibration()
+    calibration = Calibration(args.option, tuple(args.values or ()))
+    neutral = 1.0 if args.option == "widen" else float(getattr(policy, "released_blur", 1.0))
     out = Path(args.out or f"results/calibrate-{args.policy}")
     record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,
-                       args.resume,
-                       " ".join(typed_command(sys.argv)))
-    for factor, figures in record["by_widen"].items():
-        print(f"widen {factor}: headline {100 * figures['headline']:.1f} % of {figures['steps']} steps, "
+                       args.resume, " ".join(typed_command(sys.argv)), neutral)
+    for value, figures in record[f"by_{args.option}"].items():
+        print(f"{args.option} {value}: headline {100 * figures['headline']:.1f} % of {figures['steps']} steps, "
               f"no_grasp {figures['no_grasp']}")
-    print(f"chose widen {record['chosen']:g}; written on {weights.with_suffix('.card.json')}; trials in {out}")
+    print(f"chose {args.option} {record['chosen']:g}; written on {weights.with_suffix('.card.json')}; trials in {out}")
     return 0
 
 
@@ -668,13 +668,17 @@ def build_parser() -> argparse.ArgumentParser:
     training.set_defaults(func=cmd_train)
 
     calibration = commands.add_parser(
-        "calibrate", help="choose a learned policy's width factor in physics on the train objects; writes its card")
+        "calibrate", help="choose a learned policy's width factor or confidence blur in physics on the train "
+                          "objects; writes its card")
     calibration.add_argument("--policy", required=True, choices=["affga", "triangle", "rectangle"])
     calibration.add_argument("--weights", help="weights with a card beside them (default: the shipped ones)")
     calibration.add_argument("--gripper", default="three-finger",
                              help="three-finger, parallel or all: the hands the policy is reported with")
-    calibration.add_argument("--factors", type=float, nargs="+",
-                             help="width factors to try (default 0.7 0.85 1 1.15 1.3 1.45)")
+    calibration.add_argument("--option", choices=["widen", "blur"], default="widen",
+                             help="widen: the factor on every predicted width (default); blur: the confidence "
+                                  "map's Gaussian blur, px")
+    calibration.add_argument("--values", "--factors", type=float, nargs="+",
+                             help="values to try (default: widen 0.7 0.85 1 1.15 1.3 1.45; blur 1 2 4 6 8)")
     calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")
     calibration.add_argument("--out", help="trials folder (default results/calibrate-POLICY)")
     calibration.add_argument("--resume", action="store_true", help="continue an interrupted calibration in --out")

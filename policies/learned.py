@@ -140,14 +140,19 @@ def load_checkpoint(path: Path, kind: str):
 class _NetworkPolicy(Policy):
     kind: ClassVar[str]
     input_size: ClassVar[int]
+    released_blur: ClassVar[float] = 1.0
+    """The blur (px) of the released code's read-out: AFFGA-Net's, which paper B's network shares."""
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
-                 candidates: str = "all", widen: float | None = None, network=None) -> None:
+                 candidates: str = "all", widen: float | None = None, blur: float | None = None,
+                 network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
         sets a jaw on the object, and eq. 11 refuses the grasp); by default the weights' card says it
-        (its ``widen``, measured in physics), else 1. ``network``: a network in memory
+        (its ``widen``, measured in physics), else 1. ``blur``: the standard deviation (px) of the
+        Gaussian blur on the confidence map before its pixels are ranked; by default the card's
+        ``blur``, else the released code's (:attr:`released_blur`). ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
@@ -156,6 +161,9 @@ class _NetworkPolicy(Policy):
         self.widen = 1.0 if widen is None else float(widen)
         if not self.widen > 0:
             raise HarnessError(f"{self.name}: widen must be a positive factor, got {widen!r}")
+        self.blur = self.released_blur if blur is None else float(blur)
+        if not self.blur >= 0:
+            raise HarnessError(f"{self.name}: blur must be zero or more pixels, got {blur!r}")
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
@@ -176,10 +184,14 @@ class _NetworkPolicy(Policy):
             self.widen = float(card.get("widen", 1.0))
             if not self.widen > 0:
                 raise HarnessError(f"{card_path}: widen must be a positive factor, got {card['widen']!r}")
+        if blur is None:
+            self.blur = float(card.get("blur", self.released_blur))
+            if not self.blur >= 0:
+                raise HarnessError(f"{card_path}: blur must be zero or more pixels, got {card['blur']!r}")
 
     def provenance(self) -> Provenance:
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on,
-                          {"candidates": self.candidates, "widen": self.widen})
+                          {"candidates": self.candidates, "widen": self.widen, "blur": self.blur})
 
     @classmethod
     def default_weights(cls) -> Path:
@@ -255,7 +267,7 @@ class AFFGAPolicy(_NetworkPolicy):
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor, gathered=(1,))
         oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
-                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates)
+                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates, sigma=self.blur)
         return self._shift([o.to_image_grasp() for o in oars], top, left)
 
 
@@ -277,7 +289,7 @@ class TrianglePolicy(_NetworkPolicy):
         confidence, angles, width = self._run(tensor, gathered=(1,))
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
         triangles = triangle_candidates(grasp_probability, angles, width[0], self.width_scale,
-                                        jaws.d2 / metres_per_px, mode=self.candidates)
+                                        jaws.d2 / metres_per_px, mode=self.candidates, sigma=self.blur)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)
 
 
@@ -295,6 +307,7 @@ class RectanglePolicy(_NetworkPolicy):
     inputs = "depth"
     input_size = 300
     width_scale = 150.0
+    released_blur = 2.0
     plans_for = "parallel"
     """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
 
@@ -308,5 +321,5 @@ class RectanglePolicy(_NetworkPolicy):
         depth = depth_input(observation.depth[top:top + self.input_size, left:left + self.input_size])
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
         rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale,
-                                          mode=self.candidates)
+                                          mode=self.candidates, sigma=self.blur)
         return self._shift([r.to_image_grasp() for r in rectangles], top, left)

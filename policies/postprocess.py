@@ -38,7 +38,7 @@ def bin_to_angle(index: int, bins: int) -> float:
 
 def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                   min_distance: int = 2, limit: int | None = None) -> list[OAR]:
+                   min_distance: int = 2, limit: int | None = None, width_sigma: float = 1.0) -> list[OAR]:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW and width HxW in [0, 1]; angles KxHxW, the bins'
     logits or their sigmoids, read only as ``angles[:, rows, cols]`` for the best bin at each candidate
     pixel, so a map that converts only what is indexed serves) -> OARs.
@@ -48,10 +48,15 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     whenever its one width puts a jaw on the object). No cap by default: with the 1,000 most confident
     pixels only, a confident object whose widths all fail hid every other object's grasps, and the
     main job counted 285 of 690 steps as no grasp; without, 115 of 497.
+
+    ``sigma`` blurs the confidence map before its pixels are ranked and ``width_sigma`` the width map
+    (the released code blurs both by 1 px): a wider confidence blur puts the first candidates inside a
+    confident region rather than at its edge, and widths blurred as widely would shrink at the edges.
     """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
-        width = ndimage.gaussian_filter(width, sigma)
+    if width_sigma > 0:
+        width = ndimage.gaussian_filter(width, width_sigma)
     bins = angles.shape[0]
     rows, cols = _peaks(confidence, threshold, mode, min_distance, limit)
     best_bins = np.argmax(angles[:, rows, cols], axis=0) if rows.size else np.array([], int)

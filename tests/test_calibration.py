@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from harness.contract import HarnessError
-from harness.learning.calibration import WidthCalibration, calibrate, calibration_specs, choose
+from harness.learning.calibration import Calibration, calibrate, calibration_specs, choose
 from policies.learned import build_network
 from policies.registry import make_policy
 
@@ -28,20 +28,36 @@ def test_the_best_headline_wins_and_a_tie_goes_to_the_factor_nearest_one():
     assert choose({"1.45": {"headline": 0.6}, "1.15": {"headline": 0.6}, "0.7": {"headline": 0.2}}) == "1.15"
 
 
-@pytest.mark.parametrize("factors", [(), (1.0, 0.0), (1.3, -1.0), (1.0, 1.0)])
-def test_bad_width_factors_are_refused(factors):
-    with pytest.raises(HarnessError, match="width factors must"):
-        WidthCalibration(factors=factors)
+def test_a_blur_tie_goes_to_the_released_codes_blur():
+    figures = {"1": {"headline": 0.8}, "2": {"headline": 0.8}, "4": {"headline": 0.8}}
+    assert choose(figures, neutral=2.0) == "2" and choose(figures) == "1"
+
+
+@pytest.mark.parametrize(("option", "values", "match"), [
+    ("widen", (1.0, 0.0), "widen values must be positive"), ("widen", (1.3, -1.0), "widen values must be positive"),
+    ("widen", (1.0, 1.0), "widen values must differ"), ("blur", (2.0, -1.0), "blur values must be zero or more"),
+    ("blur", (float("nan"),), "blur values must be zero or more"), ("depth", (1.0,), "option must be one of")])
+def test_bad_calibration_values_are_refused(option, values, match):
+    with pytest.raises(HarnessError, match=match):
+        Calibration(option, values)
+
+
+def test_each_option_tries_its_own_values_unless_told():
+    assert Calibration().values == (0.7, 0.85, 1.0, 1.15, 1.3, 1.45)
+    assert Calibration("blur").values == (1.0, 2.0, 4.0, 6.0, 8.0) and Calibration("blur", (0.0, 3.0)).values == (0, 3)
 
 
 def test_every_factor_runs_the_same_trials_on_training_objects_only(tmp_path):
     weights = _weights(tmp_path / "gg.pt")
-    calibration = WidthCalibration()
+    calibration = Calibration()
     plain, wide = (calibration_specs("rectangle", ("parallel", "three-finger"), weights, f, calibration)
                    for f in (1.0, 1.3))
     assert [s.set_id for s in plain] == [s.set_id for s in wide] and len(plain) == 4
     assert {s.group for s in plain} == {"train"} and {s.seed for s in plain} == {101}
     assert dict(wide[0].policy_options) == {"weights": str(weights), "widen": "1.3"}
+    blurred = calibration_specs("rectangle", ("parallel",), weights, 4.0, Calibration("blur"))
+    assert dict(blurred[0].policy_options) == {"weights": str(weights), "blur": "4"}
+    assert blurred[0].run_id == "blur-rectangle-4" and blurred[0].set_id == plain[0].set_id
 
 
 def test_weights_without_a_card_are_refused(tmp_path):
@@ -54,8 +70,8 @@ def test_weights_without_a_card_are_refused(tmp_path):
 @pytest.mark.slow
 def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_card(tmp_path):
     weights = _weights(tmp_path / "gg.pt")
-    calibration = WidthCalibration(factors=(1.0, 1.5), protocols=("smoke",), group="known",
-                                   successes_per_object=1, max_attempts=2, max_attempts_per_object=1)
+    calibration = Calibration("widen", (1.0, 1.5), protocols=("smoke",), group="known",
+                              successes_per_object=1, max_attempts=2, max_attempts_per_object=1)
     record = calibrate("rectangle", ("parallel",), weights, tmp_path / "out", calibration, command="calibrate it")
     card = json.loads(weights.with_suffix(".card.json").read_text())
     assert card["epoch"] == 3  # what training wrote stays
@@ -67,3 +83,14 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
     assert make_policy("rectangle", weights=str(weights)).widen == card["widen"]
     manifest = json.loads((tmp_path / "out" / "widen-1.5" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"]["widen"] == 1.5
+
+    blur = calibrate("rectangle", ("parallel",), weights, tmp_path / "out",
+                     Calibration("blur", (0.0, 2.0), protocols=("smoke",), group="known", successes_per_object=1,
+                                 max_attempts=2, max_attempts_per_object=1), neutral=2.0)
+    card = json.loads(weights.with_suffix(".card.json").read_text())
+    assert card["widen_calibration"] == record and card["blur_calibration"] == blur  # the first choice stays
+    assert blur["with"] == {"widen": card["widen"]} and set(blur["by_blur"]) == {"0", "2"}
+    policy = make_policy("rectangle", weights=str(weights))
+    assert (policy.widen, policy.blur) == (card["widen"], card["blur"])
+    manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
+    assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0}

@@ -134,6 +134,34 @@ def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp
         make_policy("triangle", weights=str(weights))
 
 
+@pytest.mark.parametrize(("kind", "released"), [("affga", 1.0), ("triangle", 1.0), ("rectangle", 2.0)])
+def test_the_confidence_blur_is_the_released_codes_the_cards_or_the_options_and_reaches_the_read_out(
+        tmp_path, monkeypatch, kind, released):
+    import json
+
+    from harness.contract import CameraIntrinsics, JawGeometry, Observation
+    from policies import postprocess
+
+    weights = _checkpoint(tmp_path / f"{kind}.pt", kind)
+    assert make_policy(kind, weights=str(weights)).blur == released  # no card
+    weights.with_suffix(".card.json").write_text(json.dumps({"blur": 4.0}))
+    policy = make_policy(kind, weights=str(weights))
+    assert policy.blur == 4.0 and policy.provenance().settings["blur"] == 4.0
+    assert make_policy(kind, weights=str(weights), blur="0").blur == 0.0  # an option wins, as the CLI passes it
+    read_with = []
+    for name in ("oar_candidates", "triangle_candidates", "rectangle_candidates"):
+        monkeypatch.setattr(postprocess, name, lambda *args, sigma, **kwargs: read_with.append(sigma) or [])
+    observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
+                              CameraIntrinsics(), np.eye(4), 0.0)
+    jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166)
+    assert policy.plan(observation, jaws) == [] and read_with == [4.0]
+    with pytest.raises(HarnessError, match="blur must be zero or more pixels"):
+        make_policy(kind, weights=str(weights), blur=-1)
+    weights.with_suffix(".card.json").write_text(json.dumps({"blur": "nan"}))
+    with pytest.raises(HarnessError, match=rf"{kind}.card.json: blur must be zero or more pixels"):
+        make_policy(kind, weights=str(weights))
+
+
 def test_a_gathered_map_reads_as_the_whole_map_converted():
     # The angle map is converted to numpy only at the candidates' pixels: the same values as converting it whole.
     from policies.learned import _Gathered

@@ -64,15 +64,29 @@ def test_every_pixel_above_the_threshold_is_a_candidate_best_first():
     angles[60, 3, 5] = 1.0
     widths = np.full((12, 12), 0.1)
     widths[8, 8] = 0.3
-    candidates = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0)
+    candidates = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, width_sigma=0)
     assert [(c.x, c.y) for c in candidates] == [(4.0, 3.0), (8.0, 8.0), (5.0, 3.0)]
     assert [c.confidence for c in candidates] == [0.9, 0.8, 0.7]
     assert candidates[1].w == pytest.approx(60.0) and candidates[2].theta == pytest.approx(math.pi)
-    peaks = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, mode="peaks")
+    peaks = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, width_sigma=0, mode="peaks")
     assert [(c.x, c.y) for c in peaks] == [(4.0, 3.0), (8.0, 8.0)]
-    assert len(oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, limit=2)) == 2
+    assert len(oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, width_sigma=0, limit=2)) == 2
     with pytest.raises(PolicyError, match="mode"):
         oar_candidates(confidence, angles, widths, 200.0, 8, 20, mode="best")
+
+
+def test_a_wider_blur_ranks_a_confident_regions_interior_before_its_sharpest_edge_pixel():
+    confidence = np.zeros((40, 40))
+    confidence[10:25, 10:25] = 0.8
+    confidence[10, 17] = 0.95  # the network's single most confident pixel, on the region's edge
+    angles, widths = np.zeros((120, 40, 40)), np.full((40, 40), 0.1)
+    widths[17, 17] = 0.4
+    sharp = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0)
+    assert (sharp[0].x, sharp[0].y) == (17.0, 10.0)
+    assert oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=1.0)[0].y < 14  # still near the edge
+    wide = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=4.0, width_sigma=0)
+    assert (wide[0].x, wide[0].y) == (17.0, 17.0) and wide[0].w == pytest.approx(80.0)
+    assert all(10 <= c.x < 25 and 10 <= c.y < 25 for c in wide)  # the blur moves no candidate outside
 
 
 def test_every_pixel_above_the_threshold_means_all_of_them_not_the_first_thousand():
@@ -80,7 +94,7 @@ def test_every_pixel_above_the_threshold_means_all_of_them_not_the_first_thousan
     confidence = np.full((64, 64), 0.9)
     confidence[60:, 60:] = 0.6
     angles, widths = np.zeros((120, 64, 64)), np.full((64, 64), 0.1)
-    candidates = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0)
+    candidates = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, width_sigma=0)
     assert len(candidates) == 64 * 64
     assert (candidates[-1].x, candidates[-1].y) == (63.0, 63.0)
 
@@ -133,7 +147,7 @@ def test_gg_cnn_maps_read_at_peaks_as_released_or_at_every_pixel_above_one_half(
 
 def test_below_threshold_gives_nothing():
     confidence, angles, widths = _maps(20, 20, 5, 0.2)
-    assert oar_candidates(confidence * 0.4, angles, widths, 200.0, 8, 20, sigma=0) == []
+    assert oar_candidates(confidence * 0.4, angles, widths, 200.0, 8, 20, sigma=0, width_sigma=0) == []
 
 
 def test_sub_pixel_convolution_equals_the_transposed_convolution():

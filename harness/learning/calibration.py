@@ -1,11 +1,19 @@
-"""A learned policy's width factor, chosen in physics on the training objects and written on its card.
+"""A learned policy's read-out settings, chosen in physics on the training objects and written on its card.
 
-A network can predict widths that are systematically too narrow: a jaw then lands on the object and
-eq. 11 of paper A refuses the grasp, or the descent is blocked. Each factor in turn runs the same
-trials (``single`` and ``clutter5`` on the ``train`` objects, on a seed no reported table uses,
-with a reduced quota), and the factor with the highest headline rate (every step counts) becomes
-the card's ``widen``, with every factor's figures beside it. The ``unknown`` objects never take
-part, so the choice leaks nothing about them.
+Two options of the network policies are calibrated this way:
+
+- ``widen``, a factor on every predicted width. A network can predict widths that are systematically
+  too narrow: a jaw then lands on the object and eq. 11 of paper A refuses the grasp, or the descent
+  is blocked.
+- ``blur``, the standard deviation (pixels) of the Gaussian blur on the confidence map before its
+  pixels are ranked. The released codes blur with 1 (AFFGA-Net) or 2 px (GG-CNN). A wider blur ranks a
+  pixel by its neighbourhood, so the first candidates lie inside a confident region rather than at
+  its edge, where the jaws have least room.
+
+Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
+seed no reported table uses, with a reduced quota), with the card's other settings, and the value
+with the highest headline rate (every step counts) goes on the card, with every value's figures
+beside it. The ``unknown`` objects never take part, so the choice leaks nothing about them.
 """
 
 from __future__ import annotations
@@ -23,10 +31,15 @@ from harness.trials.runner import SetSpec
 CALIBRATION_SEED = 101
 """The evaluation stream's seed of the calibration trials: not the physics check's (100) nor a table's."""
 
+TRIED: dict[str, tuple[float, ...]] = {"widen": (0.7, 0.85, 1.0, 1.15, 1.3, 1.45), "blur": (1.0, 2.0, 4.0, 6.0, 8.0)}
+"""The options a calibration chooses, with the values it tries unless told others."""
+
 
 @dataclass(frozen=True)
-class WidthCalibration:
-    factors: tuple[float, ...] = (0.7, 0.85, 1.0, 1.15, 1.3, 1.45)
+class Calibration:
+    option: str = "widen"
+    values: tuple[float, ...] = ()
+    """The values to try; empty: the option's :data:`TRIED`."""
     protocols: tuple[str, ...] = ("single", "clutter5")
     group: str = "train"
     seed: int = CALIBRATION_SEED
@@ -35,10 +48,15 @@ class WidthCalibration:
     max_attempts_per_object: int = 10
 
     def __post_init__(self) -> None:
-        if not self.factors or not all(f > 0 for f in self.factors):
-            raise HarnessError(f"width factors must be positive, got {list(self.factors)}")
-        if len(set(self.factors)) != len(self.factors):
-            raise HarnessError(f"width factors must differ, got {list(self.factors)}")
+        if self.option not in TRIED:
+            raise HarnessError(f"calibration option must be one of {', '.join(TRIED)}, got {self.option!r}")
+        if not self.values:
+            object.__setattr__(self, "values", TRIED[self.option])
+        least, bound = (0.0, "positive") if self.option == "widen" else (-1e-12, "zero or more")
+        if not all(value > least for value in self.values):
+            raise HarnessError(f"{self.option} values must be {bound}, got {list(self.values)}")
+        if len(set(self.values)) != len(self.values):
+            raise HarnessError(f"{self.option} values must differ, got {list(self.values)}")
 
     @property
     def overrides(self) -> dict[str, str]:
@@ -46,45 +64,47 @@ class WidthCalibration:
                 "max_attempts_per_object": str(self.max_attempts_per_object)}
 
 
-def calibration_specs(policy: str, grippers: tuple[str, ...], weights: Path, factor: float,
-                      calibration: WidthCalibration) -> list[SetSpec]:
-    """One factor's sets: every protocol with every gripper the policy is reported with."""
-    options = (("weights", str(weights)), ("widen", f"{factor:g}"))
+def calibration_specs(policy: str, grippers: tuple[str, ...], weights: Path, value: float,
+                      calibration: Calibration) -> list[SetSpec]:
+    """One value's sets: every protocol with every gripper the policy is reported with."""
+    options = (("weights", str(weights)), (calibration.option, f"{value:g}"))
     return [SetSpec(load(name, calibration.overrides), policy, gripper, calibration.group, calibration.seed,
-                    run_id=f"widen-{policy}-{factor:g}", policy_options=options)
+                    run_id=f"{calibration.option}-{policy}-{value:g}", policy_options=options)
             for gripper in grippers for name in calibration.protocols]
 
 
-def choose(figures: dict[str, dict]) -> str:
-    """The factor with the highest headline; a tie goes to the factor nearest 1 (the network's own widths)."""
-    return max(figures, key=lambda f: (figures[f]["headline"], -abs(float(f) - 1.0)))
+def choose(figures: dict[str, dict], neutral: float = 1.0) -> str:
+    """The value with the highest headline; a tie goes to the value nearest ``neutral`` (the network's
+    own widths, or the released code's blur)."""
+    return max(figures, key=lambda f: (figures[f]["headline"], -abs(float(f) - neutral)))
 
 
 def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
-              calibration: WidthCalibration = WidthCalibration(), workers: int = 1, resume: bool = False,
-              command: str = "") -> dict:
-    """Run every factor's trials (``out/widen-F/``; ``resume`` continues them), choose, and write
-    ``widen`` and ``widen_calibration`` on the card beside ``weights``. Returns the calibration record."""
+              calibration: Calibration = Calibration(), workers: int = 1, resume: bool = False,
+              command: str = "", neutral: float = 1.0) -> dict:
+    """Run every value's trials (``out/OPTION-VALUE/``; ``resume`` continues them), choose, and write
+    the option and ``OPTION_calibration`` on the card beside ``weights``. Returns the calibration record."""
     from harness.trials.campaign import run_campaign
 
     card_path = weights.with_suffix(".card.json")
     if not card_path.is_file():
         raise HarnessError(f"{weights} has no card ({card_path.name}): calibrate weights that training wrote")
-    figures: dict[str, dict] = {}
-    for factor in calibration.factors:
-        folder = out / f"widen-{factor:g}"
-        result = run_campaign(calibration_specs(policy, grippers, weights, factor, calibration), folder,
+    option, figures = calibration.option, {}
+    for value in calibration.values:
+        folder = out / f"{option}-{value:g}"
+        result = run_campaign(calibration_specs(policy, grippers, weights, value, calibration), folder,
                               workers=workers, resume=resume)
         summary, figure = result.summary, pooled(result.summary)
-        figures[f"{factor:g}"] = {**figure, "headline": round(figure["headline"], 4),
-                                  "by_set": {f"{row.protocol} / {row.gripper}": round(float(row.success_rate), 4)
-                                             for row in summary.itertuples()}}
-    chosen = choose(figures)
-    record = {"chosen": float(chosen), "by_widen": figures, "grippers": list(grippers), "command": command,
+        figures[f"{value:g}"] = {**figure, "headline": round(figure["headline"], 4),
+                                 "by_set": {f"{row.protocol} / {row.gripper}": round(float(row.success_rate), 4)
+                                            for row in summary.itertuples()}}
+    chosen = choose(figures, neutral)
+    card = json.loads(card_path.read_text())
+    record = {"chosen": float(chosen), f"by_{option}": figures, "grippers": list(grippers), "command": command,
               "git_commit": git_commit(), "calibration": asdict(calibration),
+              "with": {name: card[name] for name in TRIED if name != option and name in card},
               "selected_by": "headline success rate (every step counts), pooled over the protocols and grippers"}
     record = json.loads(json.dumps(record))  # as the card will hold it
-    card = json.loads(card_path.read_text())
-    card["widen"], card["widen_calibration"] = float(chosen), record
+    card[option], card[f"{option}_calibration"] = float(chosen), record
     atomic_write(card_path, json.dumps(card, indent=2) + "\n")
     return record
