@@ -440,10 +440,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     neutral = 1.0 if args.option == "widen" else float(getattr(policy, "released_blur", 1.0))
     out = Path(args.out or f"results/calibrate-{args.policy}")
     record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,
-                       args.resume, " ".join(typed_command(sys.argv)), neutral)
+                       args.resume, " ".join(typed_command(sys.argv)), neutral, args.per_hand)
     for value, figures in record[f"by_{args.option}"].items():
         print(f"{args.option} {value}: headline {100 * figures['headline']:.1f} % of {figures['steps']} steps, "
               f"no_grasp {figures['no_grasp']}")
+    for hand, entry in record.get("by_hand", {}).items():
+        print(f"{hand}: " + ", ".join(f"{args.option} {value} {100 * rate:.1f} % of {entry['steps'][value]}"
+                                      for value, rate in entry["headline"].items()) + f"; chose {entry['chosen']:g}")
     print(f"chose {args.option} {record['chosen']:g}; written on {weights.with_suffix('.card.json')}; trials in {out}")
     return 0
 
@@ -679,6 +682,8 @@ def build_parser() -> argparse.ArgumentParser:
                                   "map's Gaussian blur, px")
     calibration.add_argument("--values", "--factors", type=float, nargs="+",
                              help="values to try (default: widen 0.7 0.85 1 1.15 1.3 1.45; blur 1 2 4 6 8)")
+    calibration.add_argument("--per-hand", action="store_true",
+                             help="also choose a value for each hand from its own trials (the policy reads its hand's)")
     calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")
     calibration.add_argument("--out", help="trials folder (default results/calibrate-POLICY)")
     calibration.add_argument("--resume", action="store_true", help="continue an interrupted calibration in --out")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from pathlib import Path
 from typing import ClassVar, TypedDict
 
@@ -137,6 +138,18 @@ def load_checkpoint(path: Path, kind: str):
     return network.eval()
 
 
+def _setting(name: str, value, where: str) -> float:
+    """A read-out setting checked: ``widen`` a positive factor, ``blur`` zero or more pixels."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        number = math.nan
+    if not (number > 0 if name == "widen" else number >= 0):
+        bound = "a positive factor" if name == "widen" else "zero or more pixels"
+        raise HarnessError(f"{where}: {name} must be {bound}, got {value!r}")
+    return number
+
+
 class _NetworkPolicy(Policy):
     kind: ClassVar[str]
     input_size: ClassVar[int]
@@ -158,12 +171,11 @@ class _NetworkPolicy(Policy):
         import torch
 
         self.candidates = candidates
-        self.widen = 1.0 if widen is None else float(widen)
-        if not self.widen > 0:
-            raise HarnessError(f"{self.name}: widen must be a positive factor, got {widen!r}")
-        self.blur = self.released_blur if blur is None else float(blur)
-        if not self.blur >= 0:
-            raise HarnessError(f"{self.name}: blur must be zero or more pixels, got {blur!r}")
+        given = {"widen": widen, "blur": blur}
+        self.widen = 1.0 if widen is None else _setting("widen", widen, self.name)
+        self.blur = self.released_blur if blur is None else _setting("blur", blur, self.name)
+        self.by_hand: dict[str, dict[str, float]] = {"widen": {}, "blur": {}}
+        """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``)."""
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
@@ -180,18 +192,21 @@ class _NetworkPolicy(Policy):
         card_path = path.with_suffix(".card.json")
         card = json.loads(card_path.read_text()) if card_path.is_file() else {}
         self.trained_on = card.get("data_spec", {}).get("set_name")
-        if widen is None:
-            self.widen = float(card.get("widen", 1.0))
-            if not self.widen > 0:
-                raise HarnessError(f"{card_path}: widen must be a positive factor, got {card['widen']!r}")
-        if blur is None:
-            self.blur = float(card.get("blur", self.released_blur))
-            if not self.blur >= 0:
-                raise HarnessError(f"{card_path}: blur must be zero or more pixels, got {card['blur']!r}")
+        for name, value in given.items():
+            if value is None:  # an option given wins over the card, for every hand
+                if name in card:
+                    setattr(self, name, _setting(name, card[name], str(card_path)))
+                self.by_hand[name] = {hand: _setting(name, v, f"{card_path} ({name}_by_hand, {hand})")
+                                      for hand, v in card.get(f"{name}_by_hand", {}).items()}
+
+    def setting(self, name: str, jaws: JawGeometry) -> float:
+        """``widen`` or ``blur`` for the hand ``jaws`` belongs to."""
+        return self.by_hand[name].get(jaws.hand, getattr(self, name))
 
     def provenance(self) -> Provenance:
-        return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on,
-                          {"candidates": self.candidates, "widen": self.widen, "blur": self.blur})
+        settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur}
+        settings.update({f"{name}_by_hand": values for name, values in self.by_hand.items() if values})
+        return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on, settings)
 
     @classmethod
     def default_weights(cls) -> Path:
@@ -225,9 +240,10 @@ class _NetworkPolicy(Policy):
         metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
         return torch.from_numpy(np.ascontiguousarray(crop)).unsqueeze(0), top, left, metres_per_px
 
-    def _shift(self, grasps: list[ImageGrasp], top: int, left: int) -> list[ImageGrasp]:
-        """From the crop to the image, each width widened by :attr:`widen`."""
-        return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * self.widen, g.jaw_sizes_px, g.confidence)
+    def _shift(self, grasps: list[ImageGrasp], top: int, left: int, widen: float | None = None) -> list[ImageGrasp]:
+        """From the crop to the image, each width widened by ``widen`` (default :attr:`widen`)."""
+        factor = self.widen if widen is None else widen
+        return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * factor, g.jaw_sizes_px, g.confidence)
                 for g in grasps]
 
 
@@ -267,8 +283,9 @@ class AFFGAPolicy(_NetworkPolicy):
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor, gathered=(1,))
         oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
-                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates, sigma=self.blur)
-        return self._shift([o.to_image_grasp() for o in oars], top, left)
+                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates,
+                              sigma=self.setting("blur", jaws))
+        return self._shift([o.to_image_grasp() for o in oars], top, left, self.setting("widen", jaws))
 
 
 class TrianglePolicy(_NetworkPolicy):
@@ -289,8 +306,10 @@ class TrianglePolicy(_NetworkPolicy):
         confidence, angles, width = self._run(tensor, gathered=(1,))
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
         triangles = triangle_candidates(grasp_probability, angles, width[0], self.width_scale,
-                                        jaws.d2 / metres_per_px, mode=self.candidates, sigma=self.blur)
-        return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left)
+                                        jaws.d2 / metres_per_px, mode=self.candidates,
+                                        sigma=self.setting("blur", jaws))
+        return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left,
+                           self.setting("widen", jaws))
 
 
 class RectanglePolicy(_NetworkPolicy):
@@ -321,5 +340,5 @@ class RectanglePolicy(_NetworkPolicy):
         depth = depth_input(observation.depth[top:top + self.input_size, left:left + self.input_size])
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
         rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale,
-                                          mode=self.candidates, sigma=self.blur)
-        return self._shift([r.to_image_grasp() for r in rectangles], top, left)
+                                          mode=self.candidates, sigma=self.setting("blur", jaws))
+        return self._shift([r.to_image_grasp() for r in rectangles], top, left, self.setting("widen", jaws))

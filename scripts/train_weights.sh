@@ -36,3 +36,10 @@ done
 $PY -m harness calibrate --policy affga --gripper all --workers 2 --out results/calibrate-affga
 $PY -m harness calibrate --policy triangle --gripper three-finger --workers 2 --out results/calibrate-triangle
 $PY -m harness calibrate --policy rectangle --gripper parallel --workers 2 --out results/calibrate-rectangle
+
+# Then, with that factor, each network's confidence blur (the Gaussian's standard deviation in pixels
+# before the map's pixels are ranked; the released codes use 1, GG-CNN's 2) among 1, 2, 4, 6 and 8, the
+# same way, written on its card as "blur" with every value's figures in "blur_calibration".
+$PY -m harness calibrate --policy affga --gripper all --option blur --workers 2 --out results/calibrate-affga
+$PY -m harness calibrate --policy triangle --gripper three-finger --option blur --workers 2 --out results/calibrate-triangle
+$PY -m harness calibrate --policy rectangle --gripper parallel --option blur --workers 2 --out results/calibrate-rectangle

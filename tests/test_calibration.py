@@ -86,11 +86,14 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
 
     blur = calibrate("rectangle", ("parallel",), weights, tmp_path / "out",
                      Calibration("blur", (0.0, 2.0), protocols=("smoke",), group="known", successes_per_object=1,
-                                 max_attempts=2, max_attempts_per_object=1), neutral=2.0)
+                                 max_attempts=2, max_attempts_per_object=1), neutral=2.0, per_hand=True)
     card = json.loads(weights.with_suffix(".card.json").read_text())
     assert card["widen_calibration"] == record and card["blur_calibration"] == blur  # the first choice stays
     assert blur["with"] == {"widen": card["widen"]} and set(blur["by_blur"]) == {"0", "2"}
+    by_hand = blur["by_hand"]["parallel"]  # one hand: its own choice is the pooled one
+    assert card["blur_by_hand"] == {"parallel": card["blur"]} and by_hand["chosen"] == card["blur"]
+    assert {v: f["headline"] for v, f in blur["by_blur"].items()} == by_hand["headline"]
     policy = make_policy("rectangle", weights=str(weights))
-    assert (policy.widen, policy.blur) == (card["widen"], card["blur"])
+    assert (policy.widen, policy.blur, policy.by_hand["blur"]) == (card["widen"], card["blur"], card["blur_by_hand"])
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0}

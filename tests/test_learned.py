@@ -162,6 +162,44 @@ def test_the_confidence_blur_is_the_released_codes_the_cards_or_the_options_and_
         make_policy(kind, weights=str(weights))
 
 
+def test_a_card_calibrated_per_hand_reads_out_for_the_hand_it_plans_for(tmp_path, monkeypatch):
+    import json
+
+    from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation
+    from policies import postprocess
+
+    weights = _checkpoint(tmp_path / "affga.pt", "affga")
+    weights.with_suffix(".card.json").write_text(json.dumps(
+        {"widen": 1.2, "blur": 2.0, "blur_by_hand": {"parallel": 4.0}, "widen_by_hand": {"three-finger": 0.9}}))
+    policy = make_policy("affga", weights=str(weights))
+    assert policy.provenance().settings["blur_by_hand"] == {"parallel": 4.0}
+    read_with = []
+    grasp = ImageGrasp(1.0, 1.0, 0.0, 10.0, confidence=0.9)
+    monkeypatch.setattr(postprocess, "oar_candidates",
+                        lambda *args, sigma, **kwargs: read_with.append(sigma) or [_AsGrasp(grasp)])
+    observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
+                              CameraIntrinsics(), np.eye(4), 0.0)
+    widths = {}
+    for hand in ("parallel", "three-finger", ""):
+        jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166,
+                           hand=hand)
+        widths[hand] = policy.plan(observation, jaws)[0].width_px
+    assert read_with == [4.0, 2.0, 2.0]  # a hand the card has no value for gets the pooled one
+    assert widths == pytest.approx({"parallel": 12.0, "three-finger": 9.0, "": 12.0})
+    assert make_policy("affga", weights=str(weights), blur=1).by_hand["blur"] == {}  # an option wins for every hand
+    weights.with_suffix(".card.json").write_text(json.dumps({"blur_by_hand": {"parallel": -2}}))
+    with pytest.raises(HarnessError, match=r"blur_by_hand, parallel\): blur must be zero or more pixels"):
+        make_policy("affga", weights=str(weights))
+
+
+class _AsGrasp:
+    def __init__(self, grasp):
+        self.grasp = grasp
+
+    def to_image_grasp(self):
+        return self.grasp
+
+
 def test_a_gathered_map_reads_as_the_whole_map_converted():
     # The angle map is converted to numpy only at the candidates' pixels: the same values as converting it whole.
     from policies.learned import _Gathered

@@ -23,7 +23,7 @@ from policies.baselines import HeuristicPolicy
 from policies.remote import RemotePolicy
 
 REPO = Path(__file__).resolve().parent.parent
-JAWS = JawGeometry(d1=0.02, d2=0.08, jaw_thickness=0.02, max_opening=0.1, reach_below_tcp=0.02)
+JAWS = JawGeometry(d1=0.02, d2=0.08, jaw_thickness=0.02, max_opening=0.1, reach_below_tcp=0.02, hand="parallel")
 
 
 def _observation() -> Observation:

@@ -93,6 +93,8 @@ class JawGeometry:
     """Pre-grasp gap beyond the grasp width."""
     parts: tuple[HandPart, ...] = ()
     """Every other part of the hand that reaches below the palm, measured from the compiled model."""
+    hand: str = ""
+    """The gripper's name (``three-finger``, ``parallel``): a policy may keep settings per hand."""
 
     SCALAR_FIELDS: ClassVar[tuple[str, ...]] = ("d1", "d2", "jaw_thickness", "max_opening", "reach_below_tcp",
                                                 "palm_clearance", "opening_margin")
@@ -101,6 +103,7 @@ class JawGeometry:
         """Arrays for ``np.savez``, so a dataset can keep the geometry its labels were made with."""
         arrays = {name: np.asarray(getattr(self, name), float) for name in self.SCALAR_FIELDS}
         arrays["part_names"] = np.array([part.name for part in self.parts])
+        arrays["hand"] = np.array(self.hand)
         for index, part in enumerate(self.parts):
             arrays[f"part_{index}_openings"], arrays[f"part_{index}_cells"] = part.openings, part.cells
         return arrays
@@ -110,4 +113,5 @@ class JawGeometry:
         parts = tuple(HandPart(str(name), np.asarray(arrays[f"part_{index}_openings"]),
                                np.asarray(arrays[f"part_{index}_cells"]))
                       for index, name in enumerate(arrays["part_names"]))
-        return cls(**{name: float(arrays[name]) for name in cls.SCALAR_FIELDS}, parts=parts)
+        hand = str(arrays["hand"]) if "hand" in arrays else ""  # datasets written before the field
+        return cls(**{name: float(arrays[name]) for name in cls.SCALAR_FIELDS}, parts=parts, hand=hand)

@@ -13,7 +13,10 @@ Two options of the network policies are calibrated this way:
 Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
 seed no reported table uses, with a reduced quota), with the card's other settings, and the value
 with the highest headline rate (every step counts) goes on the card, with every value's figures
-beside it. The ``unknown`` objects never take part, so the choice leaks nothing about them.
+beside it. ``per_hand`` also chooses a value for each hand from its own trials (``OPTION_by_hand``
+on the card; the policy reads the value of the hand it plans for): the parallel jaw and the
+three-fingered hand need not want the same read-out. The ``unknown`` objects never take part, so
+the choice leaks nothing about them.
 """
 
 from __future__ import annotations
@@ -81,15 +84,17 @@ def choose(figures: dict[str, dict], neutral: float = 1.0) -> str:
 
 def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
               calibration: Calibration = Calibration(), workers: int = 1, resume: bool = False,
-              command: str = "", neutral: float = 1.0) -> dict:
+              command: str = "", neutral: float = 1.0, per_hand: bool = False) -> dict:
     """Run every value's trials (``out/OPTION-VALUE/``; ``resume`` continues them), choose, and write
-    the option and ``OPTION_calibration`` on the card beside ``weights``. Returns the calibration record."""
+    the option and ``OPTION_calibration`` on the card beside ``weights`` (and ``OPTION_by_hand`` with
+    ``per_hand``; without, any earlier one is removed). Returns the calibration record."""
     from harness.trials.campaign import run_campaign
 
     card_path = weights.with_suffix(".card.json")
     if not card_path.is_file():
         raise HarnessError(f"{weights} has no card ({card_path.name}): calibrate weights that training wrote")
     option, figures = calibration.option, {}
+    hands: dict[str, dict[str, dict]] = {gripper: {} for gripper in grippers}
     for value in calibration.values:
         folder = out / f"{option}-{value:g}"
         result = run_campaign(calibration_specs(policy, grippers, weights, value, calibration), folder,
@@ -98,13 +103,23 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
         figures[f"{value:g}"] = {**figure, "headline": round(figure["headline"], 4),
                                  "by_set": {f"{row.protocol} / {row.gripper}": round(float(row.success_rate), 4)
                                             for row in summary.itertuples()}}
+        for gripper, figures_of_hand in hands.items():
+            figures_of_hand[f"{value:g}"] = pooled(summary[summary["gripper"] == gripper])
     chosen = choose(figures, neutral)
     card = json.loads(card_path.read_text())
     record = {"chosen": float(chosen), f"by_{option}": figures, "grippers": list(grippers), "command": command,
               "git_commit": git_commit(), "calibration": asdict(calibration),
               "with": {name: card[name] for name in TRIED if name != option and name in card},
               "selected_by": "headline success rate (every step counts), pooled over the protocols and grippers"}
+    if per_hand:
+        record["by_hand"] = {gripper: {"chosen": float(choose(figures_of_hand, neutral)),
+                                       "headline": {v: round(f["headline"], 4) for v, f in figures_of_hand.items()},
+                                       "steps": {v: f["steps"] for v, f in figures_of_hand.items()}}
+                             for gripper, figures_of_hand in hands.items()}
     record = json.loads(json.dumps(record))  # as the card will hold it
     card[option], card[f"{option}_calibration"] = float(chosen), record
+    card.pop(f"{option}_by_hand", None)
+    if per_hand:
+        card[f"{option}_by_hand"] = {gripper: entry["chosen"] for gripper, entry in record["by_hand"].items()}
     atomic_write(card_path, json.dumps(card, indent=2) + "\n")
     return record

@@ -226,7 +226,7 @@ class Gripper(abc.ABC):
         widths = np.linspace(0.01, self.max_opening, 20)
         return JawGeometry(d1=self.d1, d2=self.d2, jaw_thickness=self.jaw_thickness, max_opening=self.max_opening,
                            reach_below_tcp=max(self.reach_below_tcp(w) for w in widths),
-                           palm_clearance=self.palm_clearance, parts=self.hand_parts())
+                           palm_clearance=self.palm_clearance, parts=self.hand_parts(), hand=self.name)
 
 
 _SURFACE_SAMPLES: dict[tuple, np.ndarray] = {}
