@@ -37,13 +37,6 @@ def test_a_label_axis_that_is_not_a_length_is_refused_before_any_scene(tmp_path,
     assert "--axis-half-length" in capsys.readouterr().err and not out.exists()
 
 
-def test_a_negative_blur_is_refused_before_any_trial(tmp_path, capsys):
-    out = tmp_path / "calibration"
-    assert main(["calibrate", "--policy", "rectangle", "--option", "blur", "--values", "2", "-1",
-                 "--out", str(out)]) == 2
-    assert "blur values must be zero or more" in capsys.readouterr().err and not out.exists()
-
-
 def test_assets_list_shows_every_default_set(capsys):
     assert main(["assets", "list"]) == 0
     out = capsys.readouterr().out

@@ -187,12 +187,16 @@ def test_an_output_folder_that_cannot_be_made_is_refused_at_start(tmp_path):
     (["run", "--protocol", "smoke", "--policy", "affga", "--weights", "/nowhere.pt"], "no weights at /nowhere.pt"),
     (["run", "--protocol", "smoke", "--policy", "affga", "--policy-option", "candidates=best"],
      "candidates must be all, peaks or max"),
+    (["run", "--protocol", "smoke", "--policy", "affga", "--policy-option", "blur=wide"],
+     "affga: blur must be zero or more pixels, got 'wide'"),
     (["run", "--protocol", "smoke", "--policy", "oracle", "--policy-option", "candidates"], "expected KEY=VALUE"),
     (["run", "--protocol", "smoke", "--policy", "oracle", "--policy-option", "speed=3"], "does not take ['speed']"),
     (["dataset", "show", "/nowhere"], "not a dataset folder"),
     (["train", "--policy", "affga", "--data", "/nowhere"], "not a dataset folder"),
     (["calibrate", "--policy", "rectangle", "--gripper", "claw"], "unknown gripper 'claw'"),
-    (["calibrate", "--policy", "rectangle", "--factors", "1", "0"], "width factors must be positive"),
+    (["calibrate", "--policy", "rectangle", "--factors", "1", "0"], "widen values must be positive"),
+    (["calibrate", "--policy", "rectangle", "--option", "blur", "--values", "2", "-1"],
+     "blur values must be zero or more"),
     (["calibrate", "--policy", "rectangle", "--weights", "/nowhere.pt"], "no weights at /nowhere.pt"),
 ])
 def test_bad_command_lines_exit_with_a_message_and_write_nothing(argv, message, capsys, tmp_path, monkeypatch):
