@@ -138,16 +138,31 @@ def load_checkpoint(path: Path, kind: str):
     return network.eval()
 
 
+_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
+           "wider": (1.0, True, "a factor of 1 or more")}
+"""Each read-out setting's least value, whether that value is allowed, and how an error says so."""
+
+
 def _setting(name: str, value, where: str) -> float:
-    """A read-out setting checked: ``widen`` a positive factor, ``blur`` zero or more pixels."""
+    """A read-out setting checked against :data:`_BOUNDS`."""
+    least, inclusive, bound = _BOUNDS[name]
     try:
         number = float(value)
     except (TypeError, ValueError):
         number = math.nan
-    if not (number > 0 if name == "widen" else number >= 0):
-        bound = "a positive factor" if name == "widen" else "zero or more pixels"
+    if not (number >= least if inclusive else number > least):
         raise HarnessError(f"{where}: {name} must be {bound}, got {value!r}")
     return number
+
+
+def _with_wider(grasps: list[ImageGrasp], factor: float) -> list[ImageGrasp]:
+    """Each candidate followed by itself ``factor`` times wider, a hair less confident, so that a grasp
+    eq. 11 refuses because a jaw would land on the object is tried wider at the same pixel before the
+    next pixel is tried (1: the candidates as they are)."""
+    if factor == 1.0:
+        return grasps
+    return [variant for g in grasps for variant in
+            (g, ImageGrasp(g.u, g.v, g.theta, g.width_px * factor, g.jaw_sizes_px, math.nextafter(g.confidence, 0)))]
 
 
 class _NetworkPolicy(Policy):
@@ -158,24 +173,27 @@ class _NetworkPolicy(Policy):
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
                  candidates: str = "all", widen: float | None = None, blur: float | None = None,
-                 network=None) -> None:
+                 wider: float | None = None, network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
         sets a jaw on the object, and eq. 11 refuses the grasp); by default the weights' card says it
         (its ``widen``, measured in physics), else 1. ``blur``: the standard deviation (px) of the
         Gaussian blur on the confidence map before its pixels are ranked; by default the card's
-        ``blur``, else the released code's (:attr:`released_blur`). ``network``: a network in memory
+        ``blur``, else the released code's (:attr:`released_blur`). ``wider``: each candidate is
+        followed by a copy this many times wider (by default the card's ``wider``, else 1: none).
+        ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
 
         self.candidates = candidates
-        given = {"widen": widen, "blur": blur}
+        given = {"widen": widen, "blur": blur, "wider": wider}
         self.widen = 1.0 if widen is None else _setting("widen", widen, self.name)
         self.blur = self.released_blur if blur is None else _setting("blur", blur, self.name)
-        self.by_hand: dict[str, dict[str, float]] = {"widen": {}, "blur": {}}
-        """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``)."""
+        self.wider = 1.0 if wider is None else _setting("wider", wider, self.name)
+        self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
+        """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``...)."""
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
@@ -200,11 +218,11 @@ class _NetworkPolicy(Policy):
                                       for hand, v in card.get(f"{name}_by_hand", {}).items()}
 
     def setting(self, name: str, jaws: JawGeometry) -> float:
-        """``widen`` or ``blur`` for the hand ``jaws`` belongs to."""
+        """``widen``, ``blur`` or ``wider`` for the hand ``jaws`` belongs to."""
         return self.by_hand[name].get(jaws.hand, getattr(self, name))
 
     def provenance(self) -> Provenance:
-        settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur}
+        settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider}
         settings.update({f"{name}_by_hand": values for name, values in self.by_hand.items() if values})
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on, settings)
 
@@ -240,11 +258,13 @@ class _NetworkPolicy(Policy):
         metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
         return torch.from_numpy(np.ascontiguousarray(crop)).unsqueeze(0), top, left, metres_per_px
 
-    def _shift(self, grasps: list[ImageGrasp], top: int, left: int, widen: float | None = None) -> list[ImageGrasp]:
-        """From the crop to the image, each width widened by ``widen`` (default :attr:`widen`)."""
-        factor = self.widen if widen is None else widen
-        return [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * factor, g.jaw_sizes_px, g.confidence)
-                for g in grasps]
+    def _shift(self, grasps: list[ImageGrasp], top: int, left: int,
+               jaws: JawGeometry | None = None) -> list[ImageGrasp]:
+        """From the crop to the image, each width widened by the hand's ``widen``, with ``wider`` copies."""
+        factor = self.widen if jaws is None else self.setting("widen", jaws)
+        shifted = [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * factor, g.jaw_sizes_px, g.confidence)
+                   for g in grasps]
+        return _with_wider(shifted, self.wider if jaws is None else self.setting("wider", jaws))
 
 
 class _Gathered:
@@ -285,7 +305,7 @@ class AFFGAPolicy(_NetworkPolicy):
         oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates,
                               sigma=self.setting("blur", jaws))
-        return self._shift([o.to_image_grasp() for o in oars], top, left, self.setting("widen", jaws))
+        return self._shift([o.to_image_grasp() for o in oars], top, left, jaws)
 
 
 class TrianglePolicy(_NetworkPolicy):
@@ -309,7 +329,7 @@ class TrianglePolicy(_NetworkPolicy):
                                         jaws.d2 / metres_per_px, mode=self.candidates,
                                         sigma=self.setting("blur", jaws))
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left,
-                           self.setting("widen", jaws))
+                           jaws)
 
 
 class RectanglePolicy(_NetworkPolicy):
@@ -341,4 +361,4 @@ class RectanglePolicy(_NetworkPolicy):
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
         rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale,
                                           mode=self.candidates, sigma=self.setting("blur", jaws))
-        return self._shift([r.to_image_grasp() for r in rectangles], top, left, self.setting("widen", jaws))
+        return self._shift([r.to_image_grasp() for r in rectangles], top, left, jaws)

@@ -34,8 +34,13 @@ from harness.trials.runner import SetSpec
 CALIBRATION_SEED = 101
 """The evaluation stream's seed of the calibration trials: not the physics check's (100) nor a table's."""
 
-TRIED: dict[str, tuple[float, ...]] = {"widen": (0.7, 0.85, 1.0, 1.15, 1.3, 1.45), "blur": (1.0, 2.0, 4.0, 6.0, 8.0)}
+TRIED: dict[str, tuple[float, ...]] = {"widen": (0.7, 0.85, 1.0, 1.15, 1.3, 1.45), "blur": (1.0, 2.0, 4.0, 6.0, 8.0),
+                                       "wider": (1.0, 1.25, 1.5, 1.75)}
 """The options a calibration chooses, with the values it tries unless told others."""
+
+LEAST: dict[str, tuple[float, bool, str]] = {"widen": (0.0, False, "positive"), "blur": (0.0, True, "zero or more"),
+                                             "wider": (1.0, True, "1 or more")}
+"""Each option's least value, whether that value is allowed, and how an error says so."""
 
 
 @dataclass(frozen=True)
@@ -55,8 +60,8 @@ class Calibration:
             raise HarnessError(f"calibration option must be one of {', '.join(TRIED)}, got {self.option!r}")
         if not self.values:
             object.__setattr__(self, "values", TRIED[self.option])
-        least, bound = (0.0, "positive") if self.option == "widen" else (-1e-12, "zero or more")
-        if not all(value > least for value in self.values):
+        least, inclusive, bound = LEAST[self.option]
+        if not all(value >= least if inclusive else value > least for value in self.values):
             raise HarnessError(f"{self.option} values must be {bound}, got {list(self.values)}")
         if len(set(self.values)) != len(self.values):
             raise HarnessError(f"{self.option} values must differ, got {list(self.values)}")
