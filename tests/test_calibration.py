@@ -36,7 +36,8 @@ def test_a_blur_tie_goes_to_the_released_codes_blur():
 @pytest.mark.parametrize(("option", "values", "match"), [
     ("widen", (1.0, 0.0), "widen values must be positive"), ("widen", (1.3, -1.0), "widen values must be positive"),
     ("widen", (1.0, 1.0), "widen values must differ"), ("blur", (2.0, -1.0), "blur values must be zero or more"),
-    ("blur", (float("nan"),), "blur values must be zero or more"), ("depth", (1.0,), "option must be one of")])
+    ("blur", (float("nan"),), "blur values must be zero or more"), ("wider", (1.0, 0.8), "wider values must be 1"),
+    ("depth", (1.0,), "option must be one of")])
 def test_bad_calibration_values_are_refused(option, values, match):
     with pytest.raises(HarnessError, match=match):
         Calibration(option, values)
@@ -45,6 +46,7 @@ def test_bad_calibration_values_are_refused(option, values, match):
 def test_each_option_tries_its_own_values_unless_told():
     assert Calibration().values == (0.7, 0.85, 1.0, 1.15, 1.3, 1.45)
     assert Calibration("blur").values == (1.0, 2.0, 4.0, 6.0, 8.0) and Calibration("blur", (0.0, 3.0)).values == (0, 3)
+    assert Calibration("wider").values == (1.0, 1.25, 1.5, 1.75)
 
 
 def test_every_factor_runs_the_same_trials_on_training_objects_only(tmp_path):

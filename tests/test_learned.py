@@ -119,6 +119,27 @@ def test_widen_scales_every_proposed_width_and_nothing_else(tmp_path):
         make_policy("rectangle", weights=weights, widen=0)
 
 
+def test_wider_tries_each_candidate_wider_at_the_same_pixel_before_the_next_one(tmp_path):
+    from harness.contract import ImageGrasp
+    from harness.trials.conversion import Conversion
+    from harness.trials.trial import select_grasp
+
+    weights = str(_checkpoint(tmp_path / "gg.pt", "rectangle"))
+    crop = [ImageGrasp(10.0, 20.0, 0.5, 40.0, confidence=0.9), ImageGrasp(30.0, 5.0, 2.0, 12.0, confidence=0.8)]
+    grasps = make_policy("rectangle", weights=weights, wider=1.5)._shift(crop, 0, 0)
+    assert [(g.u, g.width_px) for g in grasps] == [(10, 40), (10, 60), (30, 12), (30, 18)]
+    tried = []
+
+    def refuse(grasp):
+        tried.append(grasp.width_px)
+        return Conversion(None, "refused")
+
+    assert select_grasp(grasps, refuse, 0.5)[0] is None and tried == [40, 60, 12, 18]
+    assert make_policy("rectangle", weights=weights)._shift(crop, 0, 0) == crop  # 1: the candidates as they are
+    with pytest.raises(HarnessError, match="rectangle: wider must be a factor of 1 or more"):
+        make_policy("rectangle", weights=weights, wider=0.9)
+
+
 def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp_path):
     import json
 
