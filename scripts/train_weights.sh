@@ -43,3 +43,11 @@ $PY -m harness calibrate --policy rectangle --gripper parallel --workers 2 --out
 $PY -m harness calibrate --policy affga --gripper all --option blur --workers 2 --out results/calibrate-affga
 $PY -m harness calibrate --policy triangle --gripper three-finger --option blur --workers 2 --out results/calibrate-triangle
 $PY -m harness calibrate --policy rectangle --gripper parallel --option blur --workers 2 --out results/calibrate-rectangle
+
+# Then, with both, the factor of the wider copy that follows each candidate (1: none), written on the card
+# as "wider" with every value's figures in "wider_calibration" (the triangle network's best was the last
+# default value, so its range goes on to 2.5).
+$PY -m harness calibrate --policy affga --gripper all --option wider --per-hand --workers 2 --out results/calibrate-affga
+$PY -m harness calibrate --policy triangle --gripper three-finger --option wider --values 1 1.25 1.5 1.75 2 2.5 \
+  --workers 2 --out results/calibrate-triangle
+$PY -m harness calibrate --policy rectangle --gripper parallel --option wider --workers 2 --out results/calibrate-rectangle

@@ -28,6 +28,17 @@ def test_the_best_headline_wins_and_a_tie_goes_to_the_factor_nearest_one():
     assert choose({"1.45": {"headline": 0.6}, "1.15": {"headline": 0.6}, "0.7": {"headline": 0.2}}) == "1.15"
 
 
+def test_the_neutral_value_stays_unless_beaten_by_more_than_a_standard_error():
+    def figure(rate, steps=160):
+        return {"headline": rate, "steps": steps}
+
+    # 94.3 against 96.2 % on 160 steps each: a standard error of the difference is 2.4 points
+    assert choose({"1": figure(0.943), "1.5": figure(0.962), "1.25": figure(0.915)}) == "1"
+    assert choose({"1": figure(0.898), "1.75": figure(0.962), "2": figure(0.909)}) == "1.75"
+    assert choose({"1": figure(0.943), "1.5": figure(0.962)}, margin_se=0.5) == "1.5"
+    assert choose({"1.15": figure(0.90), "1.3": figure(0.95)}) == "1.3"  # the neutral value untried: the best
+
+
 def test_a_blur_tie_goes_to_the_released_codes_blur():
     figures = {"1": {"headline": 0.8}, "2": {"headline": 0.8}, "4": {"headline": 0.8}}
     assert choose(figures, neutral=2.0) == "2" and choose(figures) == "1"
@@ -98,4 +109,5 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
     policy = make_policy("rectangle", weights=str(weights))
     assert (policy.widen, policy.blur, policy.by_hand["blur"]) == (card["widen"], card["blur"], card["blur_by_hand"])
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
-    assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0}
+    assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0,
+                                                         "wider": 1.0}

@@ -13,7 +13,8 @@ Two options of the network policies are calibrated this way:
 Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
 seed no reported table uses, with a reduced quota), with the card's other settings, and the value
 with the highest headline rate (every step counts) goes on the card, with every value's figures
-beside it. ``per_hand`` also chooses a value for each hand from its own trials (``OPTION_by_hand``
+beside it, unless it beats the neutral value (no change to the network's read-out) by no more than
+its standard error. ``per_hand`` also chooses a value for each hand from its own trials (``OPTION_by_hand``
 on the card; the policy reads the value of the hand it plans for): the parallel jaw and the
 three-fingered hand need not want the same read-out. The ``unknown`` objects never take part, so
 the choice leaks nothing about them.
@@ -81,10 +82,27 @@ def calibration_specs(policy: str, grippers: tuple[str, ...], weights: Path, val
             for gripper in grippers for name in calibration.protocols]
 
 
-def choose(figures: dict[str, dict], neutral: float = 1.0) -> str:
+MARGIN_SE = 1.0
+"""How many standard errors of the difference a value must beat the neutral one by to replace it."""
+
+
+def choose(figures: dict[str, dict], neutral: float = 1.0, margin_se: float = MARGIN_SE) -> str:
     """The value with the highest headline; a tie goes to the value nearest ``neutral`` (the network's
-    own widths, or the released code's blur)."""
-    return max(figures, key=lambda f: (figures[f]["headline"], -abs(float(f) - neutral)))
+    own widths, the released code's blur, no wider copies). The neutral value, when tried, stays unless
+    the best beats it by more than ``margin_se`` standard errors of the difference of two proportions:
+    on about 160 steps a value, a calibration otherwise follows its sampling noise (GG-CNN's wider copies
+    won it by 1.9 points and lost Table V by 3.1)."""
+    best = max(figures, key=lambda f: (figures[f]["headline"], -abs(float(f) - neutral)))
+    base = next((f for f in figures if float(f) == neutral), None)
+    if base is None or base == best:
+        return best
+
+    def variance(figure: dict) -> float:
+        steps = figure.get("steps", 0)
+        return figure["headline"] * (1 - figure["headline"]) / steps if steps else 0.0
+
+    error = (variance(figures[best]) + variance(figures[base])) ** 0.5
+    return best if figures[best]["headline"] - figures[base]["headline"] > margin_se * error else base
 
 
 def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
@@ -115,7 +133,9 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
     record = {"chosen": float(chosen), f"by_{option}": figures, "grippers": list(grippers), "command": command,
               "git_commit": git_commit(), "calibration": asdict(calibration),
               "with": {name: card[name] for name in TRIED if name != option and name in card},
-              "selected_by": "headline success rate (every step counts), pooled over the protocols and grippers"}
+              "selected_by": "headline success rate (every step counts), pooled over the protocols and grippers; "
+                             f"the neutral value {neutral:g} stays unless beaten by more than {MARGIN_SE:g} "
+                             "standard error of the difference"}
     if per_hand:
         record["by_hand"] = {gripper: {"chosen": float(choose(figures_of_hand, neutral)),
                                        "headline": {v: round(f["headline"], 4) for v, f in figures_of_hand.items()},
