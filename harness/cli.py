@@ -437,7 +437,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
     weights = Path(policy.provenance().weights or "")
     calibration = Calibration(args.option, tuple(args.values or ()))
-    neutral = 1.0 if args.option == "widen" else float(getattr(policy, "released_blur", 1.0))
+    neutral = float(getattr(policy, "released_blur", 1.0)) if args.option == "blur" else 1.0
     out = Path(args.out or f"results/calibrate-{args.policy}")
     record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,
                        args.resume, " ".join(typed_command(sys.argv)), neutral, args.per_hand)
