@@ -671,8 +671,8 @@ def build_parser() -> argparse.ArgumentParser:
     training.set_defaults(func=cmd_train)
 
     calibration = commands.add_parser(
-        "calibrate", help="choose a learned policy's width factor or confidence blur in physics on the train "
-                          "objects; writes its card")
+        "calibrate", help="choose a learned policy's width factor, confidence blur or wider copies in physics on "
+                          "the train objects; writes its card")
     calibration.add_argument("--policy", required=True, choices=["affga", "triangle", "rectangle"])
     calibration.add_argument("--weights", help="weights with a card beside them (default: the shipped ones)")
     calibration.add_argument("--gripper", default="three-finger",

@@ -138,14 +138,14 @@ def load_checkpoint(path: Path, kind: str):
     return network.eval()
 
 
-_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
-           "wider": (1.0, True, "a factor of 1 or more")}
+SETTING_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
+                  "wider": (1.0, True, "a factor of 1 or more")}
 """Each read-out setting's least value, whether that value is allowed, and how an error says so."""
 
 
-def _setting(name: str, value, where: str) -> float:
-    """A read-out setting checked against :data:`_BOUNDS`."""
-    least, inclusive, bound = _BOUNDS[name]
+def check_setting(name: str, value, where: str) -> float:
+    """A read-out setting checked against :data:`SETTING_BOUNDS`; ``where`` begins the error."""
+    least, inclusive, bound = SETTING_BOUNDS[name]
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -189,9 +189,9 @@ class _NetworkPolicy(Policy):
 
         self.candidates = candidates
         given = {"widen": widen, "blur": blur, "wider": wider}
-        self.widen = 1.0 if widen is None else _setting("widen", widen, self.name)
-        self.blur = self.released_blur if blur is None else _setting("blur", blur, self.name)
-        self.wider = 1.0 if wider is None else _setting("wider", wider, self.name)
+        self.widen = 1.0 if widen is None else check_setting("widen", widen, self.name)
+        self.blur = self.released_blur if blur is None else check_setting("blur", blur, self.name)
+        self.wider = 1.0 if wider is None else check_setting("wider", wider, self.name)
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
         """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``...)."""
         if candidates not in ("all", "peaks", "max"):
@@ -213,8 +213,8 @@ class _NetworkPolicy(Policy):
         for name, value in given.items():
             if value is None:  # an option given wins over the card, for every hand
                 if name in card:
-                    setattr(self, name, _setting(name, card[name], str(card_path)))
-                self.by_hand[name] = {hand: _setting(name, v, f"{card_path} ({name}_by_hand, {hand})")
+                    setattr(self, name, check_setting(name, card[name], str(card_path)))
+                self.by_hand[name] = {hand: check_setting(name, v, f"{card_path} ({name}_by_hand, {hand})")
                                       for hand, v in card.get(f"{name}_by_hand", {}).items()}
 
     def setting(self, name: str, jaws: JawGeometry) -> float:

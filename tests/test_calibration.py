@@ -45,9 +45,9 @@ def test_a_blur_tie_goes_to_the_released_codes_blur():
 
 
 @pytest.mark.parametrize(("option", "values", "match"), [
-    ("widen", (1.0, 0.0), "widen values must be positive"), ("widen", (1.3, -1.0), "widen values must be positive"),
-    ("widen", (1.0, 1.0), "widen values must differ"), ("blur", (2.0, -1.0), "blur values must be zero or more"),
-    ("blur", (float("nan"),), "blur values must be zero or more"), ("wider", (1.0, 0.8), "wider values must be 1"),
+    ("widen", (1.0, 0.0), "widen must be a positive factor"), ("widen", (1.3, -1.0), "widen must be a positive"),
+    ("widen", (1.0, 1.0), "widen values must differ"), ("blur", (2.0, -1.0), "blur must be zero or more pixels"),
+    ("blur", (float("nan"),), "blur must be zero or more"), ("wider", (1.0, 0.8), "wider must be a factor of 1 or"),
     ("depth", (1.0,), "option must be one of")])
 def test_bad_calibration_values_are_refused(option, values, match):
     with pytest.raises(HarnessError, match=match):

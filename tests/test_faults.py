@@ -194,9 +194,9 @@ def test_an_output_folder_that_cannot_be_made_is_refused_at_start(tmp_path):
     (["dataset", "show", "/nowhere"], "not a dataset folder"),
     (["train", "--policy", "affga", "--data", "/nowhere"], "not a dataset folder"),
     (["calibrate", "--policy", "rectangle", "--gripper", "claw"], "unknown gripper 'claw'"),
-    (["calibrate", "--policy", "rectangle", "--factors", "1", "0"], "widen values must be positive"),
+    (["calibrate", "--policy", "rectangle", "--factors", "1", "0"], "widen must be a positive factor"),
     (["calibrate", "--policy", "rectangle", "--option", "blur", "--values", "2", "-1"],
-     "blur values must be zero or more"),
+     "calibration values: blur must be zero or more pixels"),
     (["calibrate", "--policy", "rectangle", "--weights", "/nowhere.pt"], "no weights at /nowhere.pt"),
 ])
 def test_bad_command_lines_exit_with_a_message_and_write_nothing(argv, message, capsys, tmp_path, monkeypatch):

@@ -1,6 +1,6 @@
 """A learned policy's read-out settings, chosen in physics on the training objects and written on its card.
 
-Two options of the network policies are calibrated this way:
+Three options of the network policies are calibrated this way:
 
 - ``widen``, a factor on every predicted width. A network can predict widths that are systematically
   too narrow: a jaw then lands on the object and eq. 11 of paper A refuses the grasp, or the descent
@@ -9,6 +9,8 @@ Two options of the network policies are calibrated this way:
   pixels are ranked. The released codes blur with 1 (AFFGA-Net) or 2 px (GG-CNN). A wider blur ranks a
   pixel by its neighbourhood, so the first candidates lie inside a confident region rather than at
   its edge, where the jaws have least room.
+- ``wider``, the factor of a wider copy that follows each candidate at the same pixel, so that a grasp
+  eq. 11 refuses because a jaw would land on the object is tried wider before the next pixel.
 
 Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
 seed no reported table uses, with a reduced quota), with the card's other settings, and the value
@@ -31,6 +33,7 @@ from harness.files import atomic_write
 from harness.trials.protocols import load
 from harness.trials.results import git_commit, pooled
 from harness.trials.runner import SetSpec
+from policies.learned import check_setting
 
 CALIBRATION_SEED = 101
 """The evaluation stream's seed of the calibration trials: not the physics check's (100) nor a table's."""
@@ -38,10 +41,6 @@ CALIBRATION_SEED = 101
 TRIED: dict[str, tuple[float, ...]] = {"widen": (0.7, 0.85, 1.0, 1.15, 1.3, 1.45), "blur": (1.0, 2.0, 4.0, 6.0, 8.0),
                                        "wider": (1.0, 1.25, 1.5, 1.75)}
 """The options a calibration chooses, with the values it tries unless told others."""
-
-LEAST: dict[str, tuple[float, bool, str]] = {"widen": (0.0, False, "positive"), "blur": (0.0, True, "zero or more"),
-                                             "wider": (1.0, True, "1 or more")}
-"""Each option's least value, whether that value is allowed, and how an error says so."""
 
 
 @dataclass(frozen=True)
@@ -61,9 +60,8 @@ class Calibration:
             raise HarnessError(f"calibration option must be one of {', '.join(TRIED)}, got {self.option!r}")
         if not self.values:
             object.__setattr__(self, "values", TRIED[self.option])
-        least, inclusive, bound = LEAST[self.option]
-        if not all(value >= least if inclusive else value > least for value in self.values):
-            raise HarnessError(f"{self.option} values must be {bound}, got {list(self.values)}")
+        for value in self.values:
+            check_setting(self.option, value, "calibration values")
         if len(set(self.values)) != len(self.values):
             raise HarnessError(f"{self.option} values must differ, got {list(self.values)}")
 
