@@ -39,8 +39,14 @@ $PY -m harness calibrate --policy rectangle --gripper parallel --workers 2 --out
 
 # Then, with that factor, each network's confidence blur (the Gaussian's standard deviation in pixels
 # before the map's pixels are ranked; the released codes use 1, GG-CNN's 2) among 1, 2, 4, 6 and 8, the
-# same way, written on its card as "blur" with every value's figures in "blur_calibration".
-$PY -m harness calibrate --policy affga --gripper all --option blur --workers 2 --out results/calibrate-affga
+# same way, written on its card as "blur" with every value's figures in "blur_calibration" (AFFGA-Net per hand,
+# "blur_by_hand").
+$PY -m harness calibrate --policy affga --gripper all --option blur --per-hand --workers 2 --out results/calibrate-affga
+# AFFGA-Net's width factor again, per hand, with its per-hand blur (1 for each hand: the card's record). Its
+# own folder: the first width calibration's trials (at 1 px for both hands) are in results/calibrate-affga.
+# The card's record names that folder, where those trials had been removed; the trials are the same.
+$PY -m harness calibrate --policy affga --gripper all --option widen --per-hand --workers 2 \
+  --out results/calibrate-affga-per-hand
 $PY -m harness calibrate --policy triangle --gripper three-finger --option blur --workers 2 --out results/calibrate-triangle
 $PY -m harness calibrate --policy rectangle --gripper parallel --option blur --workers 2 --out results/calibrate-rectangle
 
