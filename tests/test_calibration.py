@@ -108,6 +108,8 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
     assert {v: f["headline"] for v, f in blur["by_blur"].items()} == by_hand["headline"]
     policy = make_policy("rectangle", weights=str(weights))
     assert (policy.widen, policy.blur, policy.by_hand["blur"]) == (card["widen"], card["blur"], card["blur_by_hand"])
+    again = calibrate("rectangle", ("parallel",), weights, tmp_path / "out", calibration, resume=True)
+    assert again["with"] == {"blur": card["blur"], "blur_by_hand": card["blur_by_hand"]}  # the card beside the option
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0,
                                                          "wider": 1.0}

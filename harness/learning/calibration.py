@@ -130,7 +130,8 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
     card = json.loads(card_path.read_text())
     record = {"chosen": float(chosen), f"by_{option}": figures, "grippers": list(grippers), "command": command,
               "git_commit": git_commit(), "calibration": asdict(calibration),
-              "with": {name: card[name] for name in TRIED if name != option and name in card},
+              "with": {key: card[key] for name in TRIED if name != option
+                       for key in (name, f"{name}_by_hand") if key in card},
               "selected_by": "headline success rate (every step counts), pooled over the protocols and grippers; "
                              f"the neutral value {neutral:g} stays unless beaten by more than {MARGIN_SE:g} "
                              "standard error of the difference"}
