@@ -139,8 +139,10 @@ def load_checkpoint(path: Path, kind: str):
 
 
 SETTING_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
-                  "wider": (1.0, True, "a factor of 1 or more")}
+                  "wider": (1.0, True, "a factor of 1 or more"), "angles": (1.0, True, "a whole number, 1 or more")}
 """Each read-out setting's least value, whether that value is allowed, and how an error says so."""
+WHOLE_SETTINGS = frozenset({"angles"})
+"""Settings that count something, and so take whole numbers only."""
 
 
 def check_setting(name: str, value, where: str) -> float:
@@ -150,7 +152,8 @@ def check_setting(name: str, value, where: str) -> float:
         number = float(value)
     except (TypeError, ValueError):
         number = math.nan
-    if not (number >= least if inclusive else number > least):
+    whole = name not in WHOLE_SETTINGS or number.is_integer()
+    if not (number >= least if inclusive else number > least) or not whole:
         raise HarnessError(f"{where}: {name} must be {bound}, got {value!r}")
     return number
 
@@ -170,10 +173,12 @@ class _NetworkPolicy(Policy):
     input_size: ClassVar[int]
     released_blur: ClassVar[float] = 1.0
     """The blur (px) of the released code's read-out: AFFGA-Net's, which paper B's network shares."""
+    angle_bins: ClassVar[bool] = True
+    """The network classifies angles into bins (so that ``angles`` can read more than the best)."""
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
                  candidates: str = "all", widen: float | None = None, blur: float | None = None,
-                 wider: float | None = None, network=None) -> None:
+                 wider: float | None = None, angles: int | None = None, network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
@@ -182,16 +187,20 @@ class _NetworkPolicy(Policy):
         Gaussian blur on the confidence map before its pixels are ranked; by default the card's
         ``blur``, else the released code's (:attr:`released_blur`). ``wider``: each candidate is
         followed by a copy this many times wider (by default the card's ``wider``, else 1: none).
-        ``network``: a network in memory
+        ``angles``: how many distinct angles are read at each pixel, the best first (by default the
+        card's ``angles``, else 1; :func:`policies.postprocess.oar_candidates`). ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
 
         self.candidates = candidates
-        given = {"widen": widen, "blur": blur, "wider": wider}
+        given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles}
         self.widen = 1.0 if widen is None else check_setting("widen", widen, self.name)
         self.blur = self.released_blur if blur is None else check_setting("blur", blur, self.name)
         self.wider = 1.0 if wider is None else check_setting("wider", wider, self.name)
+        self.angles = 1.0 if angles is None else check_setting("angles", angles, self.name)
+        if self.angles != 1 and not self.angle_bins:
+            raise HarnessError(f"{self.name}: angles must be 1, since its network predicts no angle bins")
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
         """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``...)."""
         if candidates not in ("all", "peaks", "max"):
@@ -218,11 +227,12 @@ class _NetworkPolicy(Policy):
                                       for hand, v in card.get(f"{name}_by_hand", {}).items()}
 
     def setting(self, name: str, jaws: JawGeometry) -> float:
-        """``widen``, ``blur`` or ``wider`` for the hand ``jaws`` belongs to."""
+        """``widen``, ``blur``, ``wider`` or ``angles`` for the hand ``jaws`` belongs to."""
         return self.by_hand[name].get(jaws.hand, getattr(self, name))
 
     def provenance(self) -> Provenance:
-        settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider}
+        settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider,
+                          "angles": self.angles}
         settings.update({f"{name}_by_hand": values for name, values in self.by_hand.items() if values})
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on, settings)
 
@@ -304,7 +314,7 @@ class AFFGAPolicy(_NetworkPolicy):
         confidence, angles, width = self._run(tensor, gathered=(1,))
         oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates,
-                              sigma=self.setting("blur", jaws))
+                              sigma=self.setting("blur", jaws), angle_modes=int(self.setting("angles", jaws)))
         return self._shift([o.to_image_grasp() for o in oars], top, left, jaws)
 
 
@@ -327,7 +337,8 @@ class TrianglePolicy(_NetworkPolicy):
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
         triangles = triangle_candidates(grasp_probability, angles, width[0], self.width_scale,
                                         jaws.d2 / metres_per_px, mode=self.candidates,
-                                        sigma=self.setting("blur", jaws))
+                                        sigma=self.setting("blur", jaws),
+                                        angle_modes=int(self.setting("angles", jaws)))
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left,
                            jaws)
 
@@ -347,6 +358,7 @@ class RectanglePolicy(_NetworkPolicy):
     input_size = 300
     width_scale = 150.0
     released_blur = 2.0
+    angle_bins = False
     plans_for = "parallel"
     """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
 

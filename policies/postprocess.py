@@ -10,6 +10,9 @@ from scipy import ndimage
 from harness.contract import PolicyError
 from policies.representations import OAR, Rectangle, Triangle
 
+MODE_SEPARATION_DEG = 30.0
+"""How far apart (degrees) the angles that ``angle_modes`` reads at one pixel lie at least."""
+
 
 def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int,
            limit: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -38,7 +41,9 @@ def bin_to_angle(index: int, bins: int) -> float:
 
 def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                   min_distance: int = 2, limit: int | None = None, width_sigma: float = 1.0) -> list[OAR]:
+                   min_distance: int = 2, limit: int | None = None, width_sigma: float = 1.0,
+                   angle_modes: int = 1, angle_logits: bool = True,
+                   mode_separation_deg: float = MODE_SEPARATION_DEG) -> list[OAR]:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW and width HxW in [0, 1]; angles KxHxW, the bins'
     logits or their sigmoids, read only as ``angles[:, rows, cols]`` for the best bin at each candidate
     pixel, so a map that converts only what is indexed serves) -> OARs.
@@ -52,23 +57,60 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     ``sigma`` blurs the confidence map before its pixels are ranked and ``width_sigma`` the width map
     (the released code blurs both by 1 px): a wider confidence blur puts the first candidates inside a
     confident region rather than at its edge, and widths blurred as widely would shrink at the edges.
+
+    ``angle_modes`` > 1 also reads each pixel's next most probable angles, each at least
+    ``mode_separation_deg`` from those read before it (the bins next to the best are the same grasp
+    turned a few degrees): a grasp whose best angle puts a jaw on a neighbour may be free turned the
+    other way. A copy's confidence is the pixel's times its angle's probability over the best angle's
+    (``angle_logits``: the bins are logits, else probabilities), so a pixel the network sees as
+    ambiguous offers both angles early and a clear one offers its second late, or not at all if that
+    falls under the threshold.
     """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
     if width_sigma > 0:
         width = ndimage.gaussian_filter(width, width_sigma)
+    if angle_modes < 1:
+        raise PolicyError(f"angle_modes must be at least 1, got {angle_modes}")
     bins = angles.shape[0]
     rows, cols = _peaks(confidence, threshold, mode, min_distance, limit)
-    best_bins = np.argmax(angles[:, rows, cols], axis=0) if rows.size else np.array([], int)
     widths, scores = width[rows, cols] * width_scale, confidence[rows, cols]
-    return [OAR(float(col), float(row), float(w), d1_px, d2_px, bin_to_angle(int(b), bins), float(q))
-            for row, col, b, w, q in zip(rows.tolist(), cols.tolist(), best_bins.tolist(), widths.tolist(),
-                                         scores.tolist(), strict=True)]
+    if not rows.size:
+        return []
+    values = angles[:, rows, cols]
+    modes = angle_mode_bins(values, angle_modes, round(mode_separation_deg / 360.0 * bins))
+    if angle_modes > 1:
+        probability = 1.0 / (1.0 + np.exp(-values.astype(float))) if angle_logits else values.astype(float)
+        picked = np.take_along_axis(probability, modes, axis=0)
+        ratio = picked / np.maximum(picked[:1], 1e-12)
+        order = np.argsort(-(scores[None] * ratio).ravel(), kind="stable")
+        keep = order[(scores[None] * ratio).ravel()[order] > threshold]
+        mode_of, pixel_of = np.divmod(keep, rows.size)
+        scored = (scores[None] * ratio).ravel()[keep]
+    else:
+        mode_of, pixel_of, scored = np.zeros(rows.size, int), np.arange(rows.size), scores
+    return [OAR(float(cols[i]), float(rows[i]), float(widths[i]), d1_px, d2_px,
+                bin_to_angle(int(modes[m, i]), bins), float(q))
+            for m, i, q in zip(mode_of.tolist(), pixel_of.tolist(), scored.tolist(), strict=True)]
+
+
+def angle_mode_bins(values: np.ndarray, count: int, separation: int) -> np.ndarray:
+    """(count, N) bins: each column's best bin of ``values`` (bins x N), then its best at least
+    ``separation`` bins (around the circle) from every bin already picked."""
+    bins = values.shape[0]
+    picked = [np.argmax(values, axis=0)]
+    masked = values.astype(float)
+    index = np.arange(bins)[:, None]
+    for _ in range(count - 1):
+        gap = np.abs(index - picked[-1][None])
+        masked = np.where(np.minimum(gap, bins - gap) < max(separation, 1), -np.inf, masked)
+        picked.append(np.argmax(masked, axis=0))
+    return np.stack(picked)
 
 
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                         base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                        min_distance: int = 2, limit: int | None = None) -> list[Triangle]:
+                        min_distance: int = 2, limit: int | None = None, angle_modes: int = 1) -> list[Triangle]:
     """Triangle-network maps (grasp-class probability, angle logits or sigmoids, width) -> triangles.
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
@@ -76,7 +118,7 @@ def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.nd
     """
     result = []
     for oar in oar_candidates(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma,
-                              min_distance, limit):
+                              min_distance, limit, angle_modes=angle_modes):
         base = np.array([oar.x, oar.y]) - oar.w / 2 * np.array([math.cos(oar.theta), -math.sin(oar.theta)])
         result.append(Triangle(float(base[0]), float(base[1]), oar.w, oar.theta, base_px, oar.confidence))
     return result

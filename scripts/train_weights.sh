@@ -57,3 +57,10 @@ $PY -m harness calibrate --policy affga --gripper all --option wider --per-hand 
 $PY -m harness calibrate --policy triangle --gripper three-finger --option wider --values 1 1.25 1.5 1.75 2 2.5 \
   --workers 2 --out results/calibrate-triangle
 $PY -m harness calibrate --policy rectangle --gripper parallel --option wider --workers 2 --out results/calibrate-rectangle
+
+# Last, with all of these, how many distinct angles are read at each pixel (1: the best bin only), written
+# on the card as "angles" with every value's figures in "angles_calibration". GG-CNN has no angle bins.
+$PY -m harness calibrate --policy affga --gripper all --option angles --values 1 2 --per-hand --workers 2 \
+  --out results/calibrate-affga
+$PY -m harness calibrate --policy triangle --gripper three-finger --option angles --values 1 2 3 --workers 2 \
+  --out results/calibrate-triangle

@@ -140,6 +140,17 @@ def test_wider_tries_each_candidate_wider_at_the_same_pixel_before_the_next_one(
         make_policy("rectangle", weights=weights, wider=0.9)
 
 
+def test_angles_is_a_whole_number_and_only_for_networks_with_angle_bins(tmp_path):
+    triangle = str(_checkpoint(tmp_path / "tri.pt", "triangle"))
+    assert make_policy("triangle", weights=triangle, angles="2").provenance().settings["angles"] == 2.0
+    with pytest.raises(HarnessError, match="triangle: angles must be a whole number, 1 or more"):
+        make_policy("triangle", weights=triangle, angles=1.5)
+    with pytest.raises(HarnessError, match="triangle: angles must be a whole number"):
+        make_policy("triangle", weights=triangle, angles=0)
+    with pytest.raises(HarnessError, match="rectangle: angles must be 1, since its network predicts no angle bins"):
+        make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle")), angles=2)
+
+
 def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp_path):
     import json
 

@@ -10,7 +10,13 @@ import torch
 
 from harness.contract import PolicyError
 from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
-from policies.postprocess import bin_to_angle, oar_candidates, rectangle_candidates, triangle_candidates
+from policies.postprocess import (
+    angle_mode_bins,
+    bin_to_angle,
+    oar_candidates,
+    rectangle_candidates,
+    triangle_candidates,
+)
 
 
 def test_full_size_affga_net_has_the_released_parameter_count():
@@ -107,6 +113,34 @@ def test_angle_logits_choose_the_same_bins_as_their_sigmoids():
     from_logits = oar_candidates(confidence, logits, widths, 200.0, 8, 20)
     from_sigmoids = oar_candidates(confidence, 1 / (1 + np.exp(-logits)), widths, 200.0, 8, 20)
     assert len(from_logits) > 100 and from_logits == from_sigmoids
+
+
+def test_a_second_angle_is_read_at_least_the_separation_from_the_first_and_ranked_by_its_probability():
+    confidence, widths = np.zeros((8, 8)), np.full((8, 8), 0.1)
+    confidence[2, 3], confidence[5, 5] = 0.9, 0.8
+    logits = np.full((120, 8, 8), -8.0)
+    logits[[10, 11, 70], 2, 3] = [3.0, 2.9, 2.0]  # bin 11 is the best one turned 3 degrees; bin 70 is 180 away
+    logits[[40, 45], 5, 5] = [2.0, -3.0]  # a clear best angle: its second reads under the threshold
+    one = oar_candidates(confidence, logits, widths, 200.0, 8, 20, sigma=0, width_sigma=0)
+    two = oar_candidates(confidence, logits, widths, 200.0, 8, 20, sigma=0, width_sigma=0, angle_modes=2)
+    assert [(c.x, c.y, c.theta) for c in two[::2]] == [(c.x, c.y, c.theta) for c in one]
+    second = two[1]
+    assert (second.x, second.y) == (3.0, 2.0) and second.theta == pytest.approx(bin_to_angle(70, 120))
+    sigmoid = 1 / (1 + np.exp(-np.array([3.0, 2.0])))
+    assert second.confidence == pytest.approx(0.9 * sigmoid[1] / sigmoid[0])
+    assert len(two) == 3 and all(c.confidence > 0.5 for c in two)
+    assert [c.confidence for c in two] == sorted((c.confidence for c in two), reverse=True)
+    from_probabilities = oar_candidates(confidence, 1 / (1 + np.exp(-logits)), widths, 200.0, 8, 20, sigma=0,
+                                        width_sigma=0, angle_modes=2, angle_logits=False)
+    assert from_probabilities == pytest.approx(two)
+    with pytest.raises(PolicyError, match="angle_modes must be at least 1"):
+        oar_candidates(confidence, logits, widths, 200.0, 8, 20, angle_modes=0)
+
+
+def test_angle_modes_pick_bins_apart_around_the_circle():
+    values = np.zeros((120, 1))
+    values[[0, 119, 5, 60, 100], 0] = [5.0, 4.9, 4.0, 3.0, 3.5]
+    assert angle_mode_bins(values, 3, 10)[:, 0].tolist() == [0, 100, 60]  # 119 and 5 lie within 10 bins of 0
 
 
 def test_angle_bins_wrap_at_0_and_2pi():
