@@ -139,10 +139,11 @@ def load_checkpoint(path: Path, kind: str):
 
 
 SETTING_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
-                  "wider": (1.0, True, "a factor of 1 or more"), "angles": (1.0, True, "a whole number, 1 or more")}
+                  "wider": (1.0, True, "a factor of 1 or more"), "angles": (1.0, True, "a whole number, 1 or more"),
+                  "centre": (0.0, True, "0 (off) or 1 (on)")}
 """Each read-out setting's least value, whether that value is allowed, and how an error says so."""
-WHOLE_SETTINGS = frozenset({"angles"})
-"""Settings that count something, and so take whole numbers only."""
+WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0}
+"""Settings that count or switch something, so take whole numbers only, and the most each takes."""
 
 
 def check_setting(name: str, value, where: str) -> float:
@@ -152,7 +153,7 @@ def check_setting(name: str, value, where: str) -> float:
         number = float(value)
     except (TypeError, ValueError):
         number = math.nan
-    whole = name not in WHOLE_SETTINGS or number.is_integer()
+    whole = name not in WHOLE_SETTINGS or (number.is_integer() and number <= WHOLE_SETTINGS[name])
     if not (number >= least if inclusive else number > least) or not whole:
         raise HarnessError(f"{where}: {name} must be {bound}, got {value!r}")
     return number
@@ -178,7 +179,8 @@ class _NetworkPolicy(Policy):
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
                  candidates: str = "all", widen: float | None = None, blur: float | None = None,
-                 wider: float | None = None, angles: int | None = None, network=None) -> None:
+                 wider: float | None = None, angles: int | None = None, centre: int | None = None,
+                 network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
@@ -188,17 +190,20 @@ class _NetworkPolicy(Policy):
         ``blur``, else the released code's (:attr:`released_blur`). ``wider``: each candidate is
         followed by a copy this many times wider (by default the card's ``wider``, else 1: none).
         ``angles``: how many distinct angles are read at each pixel, the best first (by default the
-        card's ``angles``, else 1; :func:`policies.postprocess.oar_candidates`). ``network``: a network in memory
+        card's ``angles``, else 1; :func:`policies.postprocess.oar_candidates`). ``centre``: 1 ranks each
+        confident region's pixels from its centre outwards, the regions by their peaks (by default the
+        card's ``centre``, else 0: every pixel by its own confidence). ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
 
         self.candidates = candidates
-        given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles}
+        given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles, "centre": centre}
         self.widen = 1.0 if widen is None else check_setting("widen", widen, self.name)
         self.blur = self.released_blur if blur is None else check_setting("blur", blur, self.name)
         self.wider = 1.0 if wider is None else check_setting("wider", wider, self.name)
         self.angles = 1.0 if angles is None else check_setting("angles", angles, self.name)
+        self.centre = 0.0 if centre is None else check_setting("centre", centre, self.name)
         if self.angles != 1 and not self.angle_bins:
             raise HarnessError(f"{self.name}: angles must be 1, since its network predicts no angle bins")
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
@@ -227,12 +232,12 @@ class _NetworkPolicy(Policy):
                                       for hand, v in card.get(f"{name}_by_hand", {}).items()}
 
     def setting(self, name: str, jaws: JawGeometry) -> float:
-        """``widen``, ``blur``, ``wider`` or ``angles`` for the hand ``jaws`` belongs to."""
+        """``widen``, ``blur``, ``wider``, ``angles`` or ``centre`` for the hand ``jaws`` belongs to."""
         return self.by_hand[name].get(jaws.hand, getattr(self, name))
 
     def provenance(self) -> Provenance:
         settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider,
-                          "angles": self.angles}
+                          "angles": self.angles, "centre": self.centre}
         settings.update({f"{name}_by_hand": values for name, values in self.by_hand.items() if values})
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on, settings)
 
@@ -314,7 +319,8 @@ class AFFGAPolicy(_NetworkPolicy):
         confidence, angles, width = self._run(tensor, gathered=(1,))
         oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates,
-                              sigma=self.setting("blur", jaws), angle_modes=int(self.setting("angles", jaws)))
+                              sigma=self.setting("blur", jaws), angle_modes=int(self.setting("angles", jaws)),
+                              centred=self.setting("centre", jaws) == 1)
         return self._shift([o.to_image_grasp() for o in oars], top, left, jaws)
 
 
@@ -338,7 +344,8 @@ class TrianglePolicy(_NetworkPolicy):
         triangles = triangle_candidates(grasp_probability, angles, width[0], self.width_scale,
                                         jaws.d2 / metres_per_px, mode=self.candidates,
                                         sigma=self.setting("blur", jaws),
-                                        angle_modes=int(self.setting("angles", jaws)))
+                                        angle_modes=int(self.setting("angles", jaws)),
+                                        centred=self.setting("centre", jaws) == 1)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left,
                            jaws)
 
@@ -372,5 +379,6 @@ class RectanglePolicy(_NetworkPolicy):
         depth = depth_input(observation.depth[top:top + self.input_size, left:left + self.input_size])
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
         rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale,
-                                          mode=self.candidates, sigma=self.setting("blur", jaws))
+                                          mode=self.candidates, sigma=self.setting("blur", jaws),
+                                          centred=self.setting("centre", jaws) == 1)
         return self._shift([r.to_image_grasp() for r in rectangles], top, left, jaws)

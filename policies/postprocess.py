@@ -10,6 +10,8 @@ from scipy import ndimage
 from harness.contract import PolicyError
 from policies.representations import OAR, Rectangle, Triangle
 
+CENTRED_STEP = 1e-9
+"""How much less confident each next pixel of a centred read-out reads (10,000 pixels: 1e-5)."""
 MODE_SEPARATION_DEG = 30.0
 """How far apart (degrees) the angles that ``angle_modes`` reads at one pixel lie at least."""
 
@@ -43,7 +45,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
                    min_distance: int = 2, limit: int | None = None, width_sigma: float = 1.0,
                    angle_modes: int = 1, angle_logits: bool = True,
-                   mode_separation_deg: float = MODE_SEPARATION_DEG) -> list[OAR]:
+                   mode_separation_deg: float = MODE_SEPARATION_DEG, centred: bool = False) -> list[OAR]:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW and width HxW in [0, 1]; angles KxHxW, the bins'
     logits or their sigmoids, read only as ``angles[:, rows, cols]`` for the best bin at each candidate
     pixel, so a map that converts only what is indexed serves) -> OARs.
@@ -65,6 +67,12 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     (``angle_logits``: the bins are logits, else probabilities), so a pixel the network sees as
     ambiguous offers both angles early and a clear one offers its second late, or not at all if that
     falls under the threshold.
+
+    ``centred`` (with ``mode="all"``) ranks the pixels of each confident region (a connected run above the
+    threshold) from the region's confidence-weighted centre outwards, the regions by their peaks, each
+    pixel reading its region's peak confidence (less a hair per rank, so the order holds): paper A's
+    regions run along a part, and a parallel jaw that grasps a part off its centre of mass lets it turn
+    about the jaw line.
     """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
@@ -74,7 +82,10 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
         raise PolicyError(f"angle_modes must be at least 1, got {angle_modes}")
     bins = angles.shape[0]
     rows, cols = _peaks(confidence, threshold, mode, min_distance, limit)
-    widths, scores = width[rows, cols] * width_scale, confidence[rows, cols]
+    scores = confidence[rows, cols]
+    if centred and rows.size:
+        rows, cols, scores = centred_order(confidence, rows, cols, threshold)
+    widths = width[rows, cols] * width_scale
     if not rows.size:
         return []
     values = angles[:, rows, cols]
@@ -94,6 +105,26 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
             for m, i, q in zip(mode_of.tolist(), pixel_of.tolist(), scored.tolist(), strict=True)]
 
 
+def centred_order(confidence: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                  threshold: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``rows``, ``cols`` (pixels above ``threshold``) re-ordered region by region, best peak first, each
+    region's from its confidence-weighted centre outwards, with the scores that keep that order."""
+    regions, count = ndimage.label(confidence > threshold, structure=np.ones((3, 3)))
+    label = regions[rows, cols]
+    q = confidence[rows, cols].astype(float)
+    index = np.arange(1, count + 1)
+    peak = np.asarray(ndimage.maximum(confidence, regions, index), float)
+    weight = np.maximum(np.bincount(label, q, count + 1)[1:], 1e-12)
+    centre_row = np.bincount(label, q * rows, count + 1)[1:] / weight
+    centre_col = np.bincount(label, q * cols, count + 1)[1:] / weight
+    distance = np.hypot(rows - centre_row[label - 1], cols - centre_col[label - 1])
+    order = np.lexsort((distance, -peak[label - 1]))
+    rank = np.empty(len(order), float)
+    rank[order] = np.arange(len(order))
+    scores = peak[label - 1] - CENTRED_STEP * rank
+    return rows[order], cols[order], scores[order]
+
+
 def angle_mode_bins(values: np.ndarray, count: int, separation: int) -> np.ndarray:
     """(count, N) bins: each column's best bin of ``values`` (bins x N), then its best at least
     ``separation`` bins (around the circle) from every bin already picked."""
@@ -110,7 +141,8 @@ def angle_mode_bins(values: np.ndarray, count: int, separation: int) -> np.ndarr
 
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                         base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                        min_distance: int = 2, limit: int | None = None, angle_modes: int = 1) -> list[Triangle]:
+                        min_distance: int = 2, limit: int | None = None, angle_modes: int = 1,
+                        centred: bool = False) -> list[Triangle]:
     """Triangle-network maps (grasp-class probability, angle logits or sigmoids, width) -> triangles.
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
@@ -118,7 +150,7 @@ def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.nd
     """
     result = []
     for oar in oar_candidates(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma,
-                              min_distance, limit, angle_modes=angle_modes):
+                              min_distance, limit, angle_modes=angle_modes, centred=centred):
         base = np.array([oar.x, oar.y]) - oar.w / 2 * np.array([math.cos(oar.theta), -math.sin(oar.theta)])
         result.append(Triangle(float(base[0]), float(base[1]), oar.w, oar.theta, base_px, oar.confidence))
     return result
@@ -126,17 +158,20 @@ def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.nd
 
 def rectangle_candidates(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
                          width_scale: float = 150.0, jaw_px: float = 20.0, mode: str = "peaks", sigma: float = 2.0,
-                         min_distance: int = 20) -> list[Rectangle]:
+                         min_distance: int = 20, centred: bool = False) -> list[Rectangle]:
     """GG-CNN maps -> rectangles: theta = atan2(sin, cos) / 2, width x 150 px, read at the blurred
     quality map's peaks as the released code does (above 0.2, at most 20), or with ``mode="all"`` at
-    every pixel above 0.5, best first, as AFFGA-Net's maps are read."""
+    every pixel above 0.5, best first, as AFFGA-Net's maps are read (``centred``: see :func:`oar_candidates`)."""
     if sigma > 0:
         quality = ndimage.gaussian_filter(quality, sigma)
     result = []
     threshold, limit = (0.5, None) if mode == "all" else (0.2, 20)
     rows, cols = _peaks(quality, threshold, mode, min_distance, limit)
-    for row, col in zip(rows.tolist(), cols.tolist(), strict=True):
+    scores = quality[rows, cols]
+    if centred and rows.size:
+        rows, cols, scores = centred_order(quality, rows, cols, threshold)
+    for row, col, score in zip(rows.tolist(), cols.tolist(), scores.tolist(), strict=True):
         theta = math.atan2(float(sin2[row, col]), float(cos2[row, col])) / 2
         result.append(Rectangle(float(col), float(row), float(width[row, col] * width_scale), jaw_px, theta,
-                                float(min(1.0, quality[row, col]))))
+                                float(min(1.0, score))))
     return result

@@ -64,3 +64,11 @@ $PY -m harness calibrate --policy affga --gripper all --option angles --values 1
   --out results/calibrate-affga
 $PY -m harness calibrate --policy triangle --gripper three-finger --option angles --values 1 2 3 --workers 2 \
   --out results/calibrate-triangle
+# And whether each confident region is read from its centre outwards (1) or pixel by pixel (0), written on
+# the card as "centre" with its figures in "centre_calibration".
+$PY -m harness calibrate --policy affga --gripper all --option centre --values 0 1 --per-hand --workers 2 \
+  --out results/calibrate-affga
+$PY -m harness calibrate --policy rectangle --gripper parallel --option centre --values 0 1 --workers 2 \
+  --out results/calibrate-rectangle
+$PY -m harness calibrate --policy triangle --gripper three-finger --option centre --values 0 1 --workers 2 \
+  --out results/calibrate-triangle

@@ -48,7 +48,7 @@ def test_a_blur_tie_goes_to_the_released_codes_blur():
     ("widen", (1.0, 0.0), "widen must be a positive factor"), ("widen", (1.3, -1.0), "widen must be a positive"),
     ("widen", (1.0, 1.0), "widen values must differ"), ("blur", (2.0, -1.0), "blur must be zero or more pixels"),
     ("blur", (float("nan"),), "blur must be zero or more"), ("wider", (1.0, 0.8), "wider must be a factor of 1 or"),
-    ("angles", (1.0, 2.5), "angles must be a whole number"),
+    ("angles", (1.0, 2.5), "angles must be a whole number"), ("centre", (0.0, 2.0), "centre must be 0"),
     ("depth", (1.0,), "option must be one of")])
 def test_bad_calibration_values_are_refused(option, values, match):
     with pytest.raises(HarnessError, match=match):
@@ -59,7 +59,7 @@ def test_each_option_tries_its_own_values_unless_told():
     assert Calibration().values == (0.7, 0.85, 1.0, 1.15, 1.3, 1.45)
     assert Calibration("blur").values == (1.0, 2.0, 4.0, 6.0, 8.0) and Calibration("blur", (0.0, 3.0)).values == (0, 3)
     assert Calibration("wider").values == (1.0, 1.25, 1.5, 1.75)
-    assert Calibration("angles").values == (1.0, 2.0, 3.0)
+    assert Calibration("angles").values == (1.0, 2.0, 3.0) and Calibration("centre").values == (0.0, 1.0)
 
 
 def test_every_factor_runs_the_same_trials_on_training_objects_only(tmp_path):
@@ -114,4 +114,4 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
     assert again["with"] == {"blur": card["blur"], "blur_by_hand": card["blur_by_hand"]}  # the card beside the option
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0,
-                                                         "wider": 1.0, "angles": 1.0}
+                                                         "wider": 1.0, "angles": 1.0, "centre": 0.0}

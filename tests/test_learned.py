@@ -6,6 +6,8 @@ executed grasps, not any success rate.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -140,13 +142,16 @@ def test_wider_tries_each_candidate_wider_at_the_same_pixel_before_the_next_one(
         make_policy("rectangle", weights=weights, wider=0.9)
 
 
-def test_angles_is_a_whole_number_and_only_for_networks_with_angle_bins(tmp_path):
+def test_angles_and_centre_take_whole_numbers_and_angles_only_networks_with_angle_bins(tmp_path):
     triangle = str(_checkpoint(tmp_path / "tri.pt", "triangle"))
     assert make_policy("triangle", weights=triangle, angles="2").provenance().settings["angles"] == 2.0
     with pytest.raises(HarnessError, match="triangle: angles must be a whole number, 1 or more"):
         make_policy("triangle", weights=triangle, angles=1.5)
     with pytest.raises(HarnessError, match="triangle: angles must be a whole number"):
         make_policy("triangle", weights=triangle, angles=0)
+    with pytest.raises(HarnessError, match=re.escape("triangle: centre must be 0 (off) or 1 (on)")):
+        make_policy("triangle", weights=triangle, centre=2)
+    assert make_policy("triangle", weights=triangle, centre="1").provenance().settings["centre"] == 1.0
     with pytest.raises(HarnessError, match="rectangle: angles must be 1, since its network predicts no angle bins"):
         make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle")), angles=2)
 

@@ -137,6 +137,29 @@ def test_a_second_angle_is_read_at_least_the_separation_from_the_first_and_ranke
         oar_candidates(confidence, logits, widths, 200.0, 8, 20, angle_modes=0)
 
 
+def test_a_centred_read_out_starts_at_each_regions_centre_and_takes_the_regions_by_their_peaks():
+    confidence = np.zeros((40, 60))
+    confidence[10:15, 5:46] = 0.8  # a band along a part, its sharpest pixel near one end
+    confidence[12, 42] = 0.95
+    confidence[30:33, 50:53] = 0.7
+    angles, widths = np.zeros((120, 40, 60)), np.full((40, 60), 0.1)
+    plain = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, width_sigma=0)
+    centred = oar_candidates(confidence, angles, widths, 200.0, 8, 20, sigma=0, width_sigma=0, centred=True)
+    assert (plain[0].x, plain[0].y) == (42.0, 12.0)
+    weights = confidence[10:15, 5:46]
+    centre_row = float((weights * np.arange(10, 15)[:, None]).sum() / weights.sum())
+    centre_col = float((weights * np.arange(5, 46)[None]).sum() / weights.sum())
+    assert (centred[0].x, centred[0].y) == (round(centre_col), round(centre_row)) == (25, 12)
+    assert centred[0].confidence == pytest.approx(0.95)  # its region's peak
+    band = 5 * 41
+    assert all(10 <= c.y < 15 for c in centred[:band]) and all(c.y >= 30 for c in centred[band:])
+    assert [c.confidence for c in centred] == sorted((c.confidence for c in centred), reverse=True)
+    distances = [math.hypot(c.x - centre_col, c.y - centre_row) for c in centred[:band]]
+    assert distances == sorted(distances)
+    assert sorted((c.x, c.y) for c in centred) == sorted((c.x, c.y) for c in plain)  # the same pixels
+    assert all(c.confidence > 0.5 for c in centred)
+
+
 def test_angle_modes_pick_bins_apart_around_the_circle():
     values = np.zeros((120, 1))
     values[[0, 119, 5, 60, 100], 0] = [5.0, 4.9, 4.0, 3.0, 3.5]

@@ -1,6 +1,6 @@
 """A learned policy's read-out settings, chosen in physics on the training objects and written on its card.
 
-Four options of the network policies are calibrated this way:
+Five options of the network policies are calibrated this way:
 
 - ``widen``, a factor on every predicted width. A network can predict widths that are systematically
   too narrow: a jaw then lands on the object and eq. 11 of paper A refuses the grasp, or the descent
@@ -13,6 +13,8 @@ Four options of the network policies are calibrated this way:
   eq. 11 refuses because a jaw would land on the object is tried wider before the next pixel.
 - ``angles``, how many distinct angles are read at each pixel (the networks with angle bins): a grasp
   whose best angle sets a jaw on a neighbour may be free turned the other way.
+- ``centre``, 1 to rank each confident region's pixels from its centre outwards (0: by their own
+  confidence): a parallel jaw holds a part best through its centre of mass.
 
 Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
 seed no reported table uses, with a reduced quota), with the card's other settings, and the value
@@ -41,7 +43,8 @@ CALIBRATION_SEED = 101
 """The evaluation stream's seed of the calibration trials: not the physics check's (100) nor a table's."""
 
 TRIED: dict[str, tuple[float, ...]] = {"widen": (0.7, 0.85, 1.0, 1.15, 1.3, 1.45), "blur": (1.0, 2.0, 4.0, 6.0, 8.0),
-                                       "wider": (1.0, 1.25, 1.5, 1.75), "angles": (1.0, 2.0, 3.0)}
+                                       "wider": (1.0, 1.25, 1.5, 1.75), "angles": (1.0, 2.0, 3.0),
+                                       "centre": (0.0, 1.0)}
 """The options a calibration chooses, with the values it tries unless told others."""
 
 
