@@ -93,11 +93,11 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     if angle_modes > 1:
         probability = 1.0 / (1.0 + np.exp(-values.astype(float))) if angle_logits else values.astype(float)
         picked = np.take_along_axis(probability, modes, axis=0)
-        ratio = picked / np.maximum(picked[:1], 1e-12)
-        order = np.argsort(-(scores[None] * ratio).ravel(), kind="stable")
-        keep = order[(scores[None] * ratio).ravel()[order] > threshold]
+        joint = (scores[None] * picked / np.maximum(picked[:1], 1e-12)).ravel()  # mode-major: originals first
+        order = np.argsort(-joint, kind="stable")
+        keep = order[joint[order] > threshold]
         mode_of, pixel_of = np.divmod(keep, rows.size)
-        scored = (scores[None] * ratio).ravel()[keep]
+        scored = joint[keep]
     else:
         mode_of, pixel_of, scored = np.zeros(rows.size, int), np.arange(rows.size), scores
     return [OAR(float(cols[i]), float(rows[i]), float(widths[i]), d1_px, d2_px,
