@@ -204,8 +204,6 @@ class _NetworkPolicy(Policy):
         self.wider = 1.0 if wider is None else check_setting("wider", wider, self.name)
         self.angles = 1.0 if angles is None else check_setting("angles", angles, self.name)
         self.centre = 0.0 if centre is None else check_setting("centre", centre, self.name)
-        if self.angles != 1 and not self.angle_bins:
-            raise HarnessError(f"{self.name}: angles must be 1, since its network predicts no angle bins")
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
         """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``...)."""
         if candidates not in ("all", "peaks", "max"):
@@ -214,6 +212,7 @@ class _NetworkPolicy(Policy):
         if network is not None:
             self.network, self.weights, self.weights_sha256, self.precision = network, "(in memory)", "", "fp32"
             self.trained_on: str | None = None
+            self._check_angle_bins(self.name)
             return
         path = Path(weights) if weights else self.default_weights()
         self.precision = resolve_precision(precision, self.device.type)
@@ -230,6 +229,12 @@ class _NetworkPolicy(Policy):
                     setattr(self, name, check_setting(name, card[name], str(card_path)))
                 self.by_hand[name] = {hand: check_setting(name, v, f"{card_path} ({name}_by_hand, {hand})")
                                       for hand, v in card.get(f"{name}_by_hand", {}).items()}
+        self._check_angle_bins(self.name if angles is not None else str(card_path))
+
+    def _check_angle_bins(self, where: str) -> None:
+        """A network without angle bins has one angle per pixel to read."""
+        if not self.angle_bins and {self.angles, *self.by_hand["angles"].values()} != {1.0}:
+            raise HarnessError(f"{where}: angles must be 1, since {self.name}'s network predicts no angle bins")
 
     def setting(self, name: str, jaws: JawGeometry) -> float:
         """``widen``, ``blur``, ``wider``, ``angles`` or ``centre`` for the hand ``jaws`` belongs to."""

@@ -152,8 +152,12 @@ def test_angles_and_centre_take_whole_numbers_and_angles_only_networks_with_angl
     with pytest.raises(HarnessError, match=re.escape("triangle: centre must be 0 (off) or 1 (on)")):
         make_policy("triangle", weights=triangle, centre=2)
     assert make_policy("triangle", weights=triangle, centre="1").provenance().settings["centre"] == 1.0
-    with pytest.raises(HarnessError, match="rectangle: angles must be 1, since its network predicts no angle bins"):
-        make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle")), angles=2)
+    rectangle = _checkpoint(tmp_path / "gg.pt", "rectangle")
+    with pytest.raises(HarnessError, match="rectangle: angles must be 1, since rectangle's network predicts no angle"):
+        make_policy("rectangle", weights=str(rectangle), angles=2)
+    rectangle.with_suffix(".card.json").write_text('{"angles_by_hand": {"parallel": 2}}')
+    with pytest.raises(HarnessError, match=r"gg\.card\.json: angles must be 1"):
+        make_policy("rectangle", weights=str(rectangle))
 
 
 def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp_path):
