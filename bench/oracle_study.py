@@ -10,6 +10,7 @@ seeds no table uses. Run it into an empty ``--out``: a resumed set would log its
     python bench/oracle_study.py --out /tmp/study --shard 0/2 --groups train known unknown &
     python bench/oracle_study.py --out /tmp/study --shard 1/2 --groups train known unknown
     python bench/oracle_study.py --out /tmp/study --fit --write policies/weights/oracle_score.json
+    python bench/oracle_study.py --out results/reference/oracle_study --compare hand   # other terms, held out
 """
 
 from __future__ import annotations
@@ -175,6 +176,42 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
     return figures
 
 
+def compare(out: Path, variant: str) -> dict:
+    """Whether more than the oracle's terms would choose better: the held-out check of :func:`fit` (each
+    group and seed held out in turn; the best scored of a step's first ``rerank`` rehearsed candidates)
+    for the shipped terms (``shipped``), with the hand as a term (``hand``), one score per hand
+    (``per-hand``) or the object's name as terms (``objects``, one indicator per object)."""
+    lines = read_lines(out)
+    names = sorted({line["object"] for line in lines})
+    extra: dict[str, np.ndarray] = {}
+    if variant == "hand":
+        extra["parallel"] = np.array([line["gripper"] == "parallel" for line in lines], float)
+    if variant == "objects":
+        extra.update({f"object={name}": np.array([line["object"] == name for line in lines], float)
+                      for name in names})
+    features = (*FEATURES, *extra)
+    terms = {**{name: np.array([line[name] for line in lines], float) for name in FEATURES}, **extra}
+    success = np.array([line["success"] for line in lines], bool)
+    folds = np.array([f"{line['group']}-{line['seed']}" for line in lines])
+    hands = np.array([line["gripper"] for line in lines])
+    pools = [hands == hand for hand in sorted(set(hands))] if variant == "per-hand" else [np.ones(len(lines), bool)]
+    held_out = np.zeros(len(lines))
+    for pool in pools:
+        for fold in sorted(set(folds[pool])):
+            train, test = pool & (folds != fold), pool & (folds == fold)
+            model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train],
+                                     features=features)
+            held_out[test] = model({name: values[test] for name, values in terms.items()})
+    top = np.array([line["rank"] for line in lines]) < OraclePolicy(score="geometric").rerank
+    figures: dict[str, str | float] = {"variant": variant}
+    for hand in sorted(set(hands)):
+        first = (hands == hand) & top
+        figures[hand] = round(offline_choice([line for line, keep in zip(lines, first, strict=True) if keep],
+                                             held_out[first]), 4)
+    print(json.dumps(figures))
+    return figures
+
+
 OFFSET_BINS_M = (0.0, 0.005, 0.01, 0.015, 0.02, 0.03, 0.05)
 """Lower edges of the distance bins (the last runs on)."""
 
@@ -205,11 +242,16 @@ def main() -> None:
                         help="with --fit: write the score there; with --offsets: the table")
     parser.add_argument("--offsets", action="store_true",
                         help="success by hand and distance from the centre of mass, from what the study logged")
+    parser.add_argument("--compare", choices=["shipped", "hand", "per-hand", "objects"],
+                        help="the held-out check of a score with other terms than the oracle's (see compare())")
     parser.add_argument("--groups", nargs="+", default=["train"])
     parser.add_argument("--grippers", nargs="+", default=["parallel", "three-finger"])
     args = parser.parse_args()
     if args.offsets:
         offsets(args.out, args.write)
+        return
+    if args.compare:
+        compare(args.out, args.compare)
         return
     if args.fit:
         fit(args.out, args.write, "python bench/oracle_study.py " + " ".join(sys.argv[1:]))

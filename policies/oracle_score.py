@@ -36,9 +36,11 @@ class SuccessScore:
     card: dict
     path: Path | None = None
     sha256: str = ""
+    features: tuple[str, ...] = FEATURES
+    """The terms read, in order (the oracle's own :data:`FEATURES`; a study may try others)."""
 
     def inputs(self, terms: dict[str, np.ndarray]) -> np.ndarray:
-        x = np.stack([np.asarray(terms[name], float) for name in FEATURES], 1)
+        x = np.stack([np.asarray(terms[name], float) for name in self.features], 1)
         x = np.where(np.isfinite(x), x, self.mean)  # a missing term reads as its average
         return (x - self.mean) / self.scale
 
@@ -54,16 +56,17 @@ class SuccessScore:
 
     @classmethod
     def fit(cls, terms: dict[str, np.ndarray], success: np.ndarray, hidden: int = 16, iterations: int = 1500,
-            learning_rate: float = 0.01, l2: float = 1e-3, seed: int = 0) -> SuccessScore:
+            learning_rate: float = 0.01, l2: float = 1e-3, seed: int = 0,
+            features: tuple[str, ...] = FEATURES) -> SuccessScore:
         """Full-batch Adam on the mean cross-entropy plus ``l2`` times the squared weights."""
-        x = np.stack([np.asarray(terms[name], float) for name in FEATURES], 1)
+        x = np.stack([np.asarray(terms[name], float) for name in features], 1)
         mean = np.nanmean(x, 0)
         x = np.where(np.isfinite(x), x, mean)
         scale = x.std(0) + 1e-9
         rng = np.random.default_rng(seed)
-        sizes = (len(FEATURES), hidden, hidden, 1)
+        sizes = (len(features), hidden, hidden, 1)
         layers = [(rng.normal(0, 1 / np.sqrt(a), (a, b)), np.zeros(b)) for a, b in itertools.pairwise(sizes)]
-        model = cls(mean, scale, layers, {})
+        model = cls(mean, scale, layers, {}, features=tuple(features))
         inputs, y = model.inputs(terms), np.asarray(success, float)[:, None]
         params = [p for layer in layers for p in layer]
         first = [np.zeros_like(p) for p in params]
@@ -86,7 +89,7 @@ class SuccessScore:
         return model
 
     def to_json(self) -> dict:
-        return {"features": list(FEATURES), "mean": self.mean.tolist(), "scale": self.scale.tolist(),
+        return {"features": list(self.features), "mean": self.mean.tolist(), "scale": self.scale.tolist(),
                 "layers": [{"weight": w.tolist(), "bias": b.tolist()} for w, b in self.layers], "card": self.card}
 
     @classmethod

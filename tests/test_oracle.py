@@ -204,3 +204,20 @@ def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(t
         OraclePolicy(score=str(path))
     with pytest.raises(PolicyError, match="cannot read"):
         OraclePolicy(score=str(tmp_path / "missing.json"))
+
+
+def test_a_study_score_may_read_more_terms_than_the_oracle_but_the_oracle_refuses_it(tmp_path):
+    import json
+
+    from policies.oracle_score import FEATURES, SuccessScore
+
+    rng = np.random.default_rng(1)
+    terms = {name: rng.normal(size=1000) for name in (*FEATURES, "parallel")}
+    success = terms["parallel"] > 0  # a rule only the extra term sees
+    model = SuccessScore.fit(terms, success, iterations=300, features=(*FEATURES, "parallel"))
+    assert np.mean((model(terms) > 0) == success) > 0.95
+    assert model.to_json()["features"][-1] == "parallel"
+    path = tmp_path / "study.json"
+    path.write_text(json.dumps(model.to_json()))
+    with pytest.raises(PolicyError, match="terms"):
+        OraclePolicy(score=str(path))
