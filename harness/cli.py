@@ -432,12 +432,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from harness.learning.calibration import Calibration, calibrate
     from harness.trials.campaign import typed_command
+    from policies.learned import released_setting
     from policies.registry import make_policy
 
     policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
     weights = Path(policy.provenance().weights or "")
     calibration = Calibration(args.option, tuple(args.values or ()))
-    neutral = {"blur": float(getattr(policy, "released_blur", 1.0)), "centre": 0.0}.get(args.option, 1.0)
+    neutral = released_setting(policy, args.option)
     out = Path(args.out or f"results/calibrate-{args.policy}")
     record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,
                        args.resume, " ".join(typed_command(sys.argv)), neutral, args.per_hand)

@@ -176,6 +176,11 @@ class _NetworkPolicy(Policy):
     """The blur (px) of the released code's read-out: AFFGA-Net's, which paper B's network shares."""
     angle_bins: ClassVar[bool] = True
     """The network classifies angles into bins (so that ``angles`` can read more than the best)."""
+    widen: float
+    blur: float
+    wider: float
+    angles: float
+    centre: float
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
                  candidates: str = "all", widen: float | None = None, blur: float | None = None,
@@ -199,11 +204,8 @@ class _NetworkPolicy(Policy):
 
         self.candidates = candidates
         given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles, "centre": centre}
-        self.widen = 1.0 if widen is None else check_setting("widen", widen, self.name)
-        self.blur = self.released_blur if blur is None else check_setting("blur", blur, self.name)
-        self.wider = 1.0 if wider is None else check_setting("wider", wider, self.name)
-        self.angles = 1.0 if angles is None else check_setting("angles", angles, self.name)
-        self.centre = 0.0 if centre is None else check_setting("centre", centre, self.name)
+        for name, value in given.items():
+            setattr(self, name, self.released(name) if value is None else check_setting(name, value, self.name))
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
         """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``...)."""
         if candidates not in ("all", "peaks", "max"):
@@ -230,6 +232,12 @@ class _NetworkPolicy(Policy):
                 self.by_hand[name] = {hand: check_setting(name, v, f"{card_path} ({name}_by_hand, {hand})")
                                       for hand, v in card.get(f"{name}_by_hand", {}).items()}
         self._check_angle_bins(self.name if angles is not None else str(card_path))
+
+    @classmethod
+    def released(cls, name: str) -> float:
+        """A read-out setting as the released code reads out (no option, no card): the network's own
+        widths, its blur, no wider copies, the best angle bin, pixel by pixel. A calibration's neutral value."""
+        return {"widen": 1.0, "blur": cls.released_blur, "wider": 1.0, "angles": 1.0, "centre": 0.0}[name]
 
     def _check_angle_bins(self, where: str) -> None:
         """A network without angle bins has one angle per pixel to read."""
@@ -297,6 +305,13 @@ class _Gathered:
 
     def __getitem__(self, key) -> np.ndarray:
         return self.tensor[key].float().cpu().numpy()
+
+
+def released_setting(policy: Policy, name: str) -> float:
+    """A network policy's read-out setting ``name`` as released (:meth:`_NetworkPolicy.released`)."""
+    if not isinstance(policy, _NetworkPolicy):
+        raise HarnessError(f"{policy.name} is not a network policy: it has no read-out setting {name!r}")
+    return policy.released(name)
 
 
 def policy_for_network(kind: str, network, device) -> _NetworkPolicy:

@@ -250,3 +250,15 @@ def test_a_gathered_map_reads_as_the_whole_map_converted():
     gathered = _Gathered(tensor)
     assert gathered.shape == (120, 40, 50)
     np.testing.assert_array_equal(gathered[:, rows, cols], tensor.float().numpy()[:, rows, cols])
+
+
+def test_each_read_out_setting_defaults_to_the_released_read_out(tmp_path):
+    from policies.learned import released_setting
+
+    gg = make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle")))
+    tri = make_policy("triangle", weights=str(_checkpoint(tmp_path / "tri.pt", "triangle")))
+    assert [released_setting(gg, name) for name in ("widen", "blur", "wider", "angles", "centre")] == [1, 2, 1, 1, 0]
+    assert released_setting(tri, "blur") == 1.0
+    assert (tri.widen, tri.blur, tri.wider, tri.angles, tri.centre) == (1.0, 1.0, 1.0, 1.0, 0.0)  # no card
+    with pytest.raises(HarnessError, match="heuristic is not a network policy"):
+        released_setting(make_policy("heuristic"), "blur")
