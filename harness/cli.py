@@ -360,11 +360,31 @@ def _add_label_axis_argument(parser: argparse.ArgumentParser) -> None:
                              "(default: the labeller's own, 3 cm)")
 
 
+def _verify_also(args: argparse.Namespace) -> tuple[str, ...]:
+    from harness.sim.grippers import make_gripper
+
+    hands = tuple(dict.fromkeys(h for h in args.verify_also if h != args.gripper))
+    if hands and not args.verify:
+        raise HarnessError("--verify-also needs --verify: it names further hands the verifying rehearsals run with")
+    for hand in hands:
+        make_gripper(hand)  # an unknown name is refused with the hands there are
+    return hands
+
+
+def _add_verify_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--verify", type=int, nargs="?", const=2, default=0, metavar="PROBES",
+                        help="rehearse PROBES (default 2) labelled grasps per object in physics and keep only "
+                             "the labels whose nearest rehearsal succeeded")
+    parser.add_argument("--verify-also", nargs="+", default=[], metavar="HAND",
+                        help="with --verify: a probe counts as a success only if it also succeeds with these "
+                             "hands (each in a twin of the scene), e.g. parallel")
+
+
 def cmd_dataset_generate(args: argparse.Namespace) -> int:
     from harness.learning import dataset
 
     spec = dataset.DatasetSpec(args.set, args.scenes, args.seed, args.min_objects, args.max_objects, args.gripper,
-                               args.evaluation_only, args.verify)
+                               args.evaluation_only, args.verify, _verify_also(args))
     if args.verify < 0:
         raise HarnessError(f"--verify takes a number of rehearsals per object (at least 1), got {args.verify}")
     command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["dataset"] else ""
@@ -401,7 +421,7 @@ def cmd_dataset_precision(args: argparse.Namespace) -> int:
     from harness.learning.labelling import LabelSettings
 
     rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed, args.verify,
-                   _label_settings(args, LabelSettings()))
+                   _label_settings(args, LabelSettings()), args.execute_with, _verify_also(args))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows.to_csv(out, index=False)
@@ -618,9 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
     generate.add_argument("--gripper", default="three-finger", help="the hand the labels are checked against")
     generate.add_argument("--evaluation-only", action="store_true",
                           help="allow a set with unknown objects; the training command refuses the result")
-    generate.add_argument("--verify", type=int, nargs="?", const=2, default=0, metavar="PROBES",
-                          help="rehearse PROBES (default 2) labelled grasps per object in physics and keep only "
-                               "the labels whose nearest rehearsal succeeded")
+    _add_verify_arguments(generate)
     generate.add_argument("--first-labeller", action="store_true",
                           help="label as the first shipped weights' data was labelled: no width tolerance, "
                                "the conversion checked from the middle of each labelled band only")
@@ -641,9 +659,9 @@ def build_parser() -> argparse.ArgumentParser:
     precision.add_argument("--per-scene", type=int, default=4)
     precision.add_argument("--gripper", default="three-finger")
     precision.add_argument("--seed", type=int, default=0)
-    precision.add_argument("--verify", type=int, nargs="?", const=2, default=0, metavar="PROBES",
-                           help="verify the labels as `dataset generate --verify` does, then execute labels "
-                                "other than the rehearsed ones")
+    _add_verify_arguments(precision)
+    precision.add_argument("--execute-with", metavar="HAND",
+                           help="execute the labels with this hand (default: --gripper, the one they are made for)")
     _add_label_axis_argument(precision)
     precision.add_argument("--out", default="results/label_precision.csv")
     precision.set_defaults(func=cmd_dataset_precision)

@@ -79,6 +79,8 @@ class DatasetSpec:
     verify_probes: int = 0
     """Labelled grasps rehearsed in physics per object (:mod:`harness.learning.verification`); 0 keeps
     the geometric labels as they are."""
+    verify_also: tuple[str, ...] = ()
+    """Further hands every verified label must also succeed with (a network trained on it is run with both)."""
 
 
 @dataclass
@@ -131,6 +133,11 @@ def jaw_geometry(gripper_name: str):
     return _JAWS[gripper_name]
 
 
+def _as_stored(spec: dict) -> dict:
+    """A spec as its manifest's JSON holds it (tuples as lists)."""
+    return json.loads(json.dumps(spec))
+
+
 def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = LabelSettings()) -> Sample:
     """Build, drop, photograph and label scene ``index`` of a dataset."""
     from harness.sim.scene import sample_specs
@@ -150,9 +157,8 @@ def make_scene_sample(spec: DatasetSpec, index: int, settings: LabelSettings = L
         if spec.verify_probes:
             from harness.learning.verification import verify_labels
 
-            assert world.executor is not None  # a world built with a gripper has one
-            verified = verify_labels(labels, observation, segmentation, world.executor, jaws, scene.arena.floor_z,
-                                     spec.verify_probes)
+            verified = verify_labels(labels, observation, segmentation, world, jaws, scene.arena.floor_z,
+                                     spec.verify_probes, spec.verify_also)
             labels, rehearsals = verified.labels, verified.outcomes
     return Sample(observation, segmentation, labels, [a.name for a in scene.objects], index, rehearsals)
 
@@ -217,7 +223,9 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "",
     previous: dict[str, Any] = {}
     if manifest_path.exists():
         previous = json.loads(manifest_path.read_text())
-        same_spec = previous.get("spec", {}) | {"scenes": spec.scenes} == asdict(spec)
+        # A field an older manifest lacks had this version's default then.
+        stored = asdict(DatasetSpec(spec.set_name, spec.scenes)) | previous.get("spec", {}) | {"scenes": spec.scenes}
+        same_spec = _as_stored(asdict(spec)) == _as_stored(stored)
         if not same_spec or previous.get("labeller") != asdict(settings):
             raise HarnessError(f"{root} holds a dataset made with other settings ({previous.get('spec')}, labeller "
                                f"{previous.get('labeller')}); use a new --out folder")

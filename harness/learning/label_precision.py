@@ -22,14 +22,17 @@ from harness.sim import assets
 
 
 def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "three-finger", seed: int = 0,
-            verify_probes: int = 0, settings: LabelSettings = LabelSettings()):
+            verify_probes: int = 0, settings: LabelSettings = LabelSettings(), execute_with: str | None = None,
+            verify_also: tuple[str, ...] = ()):
+    """``execute_with``: the hand the labels are executed with, when not the one they were made and
+    verified with (``gripper_name``); ``verify_also``: further hands each label must also pass with."""
     import pandas as pd
     from tqdm import tqdm
 
     from harness.contract import ImageGrasp, SceneError, surface_heights
     from harness.learning.labelling import label_observation
     from harness.sim.scene import sample_specs
-    from harness.sim.world import build_world
+    from harness.sim.world import build_world, twin_world
     from harness.trials.conversion import image_to_world
 
     known = {s.name for s in assets.load_object_set("known").objects}
@@ -53,10 +56,14 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
         if verify_probes:
             from harness.learning.verification import verify_labels
 
-            verified = verify_labels(labels, observation, segmentation, executor, jaws, scene.arena.floor_z,
-                                     verify_probes)
+            verified = verify_labels(labels, observation, segmentation, world, jaws, scene.arena.floor_z,
+                                     verify_probes, verify_also)
             drawable[verified.probes] = False
             labels, drawable = verified.labels, drawable[verified.kept]
+        if execute_with is not None and execute_with != gripper_name:
+            executing = twin_world(world, execute_with)
+            assert executing.gripper is not None and executing.executor is not None
+            scene, executor, jaws = executing.scene, executing.executor, executing.gripper.jaws()
         state = scene.save_state()
         heights = surface_heights(observation)
         objects = np.unique(labels.object_index)

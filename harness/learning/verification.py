@@ -13,14 +13,15 @@ head learns "no grasp here" on it, as on every unlabelled pixel.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from harness.contract import ImageGrasp, JawGeometry, Observation, surface_heights
 from harness.learning.labelling import GraspLabels
-from harness.sim.execution import Executor
-from harness.trials.conversion import ConversionSettings, image_to_world
+from harness.sim.world import World, twin_world
+from harness.trials.conversion import Conversion, ConversionSettings, image_to_world
 from harness.trials.rehearsal import Rehearsals
 
 
@@ -54,15 +55,37 @@ def probe_rows(labels: GraspLabels, rows: np.ndarray, probes: int) -> np.ndarray
     return rows[order[np.unique(np.minimum(picks, len(rows) - 1))]]
 
 
-def verify_labels(labels: GraspLabels, observation: Observation, segmentation: np.ndarray, executor: Executor,
-                  jaws: JawGeometry, floor_z: float, probes: int,
+def verify_labels(labels: GraspLabels, observation: Observation, segmentation: np.ndarray, world: World,
+                  jaws: JawGeometry, floor_z: float, probes: int, also: tuple[str, ...] = (),
                   conversion: ConversionSettings = ConversionSettings()) -> Verification:
     """Rehearse ``probes`` labelled grasps per object (a success needs its own object in the
-    receptacle) and keep each labelled pixel whose nearest probe succeeded. The scene's physics state
-    is unchanged afterwards."""
+    receptacle) and keep each labelled pixel whose nearest probe succeeded. ``also`` names further
+    hands: a probe that succeeded with ``world``'s hand is rehearsed with each of them too, in a twin
+    of the scene (:func:`harness.sim.world.twin_world`), and counts as a success only if it succeeds
+    with every one, so that the labels hold for every hand a network trained on them is run with.
+    The scene's physics state is unchanged afterwards."""
     heights = surface_heights(observation)
-    rehearse = Rehearsals(executor, lambda g: image_to_world(g, observation, jaws, floor_z, conversion, heights),
-                          segmentation, require_target=True)
+    twins = [twin_world(world, hand) for hand in also]
+    try:
+        rehearsers = []
+        for name, each in [("", world), *zip(also, twins, strict=True)]:
+            assert each.executor is not None and each.gripper is not None  # a world built with a hand has both
+            convert = _converter(observation, jaws if each is world else each.gripper.jaws(), floor_z, conversion,
+                                 heights)
+            rehearsers.append((name, Rehearsals(each.executor, convert, segmentation, require_target=True)))
+        return _verify(labels, probes, rehearsers)
+    finally:
+        for twin in twins:
+            twin.close()
+
+
+def _converter(observation: Observation, jaws: JawGeometry, floor_z: float, settings: ConversionSettings,
+               heights: np.ndarray) -> Callable[[ImageGrasp], Conversion]:
+    """The image-to-world conversion for one hand's jaws."""
+    return lambda grasp: image_to_world(grasp, observation, jaws, floor_z, settings, heights)
+
+
+def _verify(labels: GraspLabels, probes: int, rehearsers: list[tuple[str, Rehearsals]]) -> Verification:
     keep = np.zeros(len(labels), bool)
     result = Verification(labels)
     for obj in np.unique(labels.object_index):
@@ -72,9 +95,14 @@ def verify_labels(labels: GraspLabels, observation: Observation, segmentation: n
         for row in picked:
             grasp = ImageGrasp(float(labels.cols[row]), float(labels.rows[row]), float(labels.theta[row]),
                                float(labels.width_px[row]))
-            rehearsal = rehearse(grasp)
-            result.outcomes[rehearsal.outcome] += 1
-            succeeded.append(rehearsal.success)
+            success = True
+            for name, rehearse in rehearsers:
+                rehearsal = rehearse(grasp)
+                result.outcomes[f"{name}: {rehearsal.outcome}" if name else rehearsal.outcome] += 1
+                success = rehearsal.success
+                if not success:
+                    break
+            succeeded.append(success)
         result.probes.extend(int(r) for r in picked)
         result.dropped_objects += not any(succeeded)
         pixels = np.stack([labels.cols[rows], labels.rows[rows]], axis=1).astype(float)

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 
+import mujoco
 import numpy as np
 
 from harness.sim import assets
@@ -75,3 +76,22 @@ def build_world(objects: Sequence[assets.ObjectSpec | assets.ObjectAsset], gripp
     settle_seconds = scene.drop(rng) if rng is not None else None
     executor = Executor(scene) if hand is not None else None
     return World(scene, hand, executor, DepthNoise() if depth_noise else None, settle_seconds)
+
+
+def twin_world(world: World, gripper: str | None) -> World:
+    """The same objects, where and as they lie in ``world`` now, with another hand (or none).
+
+    For checking one scene's grasps with two hands: the poses and which objects are in play are
+    copied, the velocities zeroed (the objects lie at rest when a scene is labelled); the twin's
+    physics is its own, so a hand rehearsing in it never touches ``world``.
+    """
+    source = world.scene
+    twin = build_world(source.objects, gripper)
+    scene = twin.scene
+    for index in range(len(source.objects)):
+        scene.set_object_pose(index, source.data.qpos[source.qpos_adr[index]:source.qpos_adr[index] + 3],
+                              source.data.qpos[source.qpos_adr[index] + 3:source.qpos_adr[index] + 7])
+    scene.active = set(source.active)
+    scene.data.time = source.data.time
+    mujoco.mj_forward(scene.model, scene.data)
+    return twin
