@@ -361,13 +361,11 @@ def _add_label_axis_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def _verify_also(args: argparse.Namespace) -> tuple[str, ...]:
-    from harness.sim.grippers import make_gripper
+    """``--verify-also``, without repeats or the labels' own hand, checked."""
+    from harness.learning.verification import check_hands
 
     hands = tuple(dict.fromkeys(h for h in args.verify_also if h != args.gripper))
-    if hands and not args.verify:
-        raise HarnessError("--verify-also needs --verify: it names further hands the verifying rehearsals run with")
-    for hand in hands:
-        make_gripper(hand)  # an unknown name is refused with the hands there are
+    check_hands(args.verify, hands)
     return hands
 
 
@@ -419,7 +417,10 @@ def cmd_dataset_show(args: argparse.Namespace) -> int:
 def cmd_dataset_precision(args: argparse.Namespace) -> int:
     from harness.learning.label_precision import measure, summarize
     from harness.learning.labelling import LabelSettings
+    from harness.sim.grippers import make_gripper
 
+    if args.execute_with is not None:
+        make_gripper(args.execute_with)  # refused before the first scene is built, with the hands there are
     rows = measure(args.set, args.scenes, args.per_scene, args.gripper, args.seed, args.verify,
                    _label_settings(args, LabelSettings()), args.execute_with, _verify_also(args))
     out = Path(args.out)
@@ -653,7 +654,8 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", help="PNG path (default DIR/show_INDEX.png)")
     show.set_defaults(func=cmd_dataset_show)
     precision = data_commands.add_parser("precision",
-                                         help="execute sampled labels in physics: the labeller's precision")
+                                         help="execute sampled labels in physics: the labeller's precision "
+                                              "(with --verify, on pixels other than the rehearsed ones)")
     precision.add_argument("--set", default="train")
     precision.add_argument("--scenes", type=int, default=20)
     precision.add_argument("--per-scene", type=int, default=4)

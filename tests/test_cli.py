@@ -42,3 +42,15 @@ def test_assets_list_shows_every_default_set(capsys):
     out = capsys.readouterr().out
     for name in ("known", "unknown", "train", "common", "adversarial"):
         assert name in out
+
+
+def test_hands_to_verify_or_execute_with_are_checked_before_any_scene(tmp_path, capsys):
+    out = tmp_path / "d"
+    assert main(["dataset", "generate", "--scenes", "1", "--out", str(out), "--verify-also", "parallel"]) == 2
+    assert "--verify-also needs --verify" in capsys.readouterr().err
+    assert main(["dataset", "generate", "--scenes", "1", "--out", str(out), "--verify", "--verify-also", "nope"]) == 2
+    assert "unknown gripper 'nope'" in capsys.readouterr().err
+    assert main(["dataset", "precision", "--scenes", "1", "--execute-with", "nope",
+                 "--out", str(tmp_path / "p.csv")]) == 2
+    assert "unknown gripper 'nope'" in capsys.readouterr().err
+    assert not out.exists() and not (tmp_path / "p.csv").exists()

@@ -155,13 +155,13 @@ def test_label_precision_executes_verified_labels_other_than_the_probes(monkeypa
 @pytest.mark.slow
 def test_a_dataset_from_before_verify_also_resumes_and_one_verified_with_another_hand_does_not(tmp_path):
     root = tmp_path / "data"
-    spec = dataset.DatasetSpec("train", 1, seed=6, max_objects=1)
+    spec = dataset.DatasetSpec("train", 1, seed=6, max_objects=1, verify_probes=1)
     manifest = dataset.generate(spec, root, command="test")
     older = manifest | {"spec": {k: v for k, v in manifest["spec"].items() if k != "verify_also"}}
     (root / dataset.MANIFEST).write_text(json.dumps(older))
     assert len(dataset.generate(replace(spec, scenes=2), root, command="test")["failed_scenes"]) == 0
     (root / dataset.MANIFEST).write_text(json.dumps(older))  # a field it lacks reads as its default, not as asked
-    for other in (replace(spec, scenes=3, verify_also=("parallel",)), replace(spec, scenes=3, verify_probes=1)):
+    for other in (replace(spec, scenes=3, verify_also=("parallel",)), replace(spec, scenes=3, verify_probes=2)):
         with pytest.raises(HarnessError, match="other settings"):
             dataset.generate(other, root)
 
@@ -182,3 +182,10 @@ def test_label_precision_executes_with_the_hand_it_is_told(monkeypatch):
     rows = label_precision.measure("train", scenes=2, per_scene=2, seed=1, execute_with="parallel")
     executed = int((rows["outcome"] != "not_convertible").sum())
     assert executed >= 1 and hands == ["parallel"] * executed
+
+
+def test_a_dataset_spec_with_a_hand_there_is_not_or_without_rehearsals_is_refused():
+    with pytest.raises(HarnessError, match="unknown gripper 'nope'"):
+        dataset._check_spec(dataset.DatasetSpec("train", 1, verify_probes=1, verify_also=("nope",)))
+    with pytest.raises(HarnessError, match="needs --verify"):
+        dataset._check_spec(dataset.DatasetSpec("train", 1, verify_also=("parallel",)))

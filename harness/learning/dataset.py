@@ -117,6 +117,9 @@ def _check_spec(spec: DatasetSpec) -> None:
                            f"fewer than --max-objects {spec.max_objects}")
     if spec.scenes < 1:
         raise HarnessError(f"--scenes must be at least 1, got {spec.scenes}")
+    from harness.learning.verification import check_hands
+
+    check_hands(spec.verify_probes, spec.verify_also)
 
 
 _JAWS: dict = {}

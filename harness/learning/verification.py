@@ -18,8 +18,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.contract import ImageGrasp, JawGeometry, Observation, surface_heights
+from harness.contract import HarnessError, ImageGrasp, JawGeometry, Observation, surface_heights
 from harness.learning.labelling import GraspLabels
+from harness.sim.grippers import make_gripper
 from harness.sim.world import World, twin_world
 from harness.trials.conversion import Conversion, ConversionSettings, image_to_world
 from harness.trials.rehearsal import Rehearsals
@@ -53,6 +54,14 @@ def probe_rows(labels: GraspLabels, rows: np.ndarray, probes: int) -> np.ndarray
     order = np.argsort(centred @ axis, kind="stable")
     picks = ((np.arange(probes) + 0.5) / probes * len(rows)).astype(int)
     return rows[order[np.unique(np.minimum(picks, len(rows) - 1))]]
+
+
+def check_hands(probes: int, also: tuple[str, ...]) -> None:
+    """Refuse, before any scene is built, further hands without rehearsals or a hand there is not."""
+    if also and not probes:
+        raise HarnessError("--verify-also needs --verify: it names further hands the verifying rehearsals run with")
+    for hand in also:
+        make_gripper(hand)  # an unknown name is refused with the hands there are
 
 
 def verify_labels(labels: GraspLabels, observation: Observation, segmentation: np.ndarray, world: World,
