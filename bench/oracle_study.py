@@ -128,6 +128,21 @@ def offline_choice(lines: list[dict], score: np.ndarray) -> float:
     return float(np.mean([ok for _, ok in best.values()]))
 
 
+def held_out_scores(lines: list[dict], terms: dict[str, np.ndarray], success: np.ndarray,
+                    features: tuple[str, ...], pools: list[np.ndarray] | None = None) -> np.ndarray:
+    """Each line's score from a fit without its (group, seed): every such fold held out in turn, within
+    each pool of lines (default: all of them, one pool) that is fitted apart."""
+    folds = np.array([f"{line['group']}-{line['seed']}" for line in lines])
+    held_out = np.zeros(len(lines))
+    for pool in pools if pools is not None else [np.ones(len(lines), bool)]:
+        for fold in sorted(set(folds[pool])):
+            train, test = pool & (folds != fold), pool & (folds == fold)
+            model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train],
+                                     features=features)
+            held_out[test] = model({name: values[test] for name, values in terms.items()})
+    return held_out
+
+
 def fit(out: Path, write: Path | None, command: str) -> dict:
     """Fit the success score to every logged rehearsal; check it with each (group, seed) held out in turn."""
     lines = read_lines(out)
@@ -135,12 +150,7 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
         raise SystemExit(f"no study lines under {out}: run the study first")
     terms = {name: np.array([line[name] for line in lines], float) for name in FEATURES}
     success = np.array([line["success"] for line in lines], bool)
-    folds = np.array([f"{line['group']}-{line['seed']}" for line in lines])
-    held_out = np.zeros(len(lines))
-    for fold in sorted(set(folds)):
-        train = folds != fold
-        model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train])
-        held_out[~train] = model({name: values[~train] for name, values in terms.items()})
+    held_out = held_out_scores(lines, terms, success, FEATURES)
     rank = -np.array([line["rank"] for line in lines], float)
     figures: dict = {"rehearsed": len(lines), "steps": len({line["step"] for line in lines}),
                      "outcomes": dict(Counter(line["outcome"] for line in lines).most_common())}
@@ -192,16 +202,9 @@ def compare(out: Path, variant: str) -> dict:
     features = (*FEATURES, *extra)
     terms = {**{name: np.array([line[name] for line in lines], float) for name in FEATURES}, **extra}
     success = np.array([line["success"] for line in lines], bool)
-    folds = np.array([f"{line['group']}-{line['seed']}" for line in lines])
     hands = np.array([line["gripper"] for line in lines])
-    pools = [hands == hand for hand in sorted(set(hands))] if variant == "per-hand" else [np.ones(len(lines), bool)]
-    held_out = np.zeros(len(lines))
-    for pool in pools:
-        for fold in sorted(set(folds[pool])):
-            train, test = pool & (folds != fold), pool & (folds == fold)
-            model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train],
-                                     features=features)
-            held_out[test] = model({name: values[test] for name, values in terms.items()})
+    pools = [hands == hand for hand in sorted(set(hands))] if variant == "per-hand" else None
+    held_out = held_out_scores(lines, terms, success, features, pools)
     top = np.array([line["rank"] for line in lines]) < OraclePolicy(score="geometric").rerank
     figures: dict[str, str | float] = {"variant": variant}
     for hand in sorted(set(hands)):
