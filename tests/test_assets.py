@@ -199,3 +199,24 @@ def test_adversarial_objects_are_deterministic_watertight_and_concave():
         np.testing.assert_array_equal(mesh.vertices, again.vertices)
         assert mesh.is_watertight
         assert mesh.convex_hull.volume > 1.02 * mesh.volume, f"{name} should have dents"
+
+
+def test_a_procedural_object_keeps_its_key_through_the_last_bits_another_cpu_computes(monkeypatch):
+    """numpy's SIMD paths round powers and norms differently from one CPU to the next: the key must not
+    follow those bits, or the shipped decompositions go stale on the user's machine. A real change of the
+    recipe (a tenth of a millimetre) still changes it."""
+    spec = assets.load_object_set("adversarial").objects[0]
+    original = assets.adversarial_mesh
+    key = assets.cache_key(spec, assets.DEFAULT_PARAMS)
+
+    def scaled(factor: float):
+        def mesh(name: str):
+            found = original(name)
+            found.vertices = found.vertices * factor
+            return found
+        return mesh
+
+    monkeypatch.setattr(assets, "adversarial_mesh", scaled(1 + 4e-16))
+    assert assets.cache_key(spec, assets.DEFAULT_PARAMS) == key
+    monkeypatch.setattr(assets, "adversarial_mesh", scaled(1.003))
+    assert assets.cache_key(spec, assets.DEFAULT_PARAMS) != key

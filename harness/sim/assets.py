@@ -166,7 +166,9 @@ def source_bytes(spec: ObjectSpec) -> bytes:
         return _ycb_path(ref).read_bytes()
     if kind == "procedural":
         mesh = adversarial_mesh(ref)
-        return mesh.vertices.tobytes() + mesh.faces.tobytes()
+        # Rounded to a micrometre: the recipe's last bits differ between CPUs (numpy's SIMD paths for powers
+        # and norms), and a key that followed them made the shipped decompositions stale on another machine.
+        return np.round(mesh.vertices, 6).tobytes() + mesh.faces.tobytes()
     path = Path(spec.source)
     if not path.is_file():
         raise AssetError(f"mesh file {path} for object {spec.name!r} does not exist")
