@@ -34,6 +34,19 @@ def _boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation
                        0.0)
 
 
+def _solid_boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation:
+    """As :func:`_boxes`, with each box's sides seen too: every pixel's ray stops at the first box it enters."""
+    v, u = np.mgrid[0:K.height, 0:K.width]
+    heights = np.zeros((K.height, K.width))
+    for z in np.arange(0.15, 0.0, -0.0005):  # down each ray: the first (highest) point inside a box
+        x, y = (u - K.cx) * (CAMERA_Z - z) / K.fx, -(v - K.cy) * (CAMERA_Z - z) / K.fy
+        for x0, x1, y0, y1, h in boxes:
+            inside = (heights == 0) & (z <= h) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            heights[inside] = z
+    return _boxes([]).__class__(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32),
+                                K, _boxes([]).camera_pose, 0.0)
+
+
 def _side_finger(across: tuple[float, float], along: tuple[float, float], z: float) -> HandPart:
     """A part hanging ``z`` from the TCP over a jaw-frame rectangle, the same at every opening."""
     xs, ys = np.meshgrid(np.arange(*along, 0.0015), np.arange(*across, 0.0015), indexing="ij")
@@ -58,6 +71,24 @@ def test_a_neighbour_that_only_a_side_finger_lands_on_is_refused_naming_it():
     # Mirrored (the arrow the other way), the side finger is over the other side of the jaw line: free.
     mirrored = image_to_world(dataclasses.replace(grasp, theta=np.pi), observation, jaws, floor_z=0.0)
     assert mirrored.ok, mirrored.reason
+
+
+def test_a_part_over_a_tall_top_off_the_image_centre_is_found_where_the_top_really_is():
+    # 12 cm off the optical axis, a 10 cm wall's top lies farther out in the image than the grasp's depth
+    # scale puts the cells of finger 3 (45-75 mm right of the arrow, world -y): where that scale reads,
+    # the image shows the wall's inner face, low down. The cells are looked for where they are.
+    jaws = JawGeometry(d1=0.02, d2=0.06, jaw_thickness=0.02, max_opening=0.12, reach_below_tcp=0.015,
+                       palm_clearance=0.04, parts=(_side_finger((-0.075, -0.045), (-0.055, -0.005), -0.005),))
+    target = (-0.02, 0.02, -0.14, -0.10, 0.05)
+    grasp = ImageGrasp(u=K.cx, v=K.cy + 0.12 * K.fy / (CAMERA_Z - 0.05), theta=0.0,
+                       width_px=0.04 * K.fx / (CAMERA_Z - 0.05))
+    assert image_to_world(grasp, _solid_boxes([target]), jaws, floor_z=0.0).ok
+    over = image_to_world(grasp, _solid_boxes([target, (-0.1, 0.1, -0.3, -0.19, 0.10)]), jaws, floor_z=0.0)
+    assert not over.ok and "finger 3 would come down on something first" in over.reason
+    # Found at the wall's top: above the highest TCP at which the pads still reach below the grasp point.
+    assert over.heights["lowest_tcp_finger_3"] > 0.05 - 0.005 + 0.015 + 0.003
+    beside = image_to_world(grasp, _solid_boxes([target, (-0.1, 0.1, -0.3, -0.205, 0.10)]), jaws, floor_z=0.0)
+    assert beside.ok, beside.reason  # a centimetre farther out, the finger passes it
 
 
 @pytest.mark.slow

@@ -69,11 +69,14 @@ class HandPart:
     """(openings, cells, 3): jaw-frame x, y of each cell's centre and the part's lowest z over it
     (NaN for padding where an opening has fewer cells)."""
 
+    def rows_at(self, opening: float) -> tuple[int, int]:
+        """The two tabulated gaps around a pad gap (the same one twice at either end)."""
+        upper = int(np.clip(np.searchsorted(self.openings, opening), 0, len(self.openings) - 1))
+        return max(upper - 1, 0), upper
+
     def at(self, opening: float) -> np.ndarray:
         """Cells at a pad gap: the union of the two tabulated gaps around it, so never fewer."""
-        upper = int(np.clip(np.searchsorted(self.openings, opening), 0, len(self.openings) - 1))
-        lower = max(upper - 1, 0)
-        cells = self.cells[[lower, upper]].reshape(-1, 3)
+        cells = self.cells[list(self.rows_at(opening))].reshape(-1, 3)
         return cells[np.isfinite(cells[:, 2])]
 
 

@@ -11,6 +11,7 @@ toward the d1 jaw (the three-fingered hand's single finger).
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from harness.contract import (
+    HandPart,
     ImageGrasp,
     JawGeometry,
     Observation,
@@ -25,6 +27,7 @@ from harness.contract import (
     pixel_to_camera_point,
     surface_heights,
     transform_points,
+    world_to_pixel,
 )
 
 
@@ -79,18 +82,68 @@ def _footprint_top(observation: Observation, heights: np.ndarray, centre: np.nda
     return float(np.nanmax(heights[rows, cols]))
 
 
-def _part_lowest_tcp(cells: np.ndarray, heights: np.ndarray, centre: np.ndarray, axis: np.ndarray, left: np.ndarray,
-                     metres_per_px: float) -> float:
-    """Lowest TCP height at which no cell of a hand part is below the surface under it (inf off the image)."""
+def _coarse_cells_at(part: HandPart, opening: float) -> np.ndarray:
+    """A part's cells at a pad gap on the :data:`PART_CELL_M` grid (the union of its two tabulated gaps)."""
+    return np.vstack([_coarse_row(part, row) for row in sorted(set(part.rows_at(opening)))])
+
+
+@functools.lru_cache(maxsize=128)
+def _coarse_row(part: HandPart, row: int) -> np.ndarray:
+    """One tabulated gap's cells on the grid; kept for the hands in use (about 60 rows a hand)."""
+    cells = part.cells[row]
+    return _coarse_cells(cells[np.isfinite(cells[:, 2])], PART_CELL_M)
+
+
+def _coarse_cells(cells: np.ndarray, size: float) -> np.ndarray:
+    """A part's cells merged onto a coarser grid, each keeping the lowest point under it."""
+    keys = np.floor(cells[:, :2] / size).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    low = np.full(len(first), np.inf)
+    np.minimum.at(low, inverse.ravel(), cells[:, 2])
+    return np.column_stack([(keys[first] + 0.5) * size, low])
+
+
+def _part_lowest_tcp(cells: np.ndarray, observation: Observation, heights: np.ndarray, centre: np.ndarray,
+                     yaw: float, tcp_range: tuple[float, float], step: float) -> float:
+    """Lowest TCP height in ``tcp_range`` at which no cell of a hand part is below a surface (the upper
+    end and a step if even that is not free, -inf if the lowest is).
+
+    Each cell is looked for where it really is: the world point under the cell at each TCP height in
+    the range is projected into the image, and it is taken as occupied where the surface seen along
+    that ray is at or above it (something there, or something over it that hides it). Scaling the
+    cell's offset by the grasp's own depth instead puts a tall thing's top where it is not: seen from
+    above the bin's centre, such a top lies farther out in the image (an 8 cm wall's, at the bin's edge,
+    by about 20 pixels), and the parallel jaw's frozen finger 3 came down on walls the image showed clear.
+    """
     if not len(cells):
         return -math.inf
-    points = centre + (np.outer(cells[:, 0], axis) + np.outer(cells[:, 1], left)) / metres_per_px
-    cols, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
-    height, width = heights.shape
-    if not ((cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)).all():
-        return math.inf
-    clearance = heights[rows, cols] - cells[:, 2]
-    return float(np.nanmax(clearance)) if np.isfinite(clearance).any() else -math.inf
+    low, high = tcp_range
+    levels = low + step * np.arange(max(1, math.ceil((high - low) / step)) + 1)  # TCP heights, ascending
+    along, left = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
+    xy = centre + cells[:, :2] @ np.stack([along, left])
+    z = cells[:, 2][:, None] + levels[None, :]  # (cells, levels): where each cell's lowest point would be
+    points = np.concatenate([np.broadcast_to(xy[:, None, :], (*z.shape, 2)), z[..., None]], -1)
+    pixels = np.rint(world_to_pixel(points, observation.intrinsics, observation.camera_pose)).astype(int)
+    rows, cols = heights.shape
+    inside = (pixels[..., 0] >= 0) & (pixels[..., 0] < cols) & (pixels[..., 1] >= 0) & (pixels[..., 1] < rows)
+    seen = heights[np.clip(pixels[..., 1], 0, rows - 1), np.clip(pixels[..., 0], 0, cols - 1)]
+    occupied = ~inside | (seen >= z - 1e-4)  # off the image: unknown, so taken as occupied
+    if not occupied.any():
+        return -math.inf
+    # The highest occupied level of each cell; the surface is at most the height seen there, and lies
+    # below the next level (which is free, or not the highest).
+    top = np.where(occupied, np.arange(len(levels))[None, :], -1).max(axis=1)
+    hit = top >= 0
+    k = top[hit]
+    above = np.where(k + 1 < len(levels), levels[np.minimum(k + 1, len(levels) - 1)], high + step)
+    surface_tcp = np.minimum(np.where(inside[hit, k], seen[hit, k] - cells[hit, 2], np.inf), above)
+    return float(surface_tcp.max())
+
+
+PART_CELL_M = 0.003
+"""The grid a hand part's cells are merged onto for its check (the hands tabulate them at 1.5 mm)."""
+PART_LEVEL_STEP_M = 0.006
+"""TCP heights a hand part is looked for at: a flat top is found exactly, a slope within a step."""
 
 
 def eq11_screen(grasps: list[ImageGrasp], observation: Observation, floor_z: float,
@@ -222,13 +275,14 @@ def image_to_world(
         under_hand = _footprint_top(observation, heights, np.array([grasp.u, grasp.v]), axis, opening_px, d2_px)
         record["under_hand_top"] = under_hand - floor_z
         tcp_z = max(tcp_z, under_hand + settings.floor_margin_m - jaws.palm_clearance)
-    # The rest of the hand below the palm must also stay above what is under each of its cells.
+    # The rest of the hand below the palm must also stay above what is under each of its cells, between
+    # the lowest TCP the floor allows and the highest at which the pads still reach below the grasp point.
     opening = min(width + jaws.opening_margin, jaws.max_opening)
     stopped_by = ""
-    left = np.array([axis[1], -axis[0]])  # the arrow's left in the image of a camera looking down
+    tcp_range = (lowest - settings.floor_margin_m, float(point[2]) - settings.jaw_clearance_m + jaws.reach_below_tcp)
     for part in jaws.parts:
-        lowest_tcp = _part_lowest_tcp(part.at(opening), heights, np.array([grasp.u, grasp.v]), axis, left,
-                                      metres_per_px) + settings.floor_margin_m
+        lowest_tcp = _part_lowest_tcp(_coarse_cells_at(part, opening), observation, heights, centre[:2], yaw, tcp_range,
+                                      PART_LEVEL_STEP_M) + settings.floor_margin_m
         record[f"lowest_tcp_{part.name.replace(' ', '_')}"] = lowest_tcp - floor_z
         if lowest_tcp > tcp_z:
             tcp_z, stopped_by = lowest_tcp, part.name
