@@ -12,7 +12,8 @@ not repeated unchanged. Of the candidates the harness's image-to-world conversio
 and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
 success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
 rules cannot (a small light object is pushed where a heavy one is held); ``score="geometric"``, and
-every step with a target named, keep the cost's order alone.
+every step with a target named, keep the cost's order alone. A candidate like one that was just
+blocked here (the truth's ``blocked``: nothing has moved since) goes to the back.
 """
 
 from __future__ import annotations
@@ -270,6 +271,21 @@ def _read(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.where(inside, image[np.clip(iv, 0, height - 1), np.clip(iu, 0, width - 1)], 0.0)
 
 
+BLOCKED_COST = 100.0
+"""Added to a candidate like one just blocked here: tried only when nothing else converts."""
+
+
+def near_blocked(found: Candidates, blocked: tuple[ImageGrasp, ...], radius_px: float = 10.0,
+                 angle_deg: float = 25.0) -> np.ndarray:
+    """Candidates within ``radius_px`` of a grasp blocked in this scene as it stands and within
+    ``angle_deg`` of its arrow: the same hand, coming down on the same thing."""
+    near = np.zeros(len(found), bool)
+    for grasp in blocked:
+        turn = np.abs((found.theta - grasp.theta + math.pi) % (2 * math.pi) - math.pi)
+        near |= (np.hypot(found.u - grasp.u, found.v - grasp.v) <= radius_px) & (turn <= math.radians(angle_deg))
+    return near
+
+
 def _load_score(score: str) -> SuccessScore | None:
     """``learned``: the shipped success score; ``geometric``: none; else a score file's path."""
     if score == "geometric":
@@ -319,6 +335,7 @@ class OraclePolicy(Policy):
             raise PolicyError("the oracle needs ground truth; the harness passes it to policies that declare "
                               "needs_ground_truth")
         found = ground_truth_candidates(observation, jaws, ground_truth, self.space)
+        found.cost[near_blocked(found, ground_truth.blocked)] += BLOCKED_COST
         return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
     def screened(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:

@@ -93,6 +93,25 @@ def test_ties_are_broken_by_the_steps_generator():
     assert len(firsts) > 1  # a square box: many near-equal grasps, not one repeated unchanged
 
 
+def test_a_grasp_just_blocked_here_is_not_repeated_nor_one_like_it():
+    from dataclasses import replace
+
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05)])
+    oracle = OraclePolicy(score="geometric")
+    oracle.reset(np.random.default_rng(0))
+    first = oracle.plan(observation, JAWS, truth)[0]
+    oracle.reset(np.random.default_rng(0))
+    second = oracle.plan(observation, JAWS, replace(truth, blocked=(first,)))[0]
+    turn = abs((second.theta - first.theta + math.pi) % (2 * math.pi) - math.pi)
+    assert math.hypot(second.u - first.u, second.v - first.v) > 10 or turn > math.radians(25)
+    # Blocked elsewhere (another spot, or the arrow the other way), the first choice stands.
+    elsewhere = replace(first, u=first.u + 40)
+    flipped = replace(first, theta=(first.theta + math.pi) % (2 * math.pi))
+    for other in (elsewhere, flipped):
+        oracle.reset(np.random.default_rng(0))
+        assert oracle.plan(observation, JAWS, replace(truth, blocked=(other,)))[0] == first
+
+
 class _Physics:
     """A fake harness: which candidates convert and how their rehearsals go."""
 

@@ -119,6 +119,29 @@ def test_a_double_grasp_sends_exactly_one_object_to_the_receptacle(tmp_path, mon
 
 
 @pytest.mark.slow
+def test_the_grasps_blocked_since_anything_moved_reach_the_next_step_and_survive_a_resume(tmp_path, monkeypatch):
+    from harness.contract import ImageGrasp
+
+    seen: list[tuple] = []
+    outcomes = iter(["blocked", "blocked", "pushed", "blocked", "blocked", "blocked"])
+
+    def scripted(executor, camera, policy, **kwargs):
+        seen.append(tuple(grasp.u for grasp in kwargs["blocked"]))
+        step = len(seen)
+        return TrialResult(next(outcomes), candidate=ImageGrasp(float(step), 2.0, 0.5, 30.0, confidence=0.9))
+
+    monkeypatch.setattr(runner, "run_trial", scripted)
+    spec = _specs("single", overrides={"successes_per_object": "1", "objects_used": "1", "max_attempts": "4"})[0]
+    first = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
+    first.run()
+    # A push moves things: the list starts again after it.
+    assert seen == [(), (1.0,), (1.0, 2.0), ()]
+    assert [(g.u, g.confidence) for g in first.blocked] == [(4.0, 1.0)]
+    resumed = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
+    assert resumed._load() and resumed.blocked == first.blocked
+
+
+@pytest.mark.slow
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
     specs = _specs("smoke", grippers=("three-finger", "parallel"))
     run_campaign(specs, tmp_path / "one", workers=1, show_progress=False)

@@ -97,6 +97,9 @@ class GroundTruth:
     """``rehearse(candidate, stop_early=True)``: run the candidate's attempt in a copy of the current
     physics state and say how it went (stopping at the first sign of failure unless told not to); the
     real scene is untouched. The harness's code, handed to privileged policies only."""
+    blocked: tuple[ImageGrasp, ...] = ()
+    """The grasps of the attempts just before this one that were blocked on the way down, since anything
+    last moved: the scene is as it was when they failed, so choosing one again repeats the failure."""
 
 
 @dataclass(frozen=True)

@@ -95,9 +95,9 @@ def screen_for(convert: Callable[[ImageGrasp], Conversion],
 
 def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Observation, target: int | None,
                      segmentation: np.ndarray, screen: Callable[[Sequence[ImageGrasp]], np.ndarray],
-                     rehearsals: Rehearsals) -> GroundTruth:
+                     rehearsals: Rehearsals, blocked: Sequence[ImageGrasp] = ()) -> GroundTruth:
     """The scene's ground truth with the view's segmentation and noise-free heights (indexed as the
-    truth's objects are), the conversion and rehearsals."""
+    truth's objects are), the conversion, rehearsals and the grasps just blocked here."""
     scene = executor.scene
     truth = scene.ground_truth(target)
     listed = sorted(scene.active)
@@ -105,4 +105,4 @@ def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Ob
     lookup[listed] = np.arange(len(listed))
     clean = replace(observation, depth=camera.depth(clean=True))
     return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean), screen=screen,
-                   rehearse=rehearsals)
+                   rehearse=rehearsals, blocked=tuple(blocked))

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from harness.contract import HarnessError, Policy, SceneError
+from harness.contract import HarnessError, ImageGrasp, Policy, SceneError
 from harness.files import atomic_write
 from harness.seeding import DEPTH_NOISE, POLICY, stream
 from harness.sim import assets
@@ -163,6 +163,8 @@ class SetRunner:
         self.executor = self.world.executor
         self.names = [s.name for s in self.specs]
         self.workspace = _Workspace(self.scene, self.rng)
+        self.blocked: list[ImageGrasp] = []
+        """The grasps blocked since anything last moved (a blocked hand stops before it moves anything)."""
         self.rules = rules_for(self.protocol)(self.protocol, self.names, self.rng)
 
     # ------------------------------------------------------------ checkpoint
@@ -173,7 +175,8 @@ class SetRunner:
         state = self.scene.save_state()
         self.scene.restore_state(state)
         meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
-                "active": sorted(self.scene.active), "pending_row": pending_row}
+                "active": sorted(self.scene.active), "pending_row": pending_row,
+                "blocked": [[grasp.u, grasp.v, grasp.theta, grasp.width_px] for grasp in self.blocked]}
         buffer = io.BytesIO()
         np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
         _atomic_write(self.state_path, buffer.getvalue())
@@ -187,6 +190,7 @@ class SetRunner:
         self.rules.state = Counters(**meta["counters"])
         self.rng.bit_generator.state = meta["rng"]
         self.scene.active = set(meta["active"])
+        self.blocked = [ImageGrasp(*fields) for fields in meta.get("blocked", [])]  # older checkpoints: none
         written = self._rows_written()
         if meta["pending_row"] is not None and written < self.counters.attempt:
             self._append(meta["pending_row"])
@@ -241,8 +245,15 @@ class SetRunner:
         result = run_trial(self.executor, self.camera, self.policy, target=target,
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
-                           require_target=protocol.require_target, depth_rng=self._depth_rng())
+                           require_target=protocol.require_target, depth_rng=self._depth_rng(),
+                           blocked=self.blocked)
         verdict = self.rules.settle(result, self.workspace)
+        grasp = result.candidate
+        if result.outcome == "blocked" and not verdict.replaced and grasp is not None:
+            # Kept as a checkpoint keeps it, so that a resumed run sees the same.
+            self.blocked.append(ImageGrasp(float(grasp.u), float(grasp.v), float(grasp.theta), float(grasp.width_px)))
+        else:
+            self.blocked = []
         self._snapshot(result, verdict.credited is not None)
         return self._row(result, verdict)
 

@@ -121,11 +121,13 @@ def time_limit(seconds: float):
 def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target: int | None = None,
               confidence_threshold: float = 0.5, settings: ConversionSettings = ConversionSettings(),
               hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
-              require_target: bool = True, depth_rng: np.random.Generator | None = None) -> TrialResult:
+              require_target: bool = True, depth_rng: np.random.Generator | None = None,
+              blocked: Sequence[ImageGrasp] = ()) -> TrialResult:
     """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
     see a black image and the attempt skips a render). ``depth_rng`` draws the depth noise of this
     step, if the camera has a noise model. ``target`` (an object index) is what an oracle is told to
-    grasp; the attempt is judged against the object under the chosen grasp pixel."""
+    grasp; the attempt is judged against the object under the chosen grasp pixel. ``blocked``: the
+    grasps blocked here since anything last moved (privileged policies see them in the truth)."""
     scene = executor.scene
     observation = camera.observe(rgb="rgb" in policy.inputs or policy.needs_ground_truth if rgb is None else rgb,
                                  rng=depth_rng)
@@ -150,7 +152,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         segmentation = camera.segmentation()
         rehearsals = Rehearsals(executor, convert, segmentation, require_target)
         truth = privileged_truth(executor, camera, observation, target, segmentation, screen_for(convert, eq11),
-                                 rehearsals)
+                                 rehearsals, blocked)
     start = time.perf_counter()
     try:
         with time_limit(timeout_s):
