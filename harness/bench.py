@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -507,10 +506,9 @@ def run(out: Path, parts: tuple[str, ...] = ("scene", "grasp"), baseline: str | 
     """``attempts`` and ``fidelity`` measure this checkout against ``baseline`` (a git revision) in the same run."""
     import pandas as pd
 
-    from harness.trials.results import git_commit
+    from harness.trials.results import git_commit, machine
 
-    figures: dict = {"machine": {"platform": platform.platform(), "processor": platform.processor(),
-                                 "cpus": os.cpu_count()}, "git_commit": git_commit()}
+    figures: dict = {"machine": machine(), "git_commit": git_commit()}
     if "fidelity" in parts:  # two processes, a core each
         if baseline is None:
             raise ValueError("--parts fidelity compares against a revision: give --baseline REV")

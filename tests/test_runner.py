@@ -228,6 +228,17 @@ def test_the_manifest_records_the_command_as_typed():
         "python", "-m", "harness", "run", "--protocol", "smoke"]
 
 
+def test_the_manifest_records_the_cpu_and_the_releases_that_change_the_numbers():
+    import mujoco
+    import numpy as np
+
+    from harness.trials.results import machine
+
+    found = machine()
+    assert found["packages"]["mujoco"] == mujoco.__version__ and found["packages"]["numpy"] == np.__version__
+    assert found["cpu_model"] and found["cpus"] >= 1
+
+
 def test_the_progress_total_expects_the_owed_successes_at_the_rate_seen():
     from harness.trials import protocols
     from harness.trials.campaign import estimated_total

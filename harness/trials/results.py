@@ -6,6 +6,7 @@ rebuilds the same tables that a run printed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -118,6 +119,28 @@ def git_commit() -> str:
         return "unknown"
 
 
+RECORDED_PACKAGES = ("mujoco", "dm-control", "numpy", "scipy", "trimesh", "coacd", "torch")
+"""Their releases change the physics and the numbers' last bits: a run records the ones it ran on."""
+
+
+def machine() -> dict:
+    """What a run ran on: the same commit gave other counts on another CPU model or MuJoCo release."""
+    from importlib import metadata
+
+    model = platform.processor()
+    with contextlib.suppress(OSError, StopIteration):  # Linux names the model; elsewhere platform's word
+        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                     if line.startswith("model name"))
+    versions: dict[str, str | None] = {}
+    for name in RECORDED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return {"platform": platform.platform(), "python": sys.version.split()[0], "cpus": os.cpu_count(),
+            "cpu_model": model, "packages": versions}
+
+
 def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int], policy: str,
              provenance: Provenance, command: list[str], notes: list[str] | None = None,
              privileged: bool = False) -> dict:
@@ -137,7 +160,7 @@ def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int
         "protocols": {name: {"file": str(p.source), "sha256": p.sha256, "text": p.text,
                              "effective": {k: v for k, v in p.__dict__.items() if k not in ("text", "source")}}
                       for name, p in protocols.items()},
-        "machine": {"platform": platform.platform(), "python": sys.version.split()[0], "cpus": os.cpu_count()},
+        "machine": machine(),
     }
 
 
