@@ -105,8 +105,8 @@ def _coarse_cells(cells: np.ndarray, size: float) -> np.ndarray:
 
 def _part_lowest_tcp(cells: np.ndarray, observation: Observation, heights: np.ndarray, centre: np.ndarray,
                      yaw: float, tcp_range: tuple[float, float], step: float) -> float:
-    """Lowest TCP height in ``tcp_range`` at which no cell of a hand part is below a surface (the upper
-    end and a step if even that is not free, -inf if the lowest is).
+    """Lowest TCP height in ``tcp_range`` at which no cell of a hand part is below a surface: -inf where
+    every height in the range is free, the range's upper end plus a step where even that one is not.
 
     Each cell is looked for where it really is: the world point under the cell at each TCP height in
     the range is projected into the image, and it is taken as occupied where the surface seen along
