@@ -19,6 +19,15 @@ K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
 CAMERA_Z = 0.8
 
 
+def _seen(heights: np.ndarray) -> Observation:
+    """The observation of a camera at CAMERA_Z looking straight down at these world heights."""
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = [0.0, 0.0, CAMERA_Z]
+    return Observation(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32), K, pose,
+                       0.0)
+
+
 def _boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation:
     """A floor at z = 0 with boxes (x0, x1, y0, y1, height), seen straight down from CAMERA_Z."""
     heights = np.zeros((K.height, K.width))
@@ -27,11 +36,7 @@ def _boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation
         x, y = (u - K.cx) * (CAMERA_Z - h) / K.fx, -(v - K.cy) * (CAMERA_Z - h) / K.fy
         inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
         heights[inside] = np.maximum(heights[inside], h)
-    pose = np.eye(4)
-    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
-    pose[:3, 3] = [0.0, 0.0, CAMERA_Z]
-    return Observation(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32), K, pose,
-                       0.0)
+    return _seen(heights)
 
 
 def _solid_boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation:
@@ -43,8 +48,7 @@ def _solid_boxes(boxes: list[tuple[float, float, float, float, float]]) -> Obser
         for x0, x1, y0, y1, h in boxes:
             inside = (heights == 0) & (z <= h) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
             heights[inside] = z
-    return _boxes([]).__class__(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32),
-                                K, _boxes([]).camera_pose, 0.0)
+    return _seen(heights)
 
 
 def _side_finger(across: tuple[float, float], along: tuple[float, float], z: float) -> HandPart:
