@@ -1,4 +1,4 @@
-"""The hand below the palm besides the pads (knuckles, the parallel jaw's frozen finger 3) is checked."""
+"""The hand below the palm is checked where it is: the pads, the knuckles, the parallel jaw's frozen finger 3."""
 
 from __future__ import annotations
 
@@ -19,24 +19,24 @@ K = CameraIntrinsics(width=200, height=160, fx=200.0, fy=200.0)
 CAMERA_Z = 0.8
 
 
-def _seen(heights: np.ndarray) -> Observation:
+def _seen(heights: np.ndarray, k: CameraIntrinsics = K) -> Observation:
     """The observation of a camera at CAMERA_Z looking straight down at these world heights."""
     pose = np.eye(4)
     pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
     pose[:3, 3] = [0.0, 0.0, CAMERA_Z]
-    return Observation(np.zeros((K.height, K.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32), K, pose,
+    return Observation(np.zeros((k.height, k.width, 3), np.uint8), (CAMERA_Z - heights).astype(np.float32), k, pose,
                        0.0)
 
 
-def _boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation:
+def _boxes(boxes: list[tuple[float, float, float, float, float]], k: CameraIntrinsics = K) -> Observation:
     """A floor at z = 0 with boxes (x0, x1, y0, y1, height), seen straight down from CAMERA_Z."""
-    heights = np.zeros((K.height, K.width))
-    v, u = np.mgrid[0:K.height, 0:K.width]
+    heights = np.zeros((k.height, k.width))
+    v, u = np.mgrid[0:k.height, 0:k.width]
     for x0, x1, y0, y1, h in boxes:
-        x, y = (u - K.cx) * (CAMERA_Z - h) / K.fx, -(v - K.cy) * (CAMERA_Z - h) / K.fy
+        x, y = (u - k.cx) * (CAMERA_Z - h) / k.fx, -(v - k.cy) * (CAMERA_Z - h) / k.fy
         inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
         heights[inside] = np.maximum(heights[inside], h)
-    return _seen(heights)
+    return _seen(heights, k)
 
 
 def _solid_boxes(boxes: list[tuple[float, float, float, float, float]]) -> Observation:
@@ -114,6 +114,38 @@ def test_the_parts_are_measured_from_the_compiled_hands():
         # Frozen finger 3 hangs to the right of the jaw line, reaching 20 mm past the d2 footprint, and below the TCP.
         assert cells[:, 1].max() < -0.02 and cells[:, 1].min() < -parallel.d2 / 2 - 0.02
         assert cells[:, 2].min() < 0.0
+
+
+@pytest.mark.slow
+def test_the_single_pad_is_checked_where_it_is_beside_its_footprint():
+    # The KG-3's single pad does not sit on the jaw line: at a 66 mm gap it spans 13.5 mm to the right
+    # of the arrow (world -y) and 9 mm to its left, so a neighbour 11.5-13.8 mm to the right, outside
+    # the d1 footprint (10.5 mm either side), is under the pad. Seen at 0.5 mm a pixel.
+    fine = CameraIntrinsics(width=400, height=400, fx=1500.0, fy=1500.0)
+    gripper = make_gripper("three-finger")
+    Scene([], gripper=gripper)
+    jaws = gripper.jaws()
+    target = (-0.02, 0.02, -0.02, 0.02, 0.05)
+    grasp = ImageGrasp(u=fine.cx, v=fine.cy, theta=0.0, width_px=0.046 * fine.fx / (CAMERA_Z - 0.05))
+    beside = _boxes([target, (0.030, 0.036, -0.0138, -0.0115, 0.05)], fine)
+    assert image_to_world(grasp, beside, dataclasses.replace(jaws, parts=()), floor_z=0.0).ok  # the footprints pass it
+    checked = image_to_world(grasp, beside, jaws, floor_z=0.0)
+    assert not checked.ok and "finger 1 would come down on something first" in checked.reason
+    farther = _boxes([target, (0.030, 0.036, -0.0188, -0.0165, 0.05)], fine)
+    assert image_to_world(grasp, farther, jaws, floor_z=0.0).ok  # 5 mm farther out, the pad misses it
+
+
+@pytest.mark.slow
+def test_each_holding_pad_is_in_its_fingers_cells_as_low_as_the_pads_reach():
+    for name in ("parallel", "three-finger"):
+        gripper = make_gripper(name)
+        Scene([], gripper=gripper)
+        jaws = gripper.jaws()
+        parts = {part.name: part for part in jaws.parts}
+        for finger in gripper.pad_fingers:
+            for opening in (0.03, 0.06, 0.09):
+                lowest = parts[f"finger {finger}"].at(opening)[:, 2].min()
+                assert lowest == pytest.approx(-gripper.reach_below_tcp(opening), abs=0.002), (name, finger, opening)
 
 
 def _object(name: str) -> assets.ObjectAsset:

@@ -56,9 +56,11 @@ class HandPart:
 
     Cells of a grid in the jaw frame (x along the arrow toward the d1 jaw, y to its left, origin at
     the TCP), each with the height of the part's lowest point over it relative to the TCP, tabulated
-    against the pad gap because the fingers move with it. The pads that hold objects are checked by
-    the jaw footprints; these are the rest (knuckles, a frozen finger), which eq. 11 and the d1/d2
-    footprints do not see (``KinovaParallel``'s frozen finger 3 hangs 45-77 mm beside the jaw line).
+    against the pad gap because the fingers move with it. Each finger's part is all of it below the
+    palm: its pad (held or frozen) and its knuckle. The d1/d2 footprints are rectangles on the jaw
+    line, and the hand is not all there: the knuckles hang outside them, ``KinovaParallel``'s frozen
+    finger 3 hangs 45-77 mm beside the line, and the holding pads sit up to 11 mm off it and lean in
+    below the pad gap.
     """
 
     name: str
@@ -95,7 +97,7 @@ class JawGeometry:
     opening_margin: float = 0.02
     """Pre-grasp gap beyond the grasp width."""
     parts: tuple[HandPart, ...] = ()
-    """Every other part of the hand that reaches below the palm, measured from the compiled model."""
+    """Every part of the hand that reaches below the palm (pads included), measured from the compiled model."""
     hand: str = ""
     """The gripper's name (``three-finger``, ``parallel``): a policy may keep settings per hand."""
 

@@ -213,7 +213,7 @@ class Gripper(abc.ABC):
     """Height of the palm's lowest point above the TCP, metres."""
 
     def hand_parts(self) -> tuple[HandPart, ...]:
-        """Parts below the palm besides the holding pads, measured from the compiled model (after :meth:`bind`)."""
+        """The hand below the palm, part by part, measured from the compiled model (after :meth:`bind`)."""
         return ()
 
     def jaws(self) -> JawGeometry:
@@ -416,14 +416,19 @@ class KinovaKG3(Gripper):
         self._measure_openings(model)
 
     def _part_surfaces(self, model: mujoco.MjModel) -> dict[int, list[tuple[int, np.ndarray]]]:
-        """Surface samples of each finger's colliding geoms other than the holding pads (knuckles, a frozen pad)."""
-        holding = set(self.pad_geoms.tolist())
+        """Surface samples of each finger's colliding geoms: its pad, held or frozen, and its knuckle.
+
+        The holding pads belong here too. The jaw footprints place a d1 x thickness rectangle on the jaw
+        line, but the pads are not there: the KG-3's single pad sits 0.5-4 mm to the right of that line
+        and the parallel jaw's 3-11 mm (the fingers' arcs are not parallel to it), and a pad leans in at
+        its lower edge up to 4 mm past the pad gap. A pad came down on a Duplo brick 3.4 mm beside its
+        footprint, in a state where the next candidates were free.
+        """
         parts: dict[int, list[tuple[int, np.ndarray]]] = {}
         for finger in (1, 2, 3):
             bodies = {model.body(f"{self._hand_prefix}{name}_{finger}").id for name in ("b_finger", "b_finger_tip")}
             parts[finger] = [(int(g), _surface_samples(model, int(g), self.part_cell)) for g in self.geom_ids
-                             if model.geom_bodyid[g] in bodies and int(g) not in holding
-                             and (model.geom_contype[g] or model.geom_conaffinity[g])]
+                             if model.geom_bodyid[g] in bodies and (model.geom_contype[g] or model.geom_conaffinity[g])]
         return parts
 
     def _measure_jaw_axis(self, model: mujoco.MjModel) -> float:
@@ -503,8 +508,8 @@ class KinovaKG3(Gripper):
         return lowest
 
     def hand_parts(self) -> tuple[HandPart, ...]:
-        """Each finger's knuckle (and a frozen finger's pad) as the descending hand presents it, where it
-        reaches below the palm: the jaw footprints cover only the holding pads."""
+        """Each finger (its pad and knuckle) as the descending hand presents it, where it reaches below the
+        palm: the jaw footprints are rectangles on the jaw line, and the fingers are not all there."""
         order = np.argsort(self._gaps)
         parts = []
         for finger, cells in self._undersides.items():

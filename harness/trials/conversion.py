@@ -275,8 +275,9 @@ def image_to_world(
         under_hand = _footprint_top(observation, heights, np.array([grasp.u, grasp.v]), axis, opening_px, d2_px)
         record["under_hand_top"] = under_hand - floor_z
         tcp_z = max(tcp_z, under_hand + settings.floor_margin_m - jaws.palm_clearance)
-    # The rest of the hand below the palm must also stay above what is under each of its cells, between
-    # the lowest TCP the floor allows and the highest at which the pads still reach below the grasp point.
+    # The hand below the palm (pads and knuckles, where they really are) must also stay above what is under
+    # each of its cells, between the lowest TCP the floor allows and the highest at which the pads still
+    # reach below the grasp point.
     opening = min(width + jaws.opening_margin, jaws.max_opening)
     stopped_by = ""
     tcp_range = (lowest - settings.floor_margin_m, float(point[2]) - settings.jaw_clearance_m + jaws.reach_below_tcp)
