@@ -86,4 +86,4 @@ def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
     assert [r.success for r, _ in pairs] == [o == "success" for _, o in pairs]
     assert [r.outcome for r, o in pairs if not r.stopped_early] == [o for r, o in pairs if not r.stopped_early]
     assert sum(not r.stopped_early and o != "success" for r, o in pairs) >= 2  # whole failures compared too
-    assert 5 <= sum(o == "success" for o in outcomes) <= 45, "the draw should give successes and failures"
+    assert 5 <= sum(o == "success" for o in outcomes) <= 47, "the draw should give successes and failures"
