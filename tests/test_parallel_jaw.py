@@ -128,24 +128,27 @@ def test_the_single_pad_is_checked_where_it_is_beside_its_footprint():
     target = (-0.02, 0.02, -0.02, 0.02, 0.05)
     grasp = ImageGrasp(u=fine.cx, v=fine.cy, theta=0.0, width_px=0.046 * fine.fx / (CAMERA_Z - 0.05))
     beside = _boxes([target, (0.030, 0.036, -0.0138, -0.0115, 0.05)], fine)
-    assert image_to_world(grasp, beside, dataclasses.replace(jaws, parts=()), floor_z=0.0).ok  # the footprints pass it
+    assert image_to_world(grasp, beside, dataclasses.replace(jaws, pads=()), floor_z=0.0).ok  # the footprints pass it
     checked = image_to_world(grasp, beside, jaws, floor_z=0.0)
-    assert not checked.ok and "finger 1 would come down on something first" in checked.reason
+    assert not checked.ok and checked.reason == "a jaw's footprint or pad is blocked at the grasp point's height"
+    assert checked.heights["pads_lowest_tcp"] > 0.05 + 0.015  # the pad's lowest cells sit on the neighbour's top
     farther = _boxes([target, (0.030, 0.036, -0.0188, -0.0165, 0.05)], fine)
     assert image_to_world(grasp, farther, jaws, floor_z=0.0).ok  # 5 mm farther out, the pad misses it
 
 
 @pytest.mark.slow
-def test_each_holding_pad_is_in_its_fingers_cells_as_low_as_the_pads_reach():
+def test_each_holding_pad_is_measured_as_low_as_it_reaches_and_beside_the_jaw_line():
     for name in ("parallel", "three-finger"):
         gripper = make_gripper(name)
         Scene([], gripper=gripper)
         jaws = gripper.jaws()
-        parts = {part.name: part for part in jaws.parts}
-        for finger in gripper.pad_fingers:
-            for opening in (0.03, 0.06, 0.09):
-                lowest = parts[f"finger {finger}"].at(opening)[:, 2].min()
-                assert lowest == pytest.approx(-gripper.reach_below_tcp(opening), abs=0.002), (name, finger, opening)
+        pads = {pad.name: pad for pad in jaws.pads}
+        assert set(pads) == {f"pad {finger}" for finger in gripper.pad_fingers}
+        for opening in (0.03, 0.06, 0.09):
+            cells = pads["pad 1"].at(opening)
+            assert cells[:, 2].min() == pytest.approx(-gripper.reach_below_tcp(opening), abs=0.002), (name, opening)
+            assert cells[:, 1].min() < -jaws.d1 / 2  # past the d1 footprint, to the right of the line
+            assert cells[:, 0].min() < opening / 2  # leaning in below the gap (or, at a wide gap, its edge)
 
 
 def _object(name: str) -> assets.ObjectAsset:
@@ -182,3 +185,17 @@ def test_finger_3_on_a_neighbour_is_refused_and_blocks_the_hand_when_unchecked()
     record = Executor(scene).attempt(unchecked.grasp)
     assert record.outcome is Outcome.BLOCKED
     assert "finger 3" in record.detail and "010_potted_meat_can" in record.detail
+
+
+@pytest.mark.slow
+def test_the_jaw_geometry_keeps_its_pads_and_parts_through_arrays():
+    gripper = make_gripper("parallel")
+    Scene([], gripper=gripper)
+    jaws = gripper.jaws()
+    back = JawGeometry.from_arrays(jaws.to_arrays())
+    for kept, original in ((back.parts, jaws.parts), (back.pads, jaws.pads)):
+        assert [p.name for p in kept] == [p.name for p in original] and original
+        for a, b in zip(kept, original, strict=True):
+            np.testing.assert_array_equal(a.cells, b.cells)
+    older = {k: v for k, v in jaws.to_arrays().items() if not k.startswith("pad_")}  # a dataset from before pads
+    assert JawGeometry.from_arrays(older).pads == ()

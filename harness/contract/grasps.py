@@ -56,11 +56,9 @@ class HandPart:
 
     Cells of a grid in the jaw frame (x along the arrow toward the d1 jaw, y to its left, origin at
     the TCP), each with the height of the part's lowest point over it relative to the TCP, tabulated
-    against the pad gap because the fingers move with it. Each finger's part is all of it below the
-    palm: its pad (held or frozen) and its knuckle. The d1/d2 footprints are rectangles on the jaw
-    line, and the hand is not all there: the knuckles hang outside them, ``KinovaParallel``'s frozen
-    finger 3 hangs 45-77 mm beside the line, and the holding pads sit up to 11 mm off it and lean in
-    below the pad gap.
+    against the pad gap because the fingers move with it. The pads that hold objects are checked by
+    the jaw footprints; these are the rest (knuckles, a frozen finger), which eq. 11 and the d1/d2
+    footprints do not see (``KinovaParallel``'s frozen finger 3 hangs 45-77 mm beside the jaw line).
     """
 
     name: str
@@ -97,7 +95,11 @@ class JawGeometry:
     opening_margin: float = 0.02
     """Pre-grasp gap beyond the grasp width."""
     parts: tuple[HandPart, ...] = ()
-    """Every part of the hand that reaches below the palm (pads included), measured from the compiled model."""
+    """Every other part of the hand that reaches below the palm, measured from the compiled model."""
+    pads: tuple[HandPart, ...] = ()
+    """The holding pads' undersides (``pad N``), checked with the jaw footprints: the footprints are
+    rectangles on the jaw line, and the pads are not quite there (the fingers' arcs are not parallel to
+    it, and below the reference angle a pad leans in past the pad gap)."""
     hand: str = ""
     """The gripper's name (``three-finger``, ``parallel``): a policy may keep settings per hand."""
 
@@ -107,16 +109,20 @@ class JawGeometry:
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Arrays for ``np.savez``, so a dataset can keep the geometry its labels were made with."""
         arrays = {name: np.asarray(getattr(self, name), float) for name in self.SCALAR_FIELDS}
-        arrays["part_names"] = np.array([part.name for part in self.parts])
         arrays["hand"] = np.array(self.hand)
-        for index, part in enumerate(self.parts):
-            arrays[f"part_{index}_openings"], arrays[f"part_{index}_cells"] = part.openings, part.cells
+        for kind, parts in (("part", self.parts), ("pad", self.pads)):
+            arrays[f"{kind}_names"] = np.array([part.name for part in parts])
+            for index, part in enumerate(parts):
+                arrays[f"{kind}_{index}_openings"], arrays[f"{kind}_{index}_cells"] = part.openings, part.cells
         return arrays
 
     @classmethod
     def from_arrays(cls, arrays) -> JawGeometry:
-        parts = tuple(HandPart(str(name), np.asarray(arrays[f"part_{index}_openings"]),
-                               np.asarray(arrays[f"part_{index}_cells"]))
-                      for index, name in enumerate(arrays["part_names"]))
+        def read(kind: str) -> tuple[HandPart, ...]:  # no pads: a dataset written before they were kept
+            return tuple(HandPart(str(name), np.asarray(arrays[f"{kind}_{index}_openings"]),
+                                  np.asarray(arrays[f"{kind}_{index}_cells"]))
+                         for index, name in enumerate(arrays.get(f"{kind}_names", ())))
+
         hand = str(arrays["hand"]) if "hand" in arrays else ""  # datasets written before the field
-        return cls(**{name: float(arrays[name]) for name in cls.SCALAR_FIELDS}, parts=parts, hand=hand)
+        return cls(**{name: float(arrays[name]) for name in cls.SCALAR_FIELDS}, parts=read("part"), pads=read("pad"),
+                   hand=hand)

@@ -213,7 +213,11 @@ class Gripper(abc.ABC):
     """Height of the palm's lowest point above the TCP, metres."""
 
     def hand_parts(self) -> tuple[HandPart, ...]:
-        """The hand below the palm, part by part, measured from the compiled model (after :meth:`bind`)."""
+        """Parts below the palm besides the holding pads, measured from the compiled model (after :meth:`bind`)."""
+        return ()
+
+    def holding_pads(self) -> tuple[HandPart, ...]:
+        """The holding pads' undersides as the descending hand presents them (after :meth:`bind`)."""
         return ()
 
     def jaws(self) -> JawGeometry:
@@ -226,7 +230,8 @@ class Gripper(abc.ABC):
         widths = np.linspace(0.01, self.max_opening, 20)
         return JawGeometry(d1=self.d1, d2=self.d2, jaw_thickness=self.jaw_thickness, max_opening=self.max_opening,
                            reach_below_tcp=max(self.reach_below_tcp(w) for w in widths),
-                           palm_clearance=self.palm_clearance, parts=self.hand_parts(), hand=self.name)
+                           palm_clearance=self.palm_clearance, parts=self.hand_parts(), pads=self.holding_pads(),
+                           hand=self.name)
 
 
 _SURFACE_SAMPLES: dict[tuple, np.ndarray] = {}
@@ -413,22 +418,20 @@ class KinovaKG3(Gripper):
         self._jaw_axis_yaw = 0.0
         self._jaw_axis_yaw = self._measure_jaw_axis(model)
         self._part_samples = self._part_surfaces(model)
+        self._part_samples.update({f"pad {finger}": [(int(geom), _surface_samples(model, int(geom), self.part_cell))]
+                                   for finger, geom in zip(self._active, self.pad_geoms.tolist(), strict=True)})
         self._measure_openings(model)
 
-    def _part_surfaces(self, model: mujoco.MjModel) -> dict[int, list[tuple[int, np.ndarray]]]:
-        """Surface samples of each finger's colliding geoms: its pad, held or frozen, and its knuckle.
-
-        The holding pads belong here too. The jaw footprints place a d1 x thickness rectangle on the jaw
-        line, but the pads are not there: the KG-3's single pad sits 0.5-4 mm to the right of that line
-        and the parallel jaw's 3-11 mm (the fingers' arcs are not parallel to it), and a pad leans in at
-        its lower edge up to 4 mm past the pad gap. A pad came down on a Duplo brick 3.4 mm beside its
-        footprint, in a state where the next candidates were free.
-        """
-        parts: dict[int, list[tuple[int, np.ndarray]]] = {}
+    def _part_surfaces(self, model: mujoco.MjModel) -> dict[str, list[tuple[int, np.ndarray]]]:
+        """Surface samples of each finger's colliding geoms other than the holding pads (knuckles, a frozen pad)."""
+        holding = set(self.pad_geoms.tolist())
+        parts: dict[str, list[tuple[int, np.ndarray]]] = {}
         for finger in (1, 2, 3):
             bodies = {model.body(f"{self._hand_prefix}{name}_{finger}").id for name in ("b_finger", "b_finger_tip")}
-            parts[finger] = [(int(g), _surface_samples(model, int(g), self.part_cell)) for g in self.geom_ids
-                             if model.geom_bodyid[g] in bodies and (model.geom_contype[g] or model.geom_conaffinity[g])]
+            parts[f"finger {finger}"] = [(int(g), _surface_samples(model, int(g), self.part_cell))
+                                         for g in self.geom_ids if model.geom_bodyid[g] in bodies
+                                         and int(g) not in holding
+                                         and (model.geom_contype[g] or model.geom_conaffinity[g])]
         return parts
 
     def _measure_jaw_axis(self, model: mujoco.MjModel) -> float:
@@ -462,7 +465,7 @@ class KinovaKG3(Gripper):
         data = mujoco.MjData(model)
         angles = np.linspace(0.15, 1.35, 49)
         gaps, offsets, reach, clearance = [], [], [], []
-        undersides: dict[int, list[np.ndarray]] = {finger: [] for finger in self._part_samples}
+        undersides: dict[str, list[np.ndarray]] = {name: [] for name in self._part_samples}
         yaw = self.jaw_axis_yaw  # the wrist is at yaw 0 here, so world axes rotated by it are the jaw frame's
         to_jaw = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [-np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
         corners = (np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
@@ -478,11 +481,11 @@ class KinovaKG3(Gripper):
                          for g in self._pads)
             reach.append(tcp[2] - lowest)
             clearance.append(self._lowest_non_pad(model, data) - tcp[2])
-            for finger, samples in self._part_samples.items():
+            for part, samples in self._part_samples.items():
                 if samples:
                     points = np.concatenate([data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T
                                              for g, local in samples])
-                    undersides[finger].append(_underside((points - tcp) @ to_jaw.T, self.part_cell))
+                    undersides[part].append(_underside((points - tcp) @ to_jaw.T, self.part_cell))
         self._angles, self._gaps, self._offsets = angles, np.array(gaps), np.array(offsets)
         self._undersides = undersides
         self._reach = np.array(reach)
@@ -508,18 +511,23 @@ class KinovaKG3(Gripper):
         return lowest
 
     def hand_parts(self) -> tuple[HandPart, ...]:
-        """Each finger (its pad and knuckle) as the descending hand presents it, where it reaches below the
-        palm: the jaw footprints are rectangles on the jaw line, and the fingers are not all there."""
+        """Each finger's knuckle (and a frozen finger's pad) as the descending hand presents it, where it
+        reaches below the palm: the holding pads are :meth:`holding_pads`."""
+        return tuple(self._tabulated(name) for name, cells in self._undersides.items()
+                     if name.startswith("finger") and cells
+                     and min(float(c[:, 2].min()) for c in cells) < self.palm_clearance)
+
+    def holding_pads(self) -> tuple[HandPart, ...]:
+        return tuple(self._tabulated(name) for name in self._undersides if name.startswith("pad"))
+
+    def _tabulated(self, name: str) -> HandPart:
+        """One part's underside at every measured gap, the gaps ascending."""
+        cells = self._undersides[name]
         order = np.argsort(self._gaps)
-        parts = []
-        for finger, cells in self._undersides.items():
-            if not cells or min(float(c[:, 2].min()) for c in cells) >= self.palm_clearance:
-                continue
-            table = np.full((len(cells), max(len(c) for c in cells), 3), np.nan)
-            for row, c in enumerate(cells):
-                table[row, :len(c)] = c
-            parts.append(HandPart(f"finger {finger}", self._gaps[order], table[order]))
-        return tuple(parts)
+        table = np.full((len(cells), max(len(c) for c in cells), 3), np.nan)
+        for row, c in enumerate(cells):
+            table[row, :len(c)] = c
+        return HandPart(name, self._gaps[order], table[order])
 
     def angle_for_opening(self, width: float) -> float:
         return float(np.interp(width, self._gaps[::-1], self._angles[::-1]))

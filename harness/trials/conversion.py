@@ -140,6 +140,27 @@ def _part_lowest_tcp(cells: np.ndarray, observation: Observation, heights: np.nd
     return float(surface_tcp.max())
 
 
+def _pads_lowest_tcp(pads: tuple[HandPart, ...], opening: float, observation: Observation, heights: np.ndarray,
+                     centre: np.ndarray, yaw: float, grasp_z: float) -> float:
+    """Lowest TCP height at which no cell of a holding pad is below the surface under it (-inf: no pads).
+
+    The pads come down beside the grasped object, where a ray to a low point is often hidden by the
+    object's own side: looked for where they really are at each height (:func:`_part_lowest_tcp`), they
+    would take that shadow for something under them. They are read as the footprints are, at the grasp
+    point's height, where the object's top edge lies in the image where it is.
+    """
+    if not pads:
+        return -math.inf
+    cells = np.vstack([pad.at(opening) for pad in pads])
+    along, left = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
+    points = np.column_stack([centre + cells[:, :2] @ np.stack([along, left]), np.full(len(cells), grasp_z)])
+    pixels = np.rint(world_to_pixel(points, observation.intrinsics, observation.camera_pose)).astype(int)
+    rows, cols = heights.shape
+    if not ((pixels[:, 0] >= 0) & (pixels[:, 0] < cols) & (pixels[:, 1] >= 0) & (pixels[:, 1] < rows)).all():
+        return math.inf
+    return float(np.max(heights[pixels[:, 1], pixels[:, 0]] - cells[:, 2]))
+
+
 PART_CELL_M = 0.003
 """The grid a hand part's cells are merged onto for its check (the hands tabulate them at 1.5 mm)."""
 PART_LEVEL_STEP_M = 0.006
@@ -249,20 +270,24 @@ def image_to_world(
         d1_px, d2_px = jaws.d1 / metres_per_px, jaws.d2 / metres_per_px
     thickness_px = jaws.jaw_thickness / metres_per_px
     # The jaws come down pre-opened by the margin, so each footprint starts that far outside its jaw centre.
-    outward = (min(width + jaws.opening_margin, jaws.max_opening) - width) / 2 / metres_per_px + thickness_px / 2
+    opening = min(width + jaws.opening_margin, jaws.max_opening)
+    outward = (opening - width) / 2 / metres_per_px + thickness_px / 2
     tops = [_footprint_top(observation, heights, jaw1_px + axis * outward, axis, thickness_px, d1_px),
             _footprint_top(observation, heights, jaw2_px - axis * outward, axis, thickness_px, d2_px)]
     record["footprint_top_1"], record["footprint_top_2"] = tops[0] - floor_z, tops[1] - floor_z
+    pads_tcp = _pads_lowest_tcp(jaws.pads, opening, observation, heights, centre[:2], yaw, float(point[2]))
+    record["pads_lowest_tcp"] = pads_tcp - floor_z
     lowest = floor_z + jaws.reach_below_tcp + settings.floor_margin_m
 
     def free(tcp_z: float) -> bool:
         # 0.1 mm of slack: the floor's own depth pixels are the footprint's top in free space.
-        return tcp_z - jaws.reach_below_tcp >= max(tops) + settings.floor_margin_m - 1e-4 and tcp_z >= lowest - 1e-9
+        return (tcp_z - jaws.reach_below_tcp >= max(tops) + settings.floor_margin_m - 1e-4
+                and tcp_z >= pads_tcp + settings.floor_margin_m - 1e-4 and tcp_z >= lowest - 1e-9)
 
     # Start at the grasp point's surface (or as low as the floor lets the pads go) and step down.
     tcp_z = max(float(point[2]), lowest)
     if not free(tcp_z):
-        return Conversion(None, "a jaw's footprint is blocked at the grasp point's height", record)
+        return Conversion(None, "a jaw's footprint or pad is blocked at the grasp point's height", record)
     steps = int(settings.max_descent_m / settings.depth_step_m + 1e-9)
     for _ in range(steps):
         if (tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9
@@ -275,10 +300,8 @@ def image_to_world(
         under_hand = _footprint_top(observation, heights, np.array([grasp.u, grasp.v]), axis, opening_px, d2_px)
         record["under_hand_top"] = under_hand - floor_z
         tcp_z = max(tcp_z, under_hand + settings.floor_margin_m - jaws.palm_clearance)
-    # The hand below the palm (pads and knuckles, where they really are) must also stay above what is under
-    # each of its cells, between the lowest TCP the floor allows and the highest at which the pads still
-    # reach below the grasp point.
-    opening = min(width + jaws.opening_margin, jaws.max_opening)
+    # The rest of the hand below the palm must also stay above what is under each of its cells, between
+    # the lowest TCP the floor allows and the highest at which the pads still reach below the grasp point.
     stopped_by = ""
     tcp_range = (lowest - settings.floor_margin_m, float(point[2]) - settings.jaw_clearance_m + jaws.reach_below_tcp)
     for part in jaws.parts:
