@@ -56,9 +56,10 @@ class HandPart:
 
     Cells of a grid in the jaw frame (x along the arrow toward the d1 jaw, y to its left, origin at
     the TCP), each with the height of the part's lowest point over it relative to the TCP, tabulated
-    against the pad gap because the fingers move with it. The pads that hold objects are checked by
-    the jaw footprints; these are the rest (knuckles, a frozen finger), which eq. 11 and the d1/d2
-    footprints do not see (``KinovaParallel``'s frozen finger 3 hangs 45-77 mm beside the jaw line).
+    against the pad gap because the fingers move with it. The pads that hold objects are checked with
+    the jaw footprints (:attr:`JawGeometry.pads`); the parts are the rest (knuckles, a frozen finger),
+    which eq. 11 and the d1/d2 footprints do not see (``KinovaParallel``'s frozen finger 3 hangs 45-77 mm
+    beside the jaw line).
     """
 
     name: str

@@ -518,6 +518,7 @@ class KinovaKG3(Gripper):
                      and min(float(c[:, 2].min()) for c in cells) < self.palm_clearance)
 
     def holding_pads(self) -> tuple[HandPart, ...]:
+        """Each active finger's pad (``pad N``), as :meth:`hand_parts` tabulates the fingers."""
         return tuple(self._tabulated(name) for name in self._undersides if name.startswith("pad"))
 
     def _tabulated(self, name: str) -> HandPart:
