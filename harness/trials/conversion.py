@@ -151,7 +151,7 @@ def _pads_lowest_tcp(pads: tuple[HandPart, ...], opening: float, observation: Ob
     """
     if not pads:
         return -math.inf
-    cells = np.vstack([pad.at(opening) for pad in pads])
+    cells = _pad_cells(pads, tuple(pad.rows_at(opening) for pad in pads))
     along, left = np.array([math.cos(yaw), math.sin(yaw)]), np.array([-math.sin(yaw), math.cos(yaw)])
     points = np.column_stack([centre + cells[:, :2] @ np.stack([along, left]), np.full(len(cells), grasp_z)])
     pixels = np.rint(world_to_pixel(points, observation.intrinsics, observation.camera_pose)).astype(int)
@@ -159,6 +159,13 @@ def _pads_lowest_tcp(pads: tuple[HandPart, ...], opening: float, observation: Ob
     if not ((pixels[:, 0] >= 0) & (pixels[:, 0] < cols) & (pixels[:, 1] >= 0) & (pixels[:, 1] < rows)).all():
         return math.inf
     return float(np.max(heights[pixels[:, 1], pixels[:, 0]] - cells[:, 2]))
+
+
+@functools.lru_cache(maxsize=128)
+def _pad_cells(pads: tuple[HandPart, ...], rows: tuple[tuple[int, int], ...]) -> np.ndarray:
+    """Every pad's cells at the tabulated gaps ``rows`` (each pad's :meth:`HandPart.at`), stacked once."""
+    cells = np.vstack([pad.cells[list(row)].reshape(-1, 3) for pad, row in zip(pads, rows, strict=True)])
+    return cells[np.isfinite(cells[:, 2])]
 
 
 PART_CELL_M = 0.003
