@@ -263,10 +263,14 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from harness.trials import protocols
     from harness.trials.reproduce import reproduce
+    from policies.registry import make_policy
 
+    options = _policy_options(args.policy_option)
+    for policy in args.policy:
+        make_policy(policy, **dict(options))  # bad names or options fail here, before any work
     out = Path(args.out or f"results/{args.table}-{'-'.join(args.policy)}")
     layout, path = reproduce(args.table, args.policy, args.seed, out, args.workers, args.backend, args.resume,
-                             protocols.parse_overrides(args.override), args.gripper)
+                             protocols.parse_overrides(args.override), args.gripper, options)
     print(layout.to_string(index=False))
     print(f"paper-layout table written to {path}; all rows in {out}/trials.csv")
     print(f"report: {out / 'report' / 'index.html'}")
@@ -601,6 +605,9 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--seed", type=int, default=0, help="the sets' seed (default 0)")
     reproduce.add_argument("--gripper", nargs="+", choices=["parallel", "three-finger"],
                            help="only these of the table's grippers (default: all the paper tested)")
+    reproduce.add_argument("--policy-option", action="append", default=[], metavar="KEY=VALUE",
+                           help="a constructor option every listed policy takes, e.g. fallback=0 for affga or "
+                                "triangle (repeatable)")
     _campaign_options(reproduce, "results/TABLE-POLICIES", "change one rule of every protocol")
     reproduce.set_defaults(func=cmd_reproduce)
 

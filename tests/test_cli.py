@@ -54,3 +54,18 @@ def test_hands_to_verify_or_execute_with_are_checked_before_any_scene(tmp_path, 
                  "--out", str(tmp_path / "p.csv")]) == 2
     assert "unknown gripper 'nope'" in capsys.readouterr().err
     assert not out.exists() and not (tmp_path / "p.csv").exists()
+
+
+def test_reproduce_passes_its_policy_options_to_every_set_and_refuses_a_bad_one_before_any_work(
+        tmp_path, capsys, monkeypatch):
+    from harness.trials import reproduce
+
+    seen = []
+    monkeypatch.setattr(reproduce, "run_campaign", lambda specs, out, **kwargs: seen.extend(specs) or 1 / 0)
+    out = tmp_path / "t"
+    with pytest.raises(ZeroDivisionError):
+        main(["reproduce", "table4b", "--policy", "triangle", "--policy-option", "fallback=0", "--out", str(out)])
+    assert seen and all(dict(s.policy_options) == {"fallback": "0"} for s in seen)
+    assert main(["reproduce", "table4b", "--policy", "oracle", "--policy-option", "fallback=0",
+                 "--out", str(tmp_path / "u")]) == 2
+    assert "does not take ['fallback']" in capsys.readouterr().err and not (tmp_path / "u").exists()

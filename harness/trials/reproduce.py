@@ -22,9 +22,11 @@ TABLES = {
 
 
 def table_specs(table: str, policies: Sequence[str], seed: int, overrides: dict[str, str],
-                grippers: Sequence[str] | None = None) -> list[SetSpec]:
+                grippers: Sequence[str] | None = None,
+                policy_options: tuple[tuple[str, str], ...] = ()) -> list[SetSpec]:
     """The table's sets; ``grippers``: only these of the table's grippers (a network that plans for one
-    hand, e.g. paper B's triangles on the three-fingered hand)."""
+    hand, e.g. paper B's triangles on the three-fingered hand); ``policy_options``: constructor options
+    every policy of the table is made with (a read-out setting compared on the same seeds)."""
     if table not in TABLES:
         raise HarnessError(f"unknown table {table!r}; available: {', '.join(TABLES)}")
     layout = TABLES[table]
@@ -32,7 +34,8 @@ def table_specs(table: str, policies: Sequence[str], seed: int, overrides: dict[
     if not set(chosen) <= set(layout["grippers"]):
         raise HarnessError(f"{table} has the grippers {', '.join(layout['grippers'])}, not {', '.join(chosen)}")
     run_id = f"{table}-{'+'.join(policies)}-s{seed}"
-    return [SetSpec(protocol_files.load(name, overrides), policy, gripper, group, seed, run_id=run_id)
+    return [SetSpec(protocol_files.load(name, overrides), policy, gripper, group, seed, run_id=run_id,
+                    policy_options=policy_options)
             for policy in policies for name in layout["protocols"] for gripper in layout["grippers"]
             if gripper in chosen for group in layout["groups"]]
 
@@ -80,14 +83,15 @@ def _cell(c) -> str:
 
 
 def reproduce(table: str, policies: Sequence[str], seed: int, out: Path, workers: int, backend: str, resume: bool,
-              overrides: dict[str, str], grippers: Sequence[str] | None = None) -> tuple[pd.DataFrame, Path]:
-    specs = table_specs(table, policies, seed, overrides, grippers)
+              overrides: dict[str, str], grippers: Sequence[str] | None = None,
+              policy_options: tuple[tuple[str, str], ...] = ()) -> tuple[pd.DataFrame, Path]:
+    specs = table_specs(table, policies, seed, overrides, grippers, policy_options)
     result = run_campaign(specs, out, workers=workers, backend=backend, resume=resume)
     layout = paper_layout(table, result.summary)
     layout.to_csv(out / f"{table}.csv", index=False)
     (out / f"{table}.md").write_text(
         f"# {TABLES[table]['title']}\n\npolicies: {', '.join(policies)}; seed {seed}, "
-        f"overrides: {overrides or 'none'}. "
+        f"overrides: {overrides or 'none'}; policy options: {dict(policy_options) or 'none'}. "
         "A privileged policy sees the scene's ground truth (and the ceiling rehearses its grasps in physics): "
         "it shows what the harness lets anyone reach.\n\nEach cell: success rate over every step the robot was "
         "asked to grasp [95 % Wilson interval] n=steps; the rate per executed grasp; objects short of quota. "
