@@ -159,23 +159,6 @@ def check_setting(name: str, value, where: str) -> float:
     return number
 
 
-FALLBACK_ANGLES = 1
-"""Distinct angles each pixel offers after every candidate by default (networks with angle bins)."""
-
-
-def check_fallback(value, where: str, angle_bins: bool) -> int:
-    """The ``fallback`` option: a whole number, 0 or more, and 0 for a network without angle bins."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = math.nan
-    if not (number >= 0 and number.is_integer()) or (number > 0 and not angle_bins):
-        raise HarnessError(f"{where}: fallback must be a whole number, 0 or more"
-                           + ("" if angle_bins else ", and 0 for a network without angle bins")
-                           + f", got {value!r}")
-    return int(number)
-
-
 def _with_wider(grasps: list[ImageGrasp], factor: float) -> list[ImageGrasp]:
     """Each candidate followed by itself ``factor`` times wider, a hair less confident, so that a grasp
     eq. 11 refuses because a jaw would land on the object is tried wider at the same pixel before the
@@ -202,7 +185,7 @@ class _NetworkPolicy(Policy):
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
                  candidates: str = "all", widen: float | None = None, blur: float | None = None,
                  wider: float | None = None, angles: int | None = None, centre: int | None = None,
-                 fallback: int | None = None, network=None) -> None:
+                 network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
@@ -214,18 +197,12 @@ class _NetworkPolicy(Policy):
         ``angles``: how many distinct angles are read at each pixel, the best first (by default the
         card's ``angles``, else 1; :func:`policies.postprocess.oar_candidates`). ``centre``: 1 ranks each
         confident region's pixels from its centre outwards, the regions by their peaks (by default the
-        card's ``centre``, else 0: every pixel by its own confidence). ``fallback``: how many more distinct
-        angles each pixel offers after every candidate, tried only where none before them converts
-        (:data:`FALLBACK_ANGLES` by default for the networks with angle bins; 0: none). It is the
-        harness's read-out, not a calibrated setting: it changes only the steps where the policy would
-        otherwise propose nothing usable. ``network``: a network in memory
+        card's ``centre``, else 0: every pixel by its own confidence). ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
 
         self.candidates = candidates
-        default = FALLBACK_ANGLES if self.angle_bins else 0
-        self.fallback = check_fallback(default if fallback is None else fallback, self.name, self.angle_bins)
         given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles, "centre": centre}
         for name, value in given.items():
             setattr(self, name, self.released(name) if value is None else check_setting(name, value, self.name))
@@ -273,7 +250,7 @@ class _NetworkPolicy(Policy):
 
     def provenance(self) -> Provenance:
         settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider,
-                          "angles": self.angles, "centre": self.centre, "fallback": self.fallback}
+                          "angles": self.angles, "centre": self.centre}
         settings.update({f"{name}_by_hand": values for name, values in self.by_hand.items() if values})
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on, settings)
 
@@ -363,7 +340,7 @@ class AFFGAPolicy(_NetworkPolicy):
         oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
                               jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates,
                               sigma=self.setting("blur", jaws), angle_modes=int(self.setting("angles", jaws)),
-                              centred=self.setting("centre", jaws) == 1, fallback=self.fallback)
+                              centred=self.setting("centre", jaws) == 1)
         return self._shift([o.to_image_grasp() for o in oars], top, left, jaws)
 
 
@@ -388,7 +365,7 @@ class TrianglePolicy(_NetworkPolicy):
                                         jaws.d2 / metres_per_px, mode=self.candidates,
                                         sigma=self.setting("blur", jaws),
                                         angle_modes=int(self.setting("angles", jaws)),
-                                        centred=self.setting("centre", jaws) == 1, fallback=self.fallback)
+                                        centred=self.setting("centre", jaws) == 1)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left,
                            jaws)
 

@@ -45,8 +45,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
                    d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
                    min_distance: int = 2, limit: int | None = None, width_sigma: float = 1.0,
                    angle_modes: int = 1, angle_logits: bool = True,
-                   mode_separation_deg: float = MODE_SEPARATION_DEG, centred: bool = False,
-                   fallback: int = 0) -> list[OAR]:
+                   mode_separation_deg: float = MODE_SEPARATION_DEG, centred: bool = False) -> list[OAR]:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW and width HxW in [0, 1]; angles KxHxW, the bins'
     logits or their sigmoids, read only as ``angles[:, rows, cols]`` for the best bin at each candidate
     pixel, so a map that converts only what is indexed serves) -> OARs.
@@ -74,14 +73,6 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     pixel reading its region's peak confidence (less a hair per rank, so the order holds): paper A's
     regions run along a part, and a parallel jaw that grasps a part off its centre of mass lets it turn
     about the jaw line.
-
-    ``fallback`` > 0 appends, after every candidate above, each pixel's next ``fallback`` distinct angles
-    (pixel by pixel in the same order), whatever their probability, with confidences between the
-    threshold and the least confident candidate before them (:func:`fallback_confidences`). The
-    harness executes the most confident candidate that converts, so they are tried only in a state
-    where none read before them converts, which would otherwise be a step with no grasp. The angle
-    head is nearly tied between far-apart bins on some parts (a clamp's handles), and there the best
-    bin alone can set a jaw on the object at every pixel.
     """
     if sigma > 0:
         confidence = ndimage.gaussian_filter(confidence, sigma)
@@ -89,8 +80,6 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
         width = ndimage.gaussian_filter(width, width_sigma)
     if angle_modes < 1:
         raise PolicyError(f"angle_modes must be at least 1, got {angle_modes}")
-    if fallback < 0:
-        raise PolicyError(f"fallback must be 0 or more, got {fallback}")
     bins = angles.shape[0]
     rows, cols = _peaks(confidence, threshold, mode, min_distance, limit)
     scores = confidence[rows, cols]
@@ -100,7 +89,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
     if not rows.size:
         return []
     values = angles[:, rows, cols]
-    modes = angle_mode_bins(values, angle_modes + fallback, round(mode_separation_deg / 360.0 * bins))
+    modes = angle_mode_bins(values, angle_modes, round(mode_separation_deg / 360.0 * bins))
     if angle_modes > 1:
         probability = 1.0 / (1.0 + np.exp(-values.astype(float))) if angle_logits else values.astype(float)
         picked = np.take_along_axis(probability, modes, axis=0)
@@ -111,19 +100,9 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
         scored = joint[keep]
     else:
         mode_of, pixel_of, scored = np.zeros(rows.size, int), np.arange(rows.size), scores
-    if fallback and scored.size:
-        mode_of = np.concatenate([mode_of, np.repeat(np.arange(angle_modes, angle_modes + fallback), rows.size)])
-        pixel_of = np.concatenate([pixel_of, np.tile(np.arange(rows.size), fallback)])
-        scored = np.concatenate([scored, fallback_confidences(float(scored.min()), threshold, fallback * rows.size)])
     return [OAR(float(cols[i]), float(rows[i]), float(widths[i]), d1_px, d2_px,
                 bin_to_angle(int(modes[m, i]), bins), float(q))
             for m, i, q in zip(mode_of.tolist(), pixel_of.tolist(), scored.tolist(), strict=True)]
-
-
-def fallback_confidences(least: float, threshold: float, count: int) -> np.ndarray:
-    """``count`` confidences falling evenly from just under ``least`` towards ``threshold``, never reaching
-    it: fallback candidates rank after every candidate before them and stay above the threshold, in order."""
-    return least - (least - threshold) * np.arange(1, count + 1) / (count + 1)
 
 
 def centred_order(confidence: np.ndarray, rows: np.ndarray, cols: np.ndarray,
@@ -163,7 +142,7 @@ def angle_mode_bins(values: np.ndarray, count: int, separation: int) -> np.ndarr
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                         base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
                         min_distance: int = 2, limit: int | None = None, angle_modes: int = 1,
-                        centred: bool = False, fallback: int = 0) -> list[Triangle]:
+                        centred: bool = False) -> list[Triangle]:
     """Triangle-network maps (grasp-class probability, angle logits or sigmoids, width) -> triangles.
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
@@ -171,8 +150,7 @@ def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.nd
     """
     result = []
     for oar in oar_candidates(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma,
-                              min_distance, limit, angle_modes=angle_modes, centred=centred,
-                              fallback=fallback):
+                              min_distance, limit, angle_modes=angle_modes, centred=centred):
         base = np.array([oar.x, oar.y]) - oar.w / 2 * np.array([math.cos(oar.theta), -math.sin(oar.theta)])
         result.append(Triangle(float(base[0]), float(base[1]), oar.w, oar.theta, base_px, oar.confidence))
     return result

@@ -160,31 +160,6 @@ def test_angles_and_centre_take_whole_numbers_and_angles_only_networks_with_angl
         make_policy("rectangle", weights=str(rectangle))
 
 
-def test_fallback_angles_default_on_for_angle_networks_reach_the_read_out_and_are_recorded(tmp_path, monkeypatch):
-    from harness.contract import CameraIntrinsics, JawGeometry, Observation
-    from policies import postprocess
-    from policies.learned import FALLBACK_ANGLES
-
-    triangle = str(_checkpoint(tmp_path / "tri.pt", "triangle"))
-    assert make_policy("triangle", weights=triangle).provenance().settings["fallback"] == FALLBACK_ANGLES
-    assert make_policy("triangle", weights=triangle, fallback="0").fallback == 0
-    for bad in (-1, 1.5, "many"):
-        with pytest.raises(HarnessError, match="triangle: fallback must be a whole number, 0 or more"):
-            make_policy("triangle", weights=triangle, fallback=bad)
-    rectangle = str(_checkpoint(tmp_path / "gg.pt", "rectangle"))
-    assert make_policy("rectangle", weights=rectangle).fallback == 0
-    with pytest.raises(HarnessError, match=r"rectangle: fallback must be .* 0 for a network without angle bins"):
-        make_policy("rectangle", weights=rectangle, fallback=1)
-    affga = make_policy("affga", weights=str(_checkpoint(tmp_path / "affga.pt", "affga")), fallback=2)
-    read_with = []
-    monkeypatch.setattr(postprocess, "oar_candidates",
-                        lambda *args, fallback, **kwargs: read_with.append(fallback) or [])
-    observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
-                              CameraIntrinsics(), np.eye(4), 0.0)
-    jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166)
-    assert affga.plan(observation, jaws) == [] and read_with == [2]
-
-
 def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp_path):
     import json
 

@@ -13,7 +13,6 @@ from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
 from policies.postprocess import (
     angle_mode_bins,
     bin_to_angle,
-    fallback_confidences,
     oar_candidates,
     rectangle_candidates,
     triangle_candidates,
@@ -136,37 +135,6 @@ def test_a_second_angle_is_read_at_least_the_separation_from_the_first_and_ranke
     assert from_probabilities == pytest.approx(two)
     with pytest.raises(PolicyError, match="angle_modes must be at least 1"):
         oar_candidates(confidence, logits, widths, 200.0, 8, 20, angle_modes=0)
-
-
-def test_fallback_angles_follow_every_candidate_pixel_by_pixel_and_stay_above_the_threshold():
-    confidence, widths = np.zeros((8, 8)), np.full((8, 8), 0.1)
-    confidence[2, 3], confidence[5, 5] = 0.9, 0.8
-    logits = np.full((120, 8, 8), -8.0)
-    logits[[10, 11, 70], 2, 3] = [3.0, 2.9, 2.0]
-    logits[[40, 45], 5, 5] = [2.0, -3.0]  # its next angle 15 degrees or more away reads at -8
-    plain = oar_candidates(confidence, logits, widths, 200.0, 8, 20, sigma=0, width_sigma=0)
-    more = oar_candidates(confidence, logits, widths, 200.0, 8, 20, sigma=0, width_sigma=0, fallback=1)
-    assert more[:2] == plain and len(more) == 4  # the primaries untouched, then one more angle per pixel
-    assert [(c.x, c.y) for c in more[2:]] == [(c.x, c.y) for c in plain]
-    assert more[2].theta == pytest.approx(bin_to_angle(70, 120))
-    assert abs(more[3].theta - bin_to_angle(40, 120)) >= math.radians(15) - 1e-9
-    confidences = [c.confidence for c in more]
-    assert confidences == sorted(confidences, reverse=True) and min(confidences) > 0.5
-    assert len(set(confidences)) == 4
-    two = oar_candidates(confidence, logits, widths, 200.0, 8, 20, sigma=0, width_sigma=0, angle_modes=2,
-                         fallback=1)
-    assert two[:3] == oar_candidates(confidence, logits, widths, 200.0, 8, 20, sigma=0, width_sigma=0,
-                                     angle_modes=2)
-    assert len(two) == 5 and all(c.confidence < two[2].confidence for c in two[3:])
-    assert oar_candidates(confidence * 0.4, logits, widths, 200.0, 8, 20, sigma=0, width_sigma=0, fallback=2) == []
-    with pytest.raises(PolicyError, match="fallback must be 0 or more"):
-        oar_candidates(confidence, logits, widths, 200.0, 8, 20, fallback=-1)
-
-
-def test_fallback_confidences_fall_in_order_between_the_least_candidate_and_the_threshold():
-    values = fallback_confidences(0.7, 0.5, 5)
-    assert np.all(np.diff(values) < 0) and values[0] < 0.7 and values[-1] > 0.5
-    assert fallback_confidences(0.7, 0.5, 0).size == 0
 
 
 def test_a_centred_read_out_starts_at_each_regions_centre_and_takes_the_regions_by_their_peaks():
