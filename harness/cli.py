@@ -606,8 +606,8 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--gripper", nargs="+", choices=["parallel", "three-finger"],
                            help="only these of the table's grippers (default: all the paper tested)")
     reproduce.add_argument("--policy-option", action="append", default=[], metavar="KEY=VALUE",
-                           help="a constructor option every listed policy takes, e.g. fallback=0 for affga or "
-                                "triangle (repeatable)")
+                           help="a constructor option every listed policy takes, e.g. blur=2 for affga, triangle or "
+                                "rectangle (repeatable)")
     _campaign_options(reproduce, "results/TABLE-POLICIES", "change one rule of every protocol")
     reproduce.set_defaults(func=cmd_reproduce)
 

@@ -64,8 +64,8 @@ def test_reproduce_passes_its_policy_options_to_every_set_and_refuses_a_bad_one_
     monkeypatch.setattr(reproduce, "run_campaign", lambda specs, out, **kwargs: seen.extend(specs) or 1 / 0)
     out = tmp_path / "t"
     with pytest.raises(ZeroDivisionError):
-        main(["reproduce", "table4b", "--policy", "triangle", "--policy-option", "fallback=0", "--out", str(out)])
-    assert seen and all(dict(s.policy_options) == {"fallback": "0"} for s in seen)
-    assert main(["reproduce", "table4b", "--policy", "oracle", "--policy-option", "fallback=0",
+        main(["reproduce", "table4b", "--policy", "triangle", "--policy-option", "blur=2", "--out", str(out)])
+    assert seen and all(dict(s.policy_options) == {"blur": "2"} for s in seen)
+    assert main(["reproduce", "table4b", "--policy", "oracle", "--policy-option", "blur=2",
                  "--out", str(tmp_path / "u")]) == 2
-    assert "does not take ['fallback']" in capsys.readouterr().err and not (tmp_path / "u").exists()
+    assert "does not take ['blur']" in capsys.readouterr().err and not (tmp_path / "u").exists()
