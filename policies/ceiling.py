@@ -30,28 +30,29 @@ class CeilingPolicy(OraclePolicy):
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
-        found, order = self.candidates(observation, jaws, ground_truth)
-        assert ground_truth is not None  # candidates() refuses a missing truth
-        if ground_truth.screen is None or ground_truth.rehearse is None:
+        if ground_truth is None or ground_truth.screen is None or ground_truth.rehearse is None:
             raise PolicyError("the ceiling rehearses its grasps: the harness must pass screen and rehearse "
                               "with the ground truth")
-        failed: list[int] = []
-        best: int | None = None
-        for index in self.executable(found, order, ground_truth):
+        failed: list[tuple[Candidates, int]] = []
+        best: tuple[Candidates, int] | None = None
+        for option in self.options(observation, jaws, ground_truth):
             if best is None:
-                best = index
-            if any(_alike(found, index, other) for other in failed):
+                best = option
+            if any(_alike(option, other) for other in failed):
                 continue
+            found, index = option
             if ground_truth.rehearse(found.grasp(index)).success:
                 return [found.grasp(index, 1.0)]
-            failed.append(index)
+            failed.append(option)
             if len(failed) >= self.rehearsals:
                 break
-        return [found.grasp(best, 0.9)] if best is not None else []
+        return [best[0].grasp(best[1], 0.9)] if best is not None else []
 
-def _alike(found: Candidates, a: int, b: int) -> bool:
+
+def _alike(a: tuple[Candidates, int], b: tuple[Candidates, int]) -> bool:
     """Same object, grasp points within a centimetre's worth of pixels (8 px), arrows within 20 degrees."""
-    turn = abs((found.theta[a] - found.theta[b] + math.pi) % (2 * math.pi) - math.pi)
-    return bool(found.obj[a] == found.obj[b] and math.hypot(found.u[a] - found.u[b], found.v[a] - found.v[b]) < 8
-                and turn < math.radians(20) and abs(found.width_px[a] - found.width_px[b]) < 8)
-
+    (found_a, i), (found_b, j) = a, b
+    turn = abs((found_a.theta[i] - found_b.theta[j] + math.pi) % (2 * math.pi) - math.pi)
+    return bool(found_a.obj[i] == found_b.obj[j]
+                and math.hypot(found_a.u[i] - found_b.u[j], found_a.v[i] - found_b.v[j]) < 8
+                and turn < math.radians(20) and abs(found_a.width_px[i] - found_b.width_px[j]) < 8)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +38,10 @@ from harness.contract import (
     world_to_pixel,
 )
 from policies.oracle_score import DEFAULT_PATH, SuccessScore
+
+FAR_POINTS_PER_OBJECT = 96
+"""Grasp points per object when no candidate near a centre of mass is executable: every point of an
+18 cm banana at the 1 cm spacing."""
 
 
 @dataclass(frozen=True)
@@ -328,13 +332,13 @@ class OraclePolicy(Policy):
                           settings={"score": "learned", "rerank": self.rerank, "score_jitter": self.score_jitter,
                                     "score_fitted_on": self.score.card.get("fitted_on", "")})
 
-    def candidates(self, observation: Observation, jaws: JawGeometry,
-                   ground_truth: GroundTruth | None) -> tuple[Candidates, np.ndarray]:
-        """The candidates and their order, best first."""
+    def candidates(self, observation: Observation, jaws: JawGeometry, ground_truth: GroundTruth | None,
+                   space: CandidateSpace | None = None) -> tuple[Candidates, np.ndarray]:
+        """The candidates of ``space`` (by default :attr:`space`) and their order, best first."""
         if ground_truth is None:
             raise PolicyError("the oracle needs ground truth; the harness passes it to policies that declare "
                               "needs_ground_truth")
-        found = ground_truth_candidates(observation, jaws, ground_truth, self.space)
+        found = ground_truth_candidates(observation, jaws, ground_truth, space or self.space)
         found.cost[near_blocked(found, ground_truth.blocked)] += BLOCKED_COST
         return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
@@ -361,14 +365,29 @@ class OraclePolicy(Policy):
                 yield from first[np.argsort(-logit, kind="stable")].tolist()
         yield from screened
 
+    def options(self, observation: Observation, jaws: JawGeometry,
+                ground_truth: GroundTruth) -> Iterator[tuple[Candidates, int]]:
+        """The executable candidates best first (:meth:`executable`), each with the candidates it indexes.
+        Where none lies within :attr:`CandidateSpace.reach_from_com_m` of its object's centre of mass,
+        the same over the objects' far points too (:data:`FAR_POINTS_PER_OBJECT`): in a pile that leaves
+        no room beside any object's middle, a long object's ends may still have it."""
+        far = replace(self.space, reach_from_com_m=math.inf, points_per_object=FAR_POINTS_PER_OBJECT)
+        for space in (self.space, far):
+            found, order = self.candidates(observation, jaws, ground_truth, space)
+            offered = False
+            for index in self.executable(found, order, ground_truth):
+                offered = True
+                yield found, index
+            if offered:
+                return
+
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         """The best candidate that the harness's conversion would execute (all of them, best first, when
         the truth carries no conversion to ask)."""
+        if ground_truth is not None and ground_truth.screen is not None:
+            best = next(self.options(observation, jaws, ground_truth), None)
+            return [best[0].grasp(best[1], 1.0)] if best is not None else []
         found, order = self.candidates(observation, jaws, ground_truth)
-        assert ground_truth is not None  # candidates() refuses a missing truth
-        if ground_truth.screen is not None:
-            best = next(self.executable(found, order, ground_truth), None)
-            return [found.grasp(best, 1.0)] if best is not None else []
         confidence = np.linspace(1.0, 0.51, max(len(order), 1))
         return [found.grasp(int(i), float(c)) for i, c in zip(order, confidence, strict=False)]

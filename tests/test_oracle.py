@@ -240,3 +240,34 @@ def test_a_study_score_may_read_more_terms_than_the_oracle_but_the_oracle_refuse
     path.write_text(json.dumps(model.to_json()))
     with pytest.raises(PolicyError, match="terms"):
         OraclePolicy(score=str(path))
+
+
+def test_where_no_grasp_near_any_centre_of_mass_is_executable_the_oracle_and_ceiling_look_at_the_far_points():
+    from dataclasses import replace
+
+    observation, truth = _view([(0.0, 0.0, 0.10, 0.015, 0.04)])  # a 20 cm bar
+    metres_per_px = (CAMERA_HEIGHT - 0.04) / INTRINSICS.fx
+
+    def from_centre_m(grasp):
+        return math.hypot(grasp.u - INTRINSICS.cx, grasp.v - INTRINSICS.cy) * metres_per_px
+
+    def ends_only(candidates):  # a pile that leaves room only beside the bar's ends
+        return np.array([from_centre_m(c) > 0.07 for c in candidates])
+
+    oracle = OraclePolicy(score="geometric")
+    oracle.reset(np.random.default_rng(0))
+    near = oracle.plan(observation, JAWS, replace(truth, screen=lambda cs: np.ones(len(cs), bool)))[0]
+    assert from_centre_m(near) < 0.05 + 0.005
+    oracle.reset(np.random.default_rng(0))
+    options = list(oracle.options(observation, JAWS, replace(truth, screen=lambda cs: np.ones(len(cs), bool))))
+    assert len({id(found) for found, _ in options}) == 1  # every option from the first look: no second one
+    oracle.reset(np.random.default_rng(0))
+    far = oracle.plan(observation, JAWS, replace(truth, screen=ends_only))
+    assert len(far) == 1 and from_centre_m(far[0]) > 0.07
+    physics = _Physics(succeeds_from=0)
+    ceiling = CeilingPolicy()
+    ceiling.reset(np.random.default_rng(0))
+    plan = ceiling.plan(observation, JAWS, replace(truth, screen=ends_only, rehearse=physics.rehearse))
+    assert len(physics.rehearsed) == 1 and from_centre_m(plan[0]) > 0.07 and plan[0].confidence == 1.0
+    oracle.reset(np.random.default_rng(0))
+    assert oracle.plan(observation, JAWS, replace(truth, screen=lambda cs: np.zeros(len(cs), bool))) == []
