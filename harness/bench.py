@@ -345,7 +345,7 @@ def attempt_figures(baseline: str | None, attempts: int = 60) -> dict:
     on the same core, for ``baseline``."""
     import tempfile
 
-    figures: dict[str, Any] = {"baseline": baseline}
+    figures: dict[str, Any] = {"baseline_revision": baseline, "baseline": []}
     with checkout(baseline) as tree, tempfile.TemporaryDirectory() as folder:
         for label, source in (("baseline", tree), ("now", None)):
             if label == "baseline" and tree is None:

@@ -32,3 +32,26 @@ def test_the_trial_table_checks_each_target():
     assert len(row) == 1 and row[0]["targets met"] and row[0]["overhead %"] == 2.9
     heavy = {**case, "overhead_fraction": 0.02, "peak_rss_mb": 2000.0}
     assert not bench.trial_table({"trial_a": heavy})[0]["targets met"]
+
+
+def test_the_attempt_table_reads_a_run_without_a_baseline(monkeypatch):
+    case = {"workload": "single", "gripper": "parallel", "attempts": 60, "cpu_seconds_per_attempt_median": 0.068,
+            "physics_steps_per_attempt_median": 1403.0, "sim_seconds_per_attempt_median": 2.81,
+            "cpu_seconds_per_step_mean": 0.17}
+
+    class _Done:
+        def wait(self):
+            return 0
+
+    def fake_script(name, arguments, source):
+        import json
+        from pathlib import Path
+
+        Path(arguments[arguments.index("--out") + 1]).write_text(json.dumps({"cases": [case]}))
+        return _Done()
+
+    monkeypatch.setattr(bench, "_script", fake_script)
+    figures = bench.attempt_figures(None)
+    assert figures["baseline"] == [] and figures["baseline_revision"] is None
+    (row,) = bench.attempt_table(figures)
+    assert row["CPU s/attempt now"] == 0.068 and "CPU s/attempt before" not in row
