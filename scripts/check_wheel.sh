@@ -7,7 +7,7 @@ python=${PYTHON:-python3}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 "$python" -m venv "$work/venv"
-"$work/venv/bin/python" -m pip install -q --disable-pip-version-check "torch==2.13.0" 2>/dev/null || true
+"$work/venv/bin/python" -m pip install -q --disable-pip-version-check -c constraints.txt torch 2>/dev/null || true
 "$work/venv/bin/python" -m pip install -q --disable-pip-version-check -c constraints.txt .
 cd "$work"
 "$work/venv/bin/python" -m harness run --protocol smoke --policy oracle --out "$work/run" > "$work/run.log"

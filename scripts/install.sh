@@ -7,6 +7,6 @@ python=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$python" -m venv .venv
 .venv/bin/python -m pip install -q --disable-pip-version-check --upgrade pip
 # Prefer the light CPU build of torch where this machine has it on disk; elsewhere pip picks its usual build.
-.venv/bin/python -m pip install -q --disable-pip-version-check "torch==2.13.0" 2>/dev/null || true
+.venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt torch 2>/dev/null || true
 .venv/bin/python -m pip install -q --disable-pip-version-check -c constraints.txt -e ".[dev,ray]"
 echo "installed into $(pwd)/.venv"
