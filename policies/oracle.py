@@ -13,7 +13,9 @@ and the jaw footprints) would execute, the first ``rerank`` in that order are th
 success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
 rules cannot (a small light object is pushed where a heavy one is held); ``score="geometric"``, and
 every step with a target named, keep the cost's order alone. A candidate like one that was just
-blocked here (the truth's ``blocked``: nothing has moved since) goes to the back.
+blocked here (the truth's ``blocked``: nothing has moved since) goes to the back; an object on which
+a grasp failed (the truth's ``failed``), lying as it did then, comes after the others, and that grasp
+after its other grasps.
 """
 
 from __future__ import annotations
@@ -277,17 +279,41 @@ def _read(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 BLOCKED_COST = 100.0
 """Added to a candidate like one just blocked here: tried only when nothing else converts."""
+FAILED_OBJECT_COST = 10.0
+"""Added to every candidate on an object that failed where it still lies, per failure: as much as lying
+20 cm lower in the pile, so the other objects come first."""
+FAILED_GRASP_COST = 30.0
+"""Added again to a candidate like the failed grasp itself: on that object, another grasp first."""
+STILL_M = 0.03
+"""An object whose centre of mass has moved less than this since a grasp on it failed lies as it did."""
 
 
-def near_blocked(found: Candidates, blocked: tuple[ImageGrasp, ...], radius_px: float = 10.0,
-                 angle_deg: float = 25.0) -> np.ndarray:
-    """Candidates within ``radius_px`` of a grasp blocked in this scene as it stands and within
-    ``angle_deg`` of its arrow: the same hand, coming down on the same thing."""
+def near(found: Candidates, grasps: tuple[ImageGrasp, ...], radius_px: float = 10.0,
+         angle_deg: float = 25.0) -> np.ndarray:
+    """Candidates within ``radius_px`` of one of ``grasps`` and within ``angle_deg`` of its arrow: the same
+    hand, coming down on the same thing."""
     near = np.zeros(len(found), bool)
-    for grasp in blocked:
+    for grasp in grasps:
         turn = np.abs((found.theta - grasp.theta + math.pi) % (2 * math.pi) - math.pi)
         near |= (np.hypot(found.u - grasp.u, found.v - grasp.v) <= radius_px) & (turn <= math.radians(angle_deg))
     return near
+
+
+def failure_cost(found: Candidates, truth: GroundTruth) -> np.ndarray:
+    """What the set's failed grasps (the truth's ``failed``) add to each candidate: physics alone saw
+    why they failed, and an object that lies as it did then (:data:`STILL_M`) likely fails again the
+    same way (a pear that slips from the jaws, dropped back where it lay)."""
+    cost = np.zeros(len(found))
+    for failure in truth.failed:
+        if failure.object not in truth.names:
+            continue
+        k = truth.names.index(failure.object)
+        if np.linalg.norm(truth.centres_of_mass[k] - np.asarray(failure.centre_of_mass)) > STILL_M:
+            continue
+        on = found.obj == k
+        cost[on] += FAILED_OBJECT_COST
+        cost[on & near(found, (failure.grasp,))] += FAILED_GRASP_COST
+    return cost
 
 
 def _load_score(score: str) -> SuccessScore | None:
@@ -339,7 +365,8 @@ class OraclePolicy(Policy):
             raise PolicyError("the oracle needs ground truth; the harness passes it to policies that declare "
                               "needs_ground_truth")
         found = ground_truth_candidates(observation, jaws, ground_truth, space or self.space)
-        found.cost[near_blocked(found, ground_truth.blocked)] += BLOCKED_COST
+        found.cost[near(found, ground_truth.blocked)] += BLOCKED_COST
+        found.cost += failure_cost(found, ground_truth)
         return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
     def screened(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:

@@ -112,6 +112,32 @@ def test_a_grasp_just_blocked_here_is_not_repeated_nor_one_like_it():
         assert oracle.plan(observation, JAWS, replace(truth, blocked=(other,)))[0] == first
 
 
+def test_after_a_failure_the_other_objects_come_first_and_then_another_grasp_on_it():
+    from dataclasses import replace
+
+    from harness.contract import FailedGrasp
+
+    observation, truth = _view([(-0.1, 0.0, 0.02, 0.03, 0.08), (0.1, 0.0, 0.02, 0.03, 0.05)])
+    oracle = OraclePolicy(score="geometric")
+    oracle.reset(np.random.default_rng(0))
+    first = oracle.plan(observation, JAWS, truth)[0]
+    x, y, z = (float(value) for value in truth.centres_of_mass[0])
+    failed = FailedGrasp(first, "box0", "dropped", (x, y, z))
+    oracle.reset(np.random.default_rng(0))
+    assert oracle.plan(observation, JAWS, replace(truth, failed=(failed,)))[0].u > INTRINSICS.cx  # box1's side
+    # With the box alone, another grasp on it than the one that failed.
+    alone = replace(truth, target=0, failed=(failed,))
+    oracle.reset(np.random.default_rng(0))
+    second = oracle.plan(observation, JAWS, alone)[0]
+    turn = abs((second.theta - first.theta + math.pi) % (2 * math.pi) - math.pi)
+    assert math.hypot(second.u - first.u, second.v - first.v) > 10 or turn > math.radians(25)
+    # Once the object has moved (it fell elsewhere, or was placed again), the failure says nothing of it.
+    moved = FailedGrasp(first, "box0", "dropped", (x + 0.05, y, z))
+    for memory in ((moved,), (replace(failed, object="gone"),)):
+        oracle.reset(np.random.default_rng(0))
+        assert oracle.plan(observation, JAWS, replace(truth, failed=memory))[0] == first
+
+
 class _Physics:
     """A fake harness: which candidates convert and how their rehearsals go."""
 

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -139,6 +140,32 @@ def test_the_grasps_blocked_since_anything_moved_reach_the_next_step_and_survive
     assert [(g.u, g.confidence) for g in first.blocked] == [(4.0, 1.0)]
     resumed = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
     assert resumed._load() and resumed.blocked == first.blocked
+
+
+@pytest.mark.slow
+def test_the_sets_failures_reach_the_next_steps_until_their_objects_are_placed_again(tmp_path, monkeypatch):
+    from harness.contract import ImageGrasp
+
+    seen: list[tuple] = []
+    on = [0, 1, 0, 2, 3, 4]  # five failures in a row, and the objects are placed again
+
+    def scripted(executor, camera, policy, **kwargs):
+        seen.append(tuple((failure.object, failure.outcome) for failure in kwargs["failed"]))
+        name = executor.scene.objects[on[len(seen) - 1]].name
+        return TrialResult("dropped", candidate=ImageGrasp(float(len(seen)), 2.0, 0.5, 30.0, confidence=0.9),
+                           attempt=AttemptRecord(Outcome.DROPPED, target=name), target=name)
+
+    monkeypatch.setattr(runner, "run_trial", scripted)
+    spec = _specs("clutter5", overrides={"objects_used": "5", "max_attempts": "6"})[0]
+    first = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
+    first.run()
+    names = first.names
+    assert seen == [(), *[tuple((names[i], "dropped") for i in on[:k]) for k in range(1, 5)], ()]
+    (kept,) = first.failed
+    assert kept.object == names[4] and kept.grasp == ImageGrasp(6.0, 2.0, 0.5, 30.0)
+    assert np.allclose(kept.centre_of_mass, first.scene.centre_of_mass(4))  # nothing moved it since
+    resumed = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
+    assert resumed._load() and resumed.failed == first.failed
 
 
 @pytest.mark.slow

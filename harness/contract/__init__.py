@@ -12,6 +12,7 @@ from harness.contract.errors import (
 from harness.contract.grasps import ANGLE_BINS, HandPart, ImageGrasp, JawGeometry, WorldGrasp
 from harness.contract.observation import (
     CameraIntrinsics,
+    FailedGrasp,
     GroundTruth,
     Observation,
     Rehearsal,
@@ -30,6 +31,7 @@ __all__ = [
     "ANGLE_BINS",
     "AssetError",
     "CameraIntrinsics",
+    "FailedGrasp",
     "GroundTruth",
     "HandPart",
     "HarnessError",

@@ -74,6 +74,17 @@ class Observation:
 
 
 @dataclass(frozen=True)
+class FailedGrasp:
+    """A grasp that failed earlier in the set, on an object not placed again since: what was tried, on
+    what, how it went and where the object's centre of mass was when it was tried (world frame)."""
+
+    grasp: ImageGrasp
+    object: str
+    outcome: str
+    centre_of_mass: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
 class GroundTruth:
     """Simulator truth, for oracles and labels only: what a real robot's policy never sees."""
 
@@ -100,6 +111,10 @@ class GroundTruth:
     blocked: tuple[ImageGrasp, ...] = ()
     """The grasps of the attempts just before this one that were blocked on the way down, since anything
     last moved: the scene is as it was when they failed, so choosing one again repeats the failure."""
+    failed: tuple[FailedGrasp, ...] = ()
+    """The set's latest failed attempts on objects not placed again since, oldest first. Physics alone
+    saw why they failed (a drop, a push), and an object that has barely moved since is likely to fail
+    the same way again."""
 
 
 @dataclass(frozen=True)

@@ -278,6 +278,9 @@ class Scene:
     def object_position(self, index: int) -> np.ndarray:
         return self.data.xpos[self.body_ids[index]].copy()
 
+    def centre_of_mass(self, index: int) -> np.ndarray:
+        return self.data.xipos[self.body_ids[index]].copy()
+
     def object_quaternion(self, index: int) -> np.ndarray:
         return self.data.xquat[self.body_ids[index]].copy()
 

@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from harness.contract import GroundTruth, ImageGrasp, Observation, Rehearsal, surface_heights
+from harness.contract import FailedGrasp, GroundTruth, ImageGrasp, Observation, Rehearsal, surface_heights
 from harness.sim.camera import OverheadCamera
 from harness.sim.execution import Executor, Outcome
 from harness.trials.conversion import Conversion
@@ -95,9 +95,11 @@ def screen_for(convert: Callable[[ImageGrasp], Conversion],
 
 def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Observation, target: int | None,
                      segmentation: np.ndarray, screen: Callable[[Sequence[ImageGrasp]], np.ndarray],
-                     rehearsals: Rehearsals, blocked: Sequence[ImageGrasp] = ()) -> GroundTruth:
+                     rehearsals: Rehearsals, blocked: Sequence[ImageGrasp] = (),
+                     failed: Sequence[FailedGrasp] = ()) -> GroundTruth:
     """The scene's ground truth with the view's segmentation and noise-free heights (indexed as the
-    truth's objects are), the conversion, rehearsals and the grasps just blocked here."""
+    truth's objects are), the conversion, rehearsals, the grasps just blocked here and the set's
+    latest failures."""
     scene = executor.scene
     truth = scene.ground_truth(target)
     listed = sorted(scene.active)
@@ -105,4 +107,4 @@ def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Ob
     lookup[listed] = np.arange(len(listed))
     clean = replace(observation, depth=camera.depth(clean=True))
     return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean), screen=screen,
-                   rehearse=rehearsals, blocked=tuple(blocked))
+                   rehearse=rehearsals, blocked=tuple(blocked), failed=tuple(failed))

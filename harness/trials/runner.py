@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from harness.contract import HarnessError, ImageGrasp, Policy, SceneError
+from harness.contract import FailedGrasp, HarnessError, ImageGrasp, Policy, SceneError
 from harness.files import atomic_write
 from harness.seeding import DEPTH_NOISE, POLICY, stream
 from harness.sim import assets
@@ -33,6 +33,24 @@ from harness.trials.trial import TrialResult, run_trial
 
 if TYPE_CHECKING:
     from harness.sim.scene import Scene
+
+FAILURES_KEPT = 10
+"""Failed attempts handed to privileged policies: two rounds of the papers' five failures in a row."""
+
+
+def _bare(grasp: ImageGrasp) -> ImageGrasp:
+    """A grasp as the memories keep it: where, which way and how wide (its confidence is the policy's
+    business)."""
+    return ImageGrasp(float(grasp.u), float(grasp.v), float(grasp.theta), float(grasp.width_px))
+
+
+def _fields(grasp: ImageGrasp) -> list[float]:
+    return [grasp.u, grasp.v, grasp.theta, grasp.width_px]
+
+
+def _point(values) -> tuple[float, float, float]:
+    x, y, z = (float(value) for value in values)
+    return x, y, z
 
 COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
@@ -165,6 +183,8 @@ class SetRunner:
         self.workspace = _Workspace(self.scene, self.rng)
         self.blocked: list[ImageGrasp] = []
         """The grasps blocked since anything last moved (a blocked hand stops before it moves anything)."""
+        self.failed: list[FailedGrasp] = []
+        """The latest failed attempts (at most :data:`FAILURES_KEPT`) on objects not placed again since."""
         self.rules = rules_for(self.protocol)(self.protocol, self.names, self.rng)
 
     # ------------------------------------------------------------ checkpoint
@@ -176,7 +196,8 @@ class SetRunner:
         self.scene.restore_state(state)
         meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
                 "active": sorted(self.scene.active), "pending_row": pending_row,
-                "blocked": [[grasp.u, grasp.v, grasp.theta, grasp.width_px] for grasp in self.blocked]}
+                "blocked": [_fields(grasp) for grasp in self.blocked],
+                "failed": [[_fields(f.grasp), f.object, f.outcome, list(f.centre_of_mass)] for f in self.failed]}
         buffer = io.BytesIO()
         np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
         _atomic_write(self.state_path, buffer.getvalue())
@@ -191,6 +212,8 @@ class SetRunner:
         self.rng.bit_generator.state = meta["rng"]
         self.scene.active = set(meta["active"])
         self.blocked = [ImageGrasp(*fields) for fields in meta.get("blocked", [])]  # older checkpoints: none
+        self.failed = [FailedGrasp(ImageGrasp(*grasp), name, outcome, _point(centre))
+                       for grasp, name, outcome, centre in meta.get("failed", [])]
         written = self._rows_written()
         if meta["pending_row"] is not None and written < self.counters.attempt:
             self._append(meta["pending_row"])
@@ -242,18 +265,25 @@ class SetRunner:
         protocol = self.protocol
         target = self.rules.begin(self.workspace)
         self.policy.reset(stream(POLICY, self.spec.seed, self.counters.attempt))
+        centres = {self.names[i]: self.scene.centre_of_mass(i) for i in self.scene.active}
         result = run_trial(self.executor, self.camera, self.policy, target=target,
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
                            require_target=protocol.require_target, depth_rng=self._depth_rng(),
-                           blocked=self.blocked)
+                           blocked=self.blocked, failed=self.failed)
         verdict = self.rules.settle(result, self.workspace)
         grasp = result.candidate
+        # Both kept as a checkpoint keeps them, so that a resumed run sees the same.
         if result.outcome == "blocked" and not verdict.replaced and grasp is not None:
-            # Kept as a checkpoint keeps it, so that a resumed run sees the same.
-            self.blocked.append(ImageGrasp(float(grasp.u), float(grasp.v), float(grasp.theta), float(grasp.width_px)))
+            self.blocked.append(_bare(grasp))
         else:
             self.blocked = []
+        placed = set(verdict.replaced) | set(verdict.retired)
+        self.failed = [f for f in self.failed if f.object not in placed]
+        if (grasp is not None and result.attempt is not None and verdict.credited is None and verdict.counted
+                and result.target in centres and result.target not in placed):
+            self.failed.append(FailedGrasp(_bare(grasp), result.target, result.outcome, _point(centres[result.target])))
+        self.failed = self.failed[-FAILURES_KEPT:]
         self._snapshot(result, verdict.credited is not None)
         return self._row(result, verdict)
 

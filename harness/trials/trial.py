@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from harness.contract import ImageGrasp, Observation, Policy, surface_heights
+from harness.contract import FailedGrasp, ImageGrasp, Observation, Policy, surface_heights
 from harness.sim.camera import OverheadCamera, denoise_depth
 from harness.sim.execution import AttemptRecord, Executor
 from harness.trials.conversion import Conversion, ConversionSettings, eq11_screen, image_to_world
@@ -122,12 +122,13 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
               confidence_threshold: float = 0.5, settings: ConversionSettings = ConversionSettings(),
               hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
               require_target: bool = True, depth_rng: np.random.Generator | None = None,
-              blocked: Sequence[ImageGrasp] = ()) -> TrialResult:
+              blocked: Sequence[ImageGrasp] = (), failed: Sequence[FailedGrasp] = ()) -> TrialResult:
     """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
     see a black image and the attempt skips a render). ``depth_rng`` draws the depth noise of this
     step, if the camera has a noise model. ``target`` (an object index) is what an oracle is told to
     grasp; the attempt is judged against the object under the chosen grasp pixel. ``blocked``: the
-    grasps blocked here since anything last moved (privileged policies see them in the truth)."""
+    grasps blocked here since anything last moved, ``failed`` the set's latest failures (privileged
+    policies see both in the truth)."""
     scene = executor.scene
     observation = camera.observe(rgb="rgb" in policy.inputs or policy.needs_ground_truth if rgb is None else rgb,
                                  rng=depth_rng)
@@ -152,7 +153,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         segmentation = camera.segmentation()
         rehearsals = Rehearsals(executor, convert, segmentation, require_target)
         truth = privileged_truth(executor, camera, observation, target, segmentation, screen_for(convert, eq11),
-                                 rehearsals, blocked)
+                                 rehearsals, blocked, failed)
     start = time.perf_counter()
     try:
         with time_limit(timeout_s):
