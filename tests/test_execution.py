@@ -175,3 +175,20 @@ def test_stepping_on_from_a_restored_state_is_stepping_on_from_the_saved_moment(
         assert int((scene.data.tree_asleep >= 0).sum()) == asleep
         scene.step(200)
         assert np.array_equal(scene.data.qpos, live)
+
+
+@pytest.mark.slow
+def test_an_object_put_up_high_falls_even_if_it_was_about_to_fall_asleep():
+    scene = _placed([("025_mug", 0.0, 0.0), ("011_banana", 0.1, 0.0)])
+    tree = scene.model.body_treeid[scene.body_ids[1]]
+    saved = scene.save_state()
+    for wait in range(40):  # to the step where the banana's countdown has one step left
+        scene.restore_state(saved)
+        scene.step(wait)
+        if scene.data.tree_asleep[tree] == -1:
+            break
+    else:
+        pytest.skip("the banana never reached the last step of its countdown")
+    scene.set_object_pose(1, [0.0, 0.1, 0.45], [1, 0, 0, 0])
+    assert scene.settle()
+    assert scene.object_position(1)[2] < 0.1

@@ -258,10 +258,16 @@ class Scene:
 
     def set_object_pose(self, index: int, position: Sequence[float] | np.ndarray,
                         quaternion: Sequence[float] | np.ndarray) -> None:
+        """Put an object somewhere at rest. Its sleep countdown starts again, as when a body wakes: set
+        down still, a body that was about to fall asleep would otherwise sleep where it is put, in mid-air
+        (MuJoCo wakes a sleeping body that is moved, not an awake one that is nearly asleep)."""
         adr, dof = self.qpos_adr[index], self.dof_adr[index]
         self.data.qpos[adr:adr + 3] = position
         self.data.qpos[adr + 3:adr + 7] = np.asarray(quaternion) / np.linalg.norm(quaternion)
         self.data.qvel[dof:dof + 6] = 0.0
+        tree = self.model.body_treeid[self.body_ids[index]]
+        if self.data.tree_asleep[tree] < 0:
+            self.data.tree_asleep[tree] = -(1 + mujoco.mjMINAWAKE)
 
     def remove(self, index: int) -> None:
         """Take an object out of the workspace (to the shelf)."""
