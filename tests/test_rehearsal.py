@@ -58,6 +58,9 @@ class _RehearseThenExecute(OraclePolicy):
         grasps += [replace(g, theta=g.theta + math.pi / 2) for g in grasps[:100]]
         grasps += [replace(g, width_px=0.7 * g.width_px) for g in grasps[:100]]
         executable = [g for g, ok in zip(grasps, ground_truth.screen(grasps), strict=True) if ok]
+        if not executable:  # a pile where none of the sampled candidates converts: nothing to compare
+            self.rehearsals.append(None)
+            return []
         chosen = executable[int(self.rng.integers(len(executable)))]
         # Every other step a whole rehearsal, whose outcome must be the real one's, failures included.
         self.rehearsals.append(ground_truth.rehearse(chosen, stop_early=len(self.rehearsals) % 2 == 0))
@@ -66,7 +69,7 @@ class _RehearseThenExecute(OraclePolicy):
 
 @pytest.mark.slow
 def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
-    """Over 50 attempts in clutter: a rehearsal's success is the real attempt's, and a rehearsal that ran
+    """Over at least 50 attempts in clutter: a rehearsal's success is the real attempt's, and a rehearsal that ran
     to the end (every other one is whole; and every success) has the real attempt's outcome."""
     outcomes: list[str] = []
     real_run_trial = runner.run_trial
@@ -78,11 +81,12 @@ def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
 
     monkeypatch.setattr(runner, "run_trial", recorded)
     policy = _RehearseThenExecute()
-    protocol = protocols.load("clutter5", {"max_attempts": "50", "objects_used": "5"})
+    protocol = protocols.load("clutter5", {"max_attempts": "56", "objects_used": "5"})
     spec = SetSpec(protocol, policy.name, "parallel", "known", 3, run_id="test")
     runner.SetRunner(spec, tmp_path, lambda: policy).run()
-    assert len(outcomes) == len(policy.rehearsals) == 50
-    pairs = list(zip(policy.rehearsals, outcomes, strict=True))
+    assert len(outcomes) == len(policy.rehearsals) == 56
+    pairs = [(r, o) for r, o in zip(policy.rehearsals, outcomes, strict=True) if r is not None]
+    assert len(pairs) >= 50
     assert [r.success for r, _ in pairs] == [o == "success" for _, o in pairs]
     assert [r.outcome for r, o in pairs if not r.stopped_early] == [o for r, o in pairs if not r.stopped_early]
     assert sum(not r.stopped_early and o != "success" for r, o in pairs) >= 2  # whole failures compared too
