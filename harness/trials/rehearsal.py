@@ -105,6 +105,7 @@ def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Ob
     listed = sorted(scene.active)
     lookup = np.full(len(scene.objects) + 1, -1, np.int32)  # the last entry maps -1 (no object) to -1
     lookup[listed] = np.arange(len(listed))
-    clean = replace(observation, depth=camera.depth(clean=True))
+    # Without a noise model the observation's depth is the clean render itself.
+    clean = observation if camera.noise is None else replace(observation, depth=camera.depth(clean=True))
     return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean), screen=screen,
                    rehearse=rehearsals, blocked=tuple(blocked), failed=tuple(failed))

@@ -130,8 +130,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     grasps blocked here since anything last moved, ``failed`` the set's latest failures (privileged
     policies see both in the truth)."""
     scene = executor.scene
-    observation = camera.observe(rgb="rgb" in policy.inputs or policy.needs_ground_truth if rgb is None else rgb,
-                                 rng=depth_rng)
+    observation = camera.observe(rgb="rgb" in policy.inputs if rgb is None else rgb, rng=depth_rng)
     jaws = executor.gripper.jaws()
     # The harness's own perception reads heights from filtered depth when the camera is noisy, and
     # takes what lies within the filtered error of the bin floor for the floor, as a robot that knows
