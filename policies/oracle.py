@@ -292,11 +292,11 @@ def near(found: Candidates, grasps: tuple[ImageGrasp, ...], radius_px: float = 1
          angle_deg: float = 25.0) -> np.ndarray:
     """Candidates within ``radius_px`` of one of ``grasps`` and within ``angle_deg`` of its arrow: the same
     hand, coming down on the same thing."""
-    near = np.zeros(len(found), bool)
+    close = np.zeros(len(found), bool)
     for grasp in grasps:
         turn = np.abs((found.theta - grasp.theta + math.pi) % (2 * math.pi) - math.pi)
-        near |= (np.hypot(found.u - grasp.u, found.v - grasp.v) <= radius_px) & (turn <= math.radians(angle_deg))
-    return near
+        close |= (np.hypot(found.u - grasp.u, found.v - grasp.v) <= radius_px) & (turn <= math.radians(angle_deg))
+    return close
 
 
 def failure_cost(found: Candidates, truth: GroundTruth) -> np.ndarray:
