@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation, PolicyError
-from policies.oracle import Candidates, OraclePolicy
+from policies.oracle import Candidates, OraclePolicy, turn
 
 
 class CeilingPolicy(OraclePolicy):
@@ -52,7 +52,7 @@ class CeilingPolicy(OraclePolicy):
 def _alike(a: tuple[Candidates, int], b: tuple[Candidates, int]) -> bool:
     """Same object, grasp points within a centimetre's worth of pixels (8 px), arrows within 20 degrees."""
     (found_a, i), (found_b, j) = a, b
-    turn = abs((found_a.theta[i] - found_b.theta[j] + math.pi) % (2 * math.pi) - math.pi)
     return bool(found_a.obj[i] == found_b.obj[j]
                 and math.hypot(found_a.u[i] - found_b.u[j], found_a.v[i] - found_b.v[j]) < 8
-                and turn < math.radians(20) and abs(found_a.width_px[i] - found_b.width_px[j]) < 8)
+                and turn(found_a.theta[i], found_b.theta[j]) < math.radians(20)
+                and abs(found_a.width_px[i] - found_b.width_px[j]) < 8)

@@ -288,14 +288,19 @@ STILL_M = 0.03
 """An object whose centre of mass has moved less than this since a grasp on it failed lies as it did."""
 
 
+def turn(a, b):
+    """The angle between two arrows (radians, 0 to pi); arrays or numbers."""
+    return np.abs((np.asarray(a) - b + math.pi) % (2 * math.pi) - math.pi)
+
+
 def near(found: Candidates, grasps: tuple[ImageGrasp, ...], radius_px: float = 10.0,
          angle_deg: float = 25.0) -> np.ndarray:
     """Candidates within ``radius_px`` of one of ``grasps`` and within ``angle_deg`` of its arrow: the same
     hand, coming down on the same thing."""
     close = np.zeros(len(found), bool)
     for grasp in grasps:
-        turn = np.abs((found.theta - grasp.theta + math.pi) % (2 * math.pi) - math.pi)
-        close |= (np.hypot(found.u - grasp.u, found.v - grasp.v) <= radius_px) & (turn <= math.radians(angle_deg))
+        close |= ((np.hypot(found.u - grasp.u, found.v - grasp.v) <= radius_px)
+                  & (turn(found.theta, grasp.theta) <= math.radians(angle_deg)))
     return close
 
 

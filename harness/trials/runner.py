@@ -265,7 +265,9 @@ class SetRunner:
         protocol = self.protocol
         target = self.rules.begin(self.workspace)
         self.policy.reset(stream(POLICY, self.spec.seed, self.counters.attempt))
-        centres = {self.names[i]: self.scene.centre_of_mass(i) for i in self.scene.active}
+        # Where each object lies before the attempt, for the memory of failures (privileged policies only).
+        centres = ({self.names[i]: self.scene.centre_of_mass(i) for i in self.scene.active}
+                   if self.policy.needs_ground_truth else {})
         result = run_trial(self.executor, self.camera, self.policy, target=target,
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
