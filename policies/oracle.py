@@ -183,60 +183,60 @@ def _object_candidates(k: int, rows: np.ndarray, cols: np.ndarray, segmentation:
     # Lines beside the grasp line: the d1 jaw's half width, then the d2 jaw's (a curved object's ends).
     narrow, wide = jaws.d1 / 2 / mpp, jaws.d2 / 2 / mpp
     offsets = np.array([0.0, -narrow, narrow, -wide / 2, wide / 2, -wide, wide])
-    # Sample positions (point, angle, line, t) -> pixel.
-    base = points[:, None, None, None, :] + offsets[None, None, :, None, None] * normal[None, :, None, None, :]
-    samples = base + t[None, None, None, :, None] * along[None, :, None, None, :]
-    su, sv = np.rint(samples[..., 0]).astype(int), np.rint(samples[..., 1]).astype(int)
+    # Sample positions (point, angle, line, t) -> pixel, one image axis at a time.
     height_px, width_px = segmentation.shape
+    beside = offsets[None, :, None] * normal.T[:, :, None, None]  # (axis, angle, line, 1)
+    su, sv = (np.rint((points[:, axis, None, None, None] + beside[axis]) + t * along[None, :, None, None, axis])
+              .astype(np.int32) for axis in (0, 1))
     inside = (su >= 0) & (su < width_px) & (sv >= 0) & (sv < height_px)
-    flat = np.clip(sv, 0, height_px - 1) * width_px + np.clip(su, 0, width_px - 1)
+    flat = np.where(inside, sv * width_px + su, 0)
     on_object = (segmentation.ravel()[flat] == k) & inside
-    sample_heights = heights.ravel()[flat]
+    sample_heights = np.where(on_object, heights.ravel()[flat], -np.inf)
     point_heights = heights[points[:, 1].astype(int), points[:, 0].astype(int)]
 
-    room = _room(segmentation, heights, k, floor_z, rows, cols, half_reach + math.ceil(jaws.d2 / mpp)) * mpp
+    room = _room(segmentation, heights, k, floor_z, rows, cols, half_reach + math.ceil(jaws.d2 / mpp), mpp)
     centre = half_reach
     results = []
     for level, depth in enumerate(space.chord_depths_m):
-        occupied = on_object & (sample_heights >= (point_heights - depth)[:, None, None, None])
+        occupied = sample_heights >= (point_heights - depth)[:, None, None, None]
         # What each jaw must clear across its own width: the d1 jaw on the arrow's side, the d2 jaw opposite.
-        low_d1, high_d1 = _chord(occupied[:, :, :3], centre)
-        low_d2, high_d2 = _chord(occupied, centre)
+        (low_d1, high_d1), (low_d2, high_d2) = _chord(occupied, centre, lines=(3, len(offsets)))
         for flip in (0, 1):
             sign = 1.0 - 2.0 * flip
             low, high = (low_d2, high_d1) if flip == 0 else (low_d1, high_d2)
             chord = high - low + 1
             middle = (low + high) / 2
+            u = points[:, None, 0] + middle * along[None, :, 0]
+            v = points[:, None, 1] + middle * along[None, :, 1]
+            offset = np.hypot(u - com_px[0], v - com_px[1]) * mpp
+            theta = np.broadcast_to((angles + math.pi * flip)[None, :], u.shape) % (2 * math.pi)
             for extra in (0.0, space.wider_m):
                 width = chord + 2 * space.jaw_gap_m / mpp + extra / mpp
-                u = points[:, None, 0] + middle * along[None, :, 0]
-                v = points[:, None, 1] + middle * along[None, :, 1]
                 # Each jaw comes down pre-opened: its footprint's centre lies this far out from the grasp point.
                 reach = width / 2 + (jaws.opening_margin + jaws.jaw_thickness) / 2 / mpp
-                d1u, d1v = u + sign * along[None, :, 0] * reach, v + sign * along[None, :, 1] * reach
-                d2u, d2v = u - sign * along[None, :, 0] * reach, v - sign * along[None, :, 1] * reach
-                margin = np.minimum(_read(room, d1u, d1v) - math.hypot(jaws.d1, jaws.jaw_thickness) / 2,
-                                    _read(room, d2u, d2v) - math.hypot(jaws.d2, jaws.jaw_thickness) / 2)
-                offset = np.hypot(u - com_px[0], v - com_px[1]) * mpp
+                room_d1 = room.read(u + sign * along[None, :, 0] * reach, v + sign * along[None, :, 1] * reach)
+                room_d2 = room.read(u - sign * along[None, :, 0] * reach, v - sign * along[None, :, 1] * reach)
+                margin = np.minimum(room_d1 - math.hypot(jaws.d1, jaws.jaw_thickness) / 2,
+                                    room_d2 - math.hypot(jaws.d2, jaws.jaw_thickness) / 2)
                 # Straddling all the pads pass is safest: shallower chords and wider openings come after.
                 cost = (space.centre_weight * offset / 0.01 + 0.3 * width * mpp / 0.01
                         - np.clip(margin, -0.03, 0.01) / 0.005 + level + 0.5 * (extra > 0))
-                theta = np.broadcast_to((angles + math.pi * flip)[None, :], u.shape)
                 fits = (width * mpp <= jaws.max_opening) & (chord > 0)
-                terms = {"offset_m": offset, "width_m": width * mpp, "margin_d1_m": _read(room, d1u, d1v),
-                         "margin_d2_m": _read(room, d2u, d2v), "margin_m": margin,
-                         "level": np.full(u.shape, float(level)), "wider": np.full(u.shape, float(extra > 0)),
-                         "chord_m": np.broadcast_to(chord * mpp, u.shape)}
-                results.append(Candidates(u[fits], v[fits], theta[fits] % (2 * math.pi), width[fits],
-                                          np.full(int(fits.sum()), k), cost[fits],
-                                          {name: values[fits] for name, values in terms.items()}))
+                n = int(fits.sum())
+                terms = {"offset_m": offset[fits], "width_m": width[fits] * mpp, "margin_d1_m": room_d1[fits],
+                         "margin_d2_m": room_d2[fits], "margin_m": margin[fits], "level": np.full(n, float(level)),
+                         "wider": np.full(n, float(extra > 0)),
+                         "chord_m": np.broadcast_to(chord * mpp, u.shape)[fits]}
+                results.append(Candidates(u[fits], v[fits], theta[fits], width[fits], np.full(n, k), cost[fits],
+                                          terms))
     return Candidates.concatenate(results)
 
 
-def _chord(occupied: np.ndarray, centre: int) -> tuple[np.ndarray, np.ndarray]:
+def _chord(occupied: np.ndarray, centre: int, lines: tuple[int, ...]) -> list[tuple[np.ndarray, np.ndarray]]:
     """(point, angle) extents, in samples from the point, of what the jaws must straddle: the run of
     occupied samples through the point on the centre line, widened by whatever of the side lines
-    touches it (one sample of gap allowed)."""
+    touches it (one sample of gap allowed). One extent for each count of ``lines`` (the first side
+    lines are the narrow jaw's, all of them the wide jaw's)."""
     line = occupied[:, :, 0]
     n = line.shape[-1]
     stop = np.zeros((*line.shape[:2], 1), bool)  # the first empty sample is found even on a full line
@@ -244,18 +244,43 @@ def _chord(occupied: np.ndarray, centre: int) -> tuple[np.ndarray, np.ndarray]:
     left = np.argmin(np.concatenate([line[..., :centre + 1][..., ::-1], stop], -1), -1) - 1
     low, high = (-left).astype(float), right.astype(float)
     index = np.arange(n) - centre
-    for side in range(1, occupied.shape[2]):
+    extents = []
+    for side in range(1, max(lines)):
         near = occupied[:, :, side] & (index >= low[..., None] - 2) & (index <= high[..., None] + 2)
         any_near = near.any(-1)
-        low = np.where(any_near, np.minimum(low, np.where(near, index, n).min(-1)), low)
-        high = np.where(any_near, np.maximum(high, np.where(near, index, -n).max(-1)), high)
-    return low, high
+        first, last = np.argmax(near, -1) - centre, n - 1 - np.argmax(near[..., ::-1], -1) - centre
+        low = np.where(any_near, np.minimum(low, first), low)
+        high = np.where(any_near, np.maximum(high, last), high)
+        if side + 1 in lines:
+            extents.append((low, high))
+    return extents
+
+
+@dataclass(frozen=True)
+class _Room:
+    """Distance from a pixel to the nearest thing a jaw could hit, in metres: measured over ``distance``
+    (the image's rows ``top`` onwards, columns ``left`` onwards), ``far`` farther out, none outside the
+    image."""
+
+    distance: np.ndarray
+    top: int
+    left: int
+    image_shape: tuple[int, int]
+    far: float
+
+    def read(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        iu, iv = np.rint(u).astype(int), np.rint(v).astype(int)
+        rows, cols = iv - self.top, iu - self.left
+        within = (rows >= 0) & (rows < self.distance.shape[0]) & (cols >= 0) & (cols < self.distance.shape[1])
+        inside = (iu >= 0) & (iu < self.image_shape[1]) & (iv >= 0) & (iv < self.image_shape[0])
+        measured = self.distance[np.where(within, rows, 0), np.where(within, cols, 0)]
+        return np.where(within, measured, np.where(inside, self.far, 0.0))
 
 
 def _room(segmentation: np.ndarray, heights: np.ndarray, k: int, floor_z: float, rows: np.ndarray, cols: np.ndarray,
-          margin: int) -> np.ndarray:
-    """Distance in pixels from every pixel to the nearest thing a jaw could hit: another object or
-    the bin's walls (anything but object ``k`` standing clear of the floor).
+          margin: int, metres_per_px: float) -> _Room:
+    """The room around object ``k``: the distance to another object or the bin's walls (anything but
+    object ``k`` standing clear of the floor).
 
     Measured within ``margin`` pixels of the object's pixels (``rows``, ``cols``): farther out a jaw's
     room is more than the cost counts (a jaw never lands more than its opening and its own width away).
@@ -263,18 +288,15 @@ def _room(segmentation: np.ndarray, heights: np.ndarray, k: int, floor_z: float,
     height, width = segmentation.shape
     r0, r1 = max(0, int(rows.min()) - margin), min(height, int(rows.max()) + margin + 1)
     c0, c1 = max(0, int(cols.min()) - margin), min(width, int(cols.max()) + margin + 1)
-    room = np.full(segmentation.shape, 1e3)
     obstacle = (segmentation[r0:r1, c0:c1] != k) & (heights[r0:r1, c0:c1] > floor_z + 0.01)
-    if obstacle.any():
-        room[r0:r1, c0:c1] = ndimage.distance_transform_edt(~obstacle)
-    return room
+    far = FAR_PX * metres_per_px
+    distance = ndimage.distance_transform_edt(~obstacle) * metres_per_px if obstacle.any() \
+        else np.full(obstacle.shape, far)
+    return _Room(distance, r0, c0, (height, width), far)
 
 
-def _read(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    height, width = image.shape
-    iu, iv = np.rint(u).astype(int), np.rint(v).astype(int)
-    inside = (iu >= 0) & (iu < width) & (iv >= 0) & (iv < height)
-    return np.where(inside, image[np.clip(iv, 0, height - 1), np.clip(iu, 0, width - 1)], 0.0)
+FAR_PX = 1e3
+"""The room read where nothing was measured (pixels): more than any cost counts."""
 
 
 BLOCKED_COST = 100.0

@@ -74,7 +74,7 @@ def test_the_chord_is_the_run_through_the_point_widened_by_the_side_lines():
     occupied[0, 0, 0, 3:8] = True  # centre line: samples 3..7 around the centre sample 5
     occupied[0, 0, 0, 9] = True  # another run, not touching: ignored
     occupied[0, 0, 1, 2:6] = True  # a side line reaching one sample further left
-    low, high = _chord(occupied, 5)
+    [(low, high)] = _chord(occupied, 5, lines=(3,))
     assert (low[0, 0], high[0, 0]) == (-3, 2)
 
 
