@@ -26,7 +26,7 @@ TIMED = (
     ("harness.trials.trial", "surface_heights", "surface heights from depth"),
     ("harness.trials.trial", "select_grasp", "conversion of the candidates"),
     ("harness.sim.camera", "OverheadCamera.segmentation", "segmentation (with its render)"),
-    ("harness.trials.trial", "privileged_truth", "ground truth (with a noise-free depth render)"),
+    ("harness.trials.trial", "privileged_truth", "ground truth"),
     ("harness.trials.rehearsal", "Rehearsals.__init__", "rehearsal set-up (save and restore the state)"),
     ("harness.trials.runner", "SetRunner._checkpoint", "checkpoint (save, restore, write)"),
     ("harness.sim.scene", "Scene.restore_state", "restore state (reset, set, mj_forward)"),

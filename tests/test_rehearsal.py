@@ -23,7 +23,7 @@ def test_rehearsals_leave_the_real_state_as_it_was():
     with build_world(specs, "three-finger", rng=np.random.default_rng(4)) as world:
         scene, executor = world.scene, world.executor
         assert executor is not None and world.gripper is not None
-        observation = world.camera.observe()
+        observation, clean_depth = world.camera.observe_with_clean_depth()
         jaws = world.gripper.jaws()
         segmentation = world.camera.segmentation()
         rehearsals = Rehearsals(executor, lambda c: image_to_world(c, observation, jaws, scene.arena.floor_z),
@@ -32,7 +32,7 @@ def test_rehearsals_leave_the_real_state_as_it_was():
         oracle = OraclePolicy()
         from harness.trials.rehearsal import privileged_truth
 
-        truth = privileged_truth(executor, world.camera, observation, None, segmentation, lambda cs: np.ones(len(cs)),
+        truth = privileged_truth(executor, clean_depth, observation, None, segmentation, lambda cs: np.ones(len(cs)),
                                  rehearsals)
         found, order = oracle.candidates(observation, jaws, truth)
         outcomes = [rehearsals(found.grasp(int(i))).outcome for i in order[:40:5]]

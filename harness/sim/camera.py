@@ -124,7 +124,11 @@ class OverheadCamera:
         model's error drawn from ``rng`` (default: the camera's own generator); ``clean``: without
         noise (ground truth only)."""
         depth = self._render(depth=True).astype(np.float32)
-        if self.noise is None or clean:
+        return depth if clean else self._sensed(depth, rng)
+
+    def _sensed(self, depth: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        """The rendered ``depth`` as the sensor reports it (itself without a noise model)."""
+        if self.noise is None:
             return depth
         start = time.perf_counter()
         noisy = self.noise.apply(depth, self.rng if rng is None else rng)
@@ -134,10 +138,17 @@ class OverheadCamera:
     def observe(self, rgb: bool = True, rng: np.random.Generator | None = None) -> Observation:
         """What a policy receives. ``rgb=False`` skips the colour render for depth-only policies;
         ``rng`` draws the depth noise (a runner passes one per step, so a resumed run draws the same)."""
+        return self.observe_with_clean_depth(rgb, rng)[0]
+
+    def observe_with_clean_depth(self, rgb: bool = True,
+                                 rng: np.random.Generator | None = None) -> tuple[Observation, np.ndarray]:
+        """:meth:`observe`, and the same render's depth without noise (ground truth only): one depth
+        render for both."""
         self.scene.update_positions()
         height, width = self.intrinsics.height, self.intrinsics.width
         colour = self.rgb() if rgb else np.zeros((height, width, 3), np.uint8)
-        return Observation(colour, self.depth(rng), self.intrinsics, self.pose(), self.scene.time)
+        clean = self._render(depth=True).astype(np.float32)
+        return Observation(colour, self._sensed(clean, rng), self.intrinsics, self.pose(), self.scene.time), clean
 
     def segmentation(self) -> np.ndarray:
         """(H, W) object index per pixel, -1 for everything that is not an object (ground truth only)."""

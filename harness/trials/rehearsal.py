@@ -17,7 +17,6 @@ from dataclasses import replace
 import numpy as np
 
 from harness.contract import FailedGrasp, GroundTruth, ImageGrasp, Observation, Rehearsal, surface_heights
-from harness.sim.camera import OverheadCamera
 from harness.sim.execution import Executor, Outcome
 from harness.trials.conversion import Conversion
 
@@ -93,19 +92,18 @@ def screen_for(convert: Callable[[ImageGrasp], Conversion],
     return screen
 
 
-def privileged_truth(executor: Executor, camera: OverheadCamera, observation: Observation, target: int | None,
+def privileged_truth(executor: Executor, clean_depth: np.ndarray, observation: Observation, target: int | None,
                      segmentation: np.ndarray, screen: Callable[[Sequence[ImageGrasp]], np.ndarray],
                      rehearsals: Rehearsals, blocked: Sequence[ImageGrasp] = (),
                      failed: Sequence[FailedGrasp] = ()) -> GroundTruth:
-    """The scene's ground truth with the view's segmentation and noise-free heights (indexed as the
-    truth's objects are), the conversion, rehearsals, the grasps just blocked here and the set's
-    latest failures."""
+    """The scene's ground truth with the view's segmentation and noise-free heights (from
+    ``clean_depth``, the observation's render before its noise), indexed as the truth's objects are;
+    the conversion, rehearsals, the grasps just blocked here and the set's latest failures."""
     scene = executor.scene
     truth = scene.ground_truth(target)
     listed = sorted(scene.active)
     lookup = np.full(len(scene.objects) + 1, -1, np.int32)  # the last entry maps -1 (no object) to -1
     lookup[listed] = np.arange(len(listed))
-    # Without a noise model the observation's depth is the clean render itself.
-    clean = observation if camera.noise is None else replace(observation, depth=camera.depth(clean=True))
+    clean = observation if clean_depth is observation.depth else replace(observation, depth=clean_depth)
     return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean), screen=screen,
                    rehearse=rehearsals, blocked=tuple(blocked), failed=tuple(failed))

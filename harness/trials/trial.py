@@ -130,7 +130,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     grasps blocked here since anything last moved, ``failed`` the set's latest failures (privileged
     policies see both in the truth)."""
     scene = executor.scene
-    observation = camera.observe(rgb="rgb" in policy.inputs if rgb is None else rgb, rng=depth_rng)
+    colour = "rgb" in policy.inputs if rgb is None else rgb
+    observation, clean_depth = camera.observe_with_clean_depth(colour, depth_rng)
     jaws = executor.gripper.jaws()
     # The harness's own perception reads heights from filtered depth when the camera is noisy, and
     # takes what lies within the filtered error of the bin floor for the floor, as a robot that knows
@@ -151,7 +152,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     if policy.needs_ground_truth:
         segmentation = camera.segmentation()
         rehearsals = Rehearsals(executor, convert, segmentation, require_target)
-        truth = privileged_truth(executor, camera, observation, target, segmentation, screen_for(convert, eq11),
+        truth = privileged_truth(executor, clean_depth, observation, target, segmentation, screen_for(convert, eq11),
                                  rehearsals, blocked, failed)
     start = time.perf_counter()
     try:
