@@ -57,7 +57,7 @@ class StudyPolicy(OraclePolicy):
         executable: list[int] = []
         for index in self.screened(found, order, ground_truth):
             executable.append(index)
-            if len(executable) >= self.top + self.deep:
+            if len(executable) >= self.top + (self.deep if self.sampled else 0):
                 break
         if not executable:
             return []
@@ -87,10 +87,15 @@ def specs(groups: tuple[str, ...]) -> list[SetSpec]:
             for protocol in ("clutter10", "clutter5") for seed in seeds]
 
 
-def run(out: Path, shard: int, shards: int, groups: tuple[str, ...], grippers: tuple[str, ...]) -> None:
+def run(out: Path, shard: int, shards: int, groups: tuple[str, ...], grippers: tuple[str, ...],
+        sampled: int = StudyPolicy.sampled) -> None:
+    """``sampled``: candidates rehearsed beyond the first ``top`` (0: only those the oracle re-orders,
+    about half the study's time)."""
     registry.BUILTIN[StudyPolicy.name] = StudyPolicy
+    StudyPolicy.sampled = sampled
     out.mkdir(parents=True, exist_ok=True)
-    record = {"git_commit": git_commit(), "command": "python bench/oracle_study.py " + " ".join(sys.argv[1:])}
+    record = {"git_commit": git_commit(), "command": "python bench/oracle_study.py " + " ".join(sys.argv[1:]),
+              "top": StudyPolicy.top, "sampled": sampled, "deep": StudyPolicy.deep}
     manifest = out / f"manifest-{shard}.json"
     atomic_write(manifest, json.dumps(record, indent=1).encode())
     StudyPolicy.log = out / f"candidates-{shard}.jsonl"
@@ -174,8 +179,7 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
                       "fitted_on": f"rehearsals of the oracle's candidates in clutter5 and clutter10 on the "
                                    f"{', '.join(groups)} objects at seeds {', '.join(map(str, STUDY_SEEDS))}",
                       "git_commit": git_commit(), "study": {"seeds": list(STUDY_SEEDS), "quota": QUOTA,
-                                                            "top": StudyPolicy.top, "sampled": StudyPolicy.sampled,
-                                                            "deep": StudyPolicy.deep},
+                                                            **_rehearsed(study)},
                       "offline": figures,
                       "offline_note": "success rate if each step of the study executed, of the candidates it "
                                       "rehearsed, the first in the cost's order (cost_order) or the highest "
@@ -184,6 +188,15 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
         atomic_write(write, (json.dumps(model.to_json(), indent=None) + "\n").encode())
         print(f"wrote {write}")
     return figures
+
+
+def _rehearsed(manifests: list[dict]) -> dict:
+    """What each step of the study rehearsed, from its manifests (older ones did not say: the defaults)."""
+    said = {(m.get("top", StudyPolicy.top), m.get("sampled", 4), m.get("deep", StudyPolicy.deep)) for m in manifests}
+    if len(said) != 1:
+        raise SystemExit(f"the study's shards rehearsed differently: {sorted(said)}")
+    top, sampled, deep = said.pop()
+    return {"top": top, "sampled": sampled, "deep": deep}
 
 
 def compare(out: Path, variant: str) -> dict:
@@ -248,6 +261,8 @@ def main() -> None:
     parser.add_argument("--compare", choices=["shipped", "hand", "per-hand", "objects"],
                         help="the held-out check of a score with other terms than the oracle's (see compare())")
     parser.add_argument("--groups", nargs="+", default=["train"])
+    parser.add_argument("--sampled", type=int, default=StudyPolicy.sampled,
+                        help="candidates rehearsed per step beyond the first top (0: only those the oracle re-orders)")
     parser.add_argument("--grippers", nargs="+", default=["parallel", "three-finger"])
     args = parser.parse_args()
     if args.offsets:
@@ -261,7 +276,7 @@ def main() -> None:
         return
     shard, shards = (int(x) for x in args.shard.split("/"))
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    run(args.out, shard, shards, tuple(args.groups), tuple(args.grippers))
+    run(args.out, shard, shards, tuple(args.groups), tuple(args.grippers), args.sampled)
 
 
 if __name__ == "__main__":
