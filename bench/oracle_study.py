@@ -88,14 +88,14 @@ def specs(groups: tuple[str, ...]) -> list[SetSpec]:
 
 
 def run(out: Path, shard: int, shards: int, groups: tuple[str, ...], grippers: tuple[str, ...],
-        sampled: int = StudyPolicy.sampled) -> None:
-    """``sampled``: candidates rehearsed beyond the first ``top`` (0: only those the oracle re-orders,
-    about half the study's time)."""
+        top: int = StudyPolicy.top, sampled: int = StudyPolicy.sampled) -> None:
+    """``top``: the first candidates rehearsed at every step; ``sampled``: how many more are drawn from
+    the next ``deep`` (0: none, and the screening goes no deeper)."""
     registry.BUILTIN[StudyPolicy.name] = StudyPolicy
-    StudyPolicy.sampled = sampled
+    StudyPolicy.top, StudyPolicy.sampled = top, sampled
     out.mkdir(parents=True, exist_ok=True)
     record = {"git_commit": git_commit(), "command": "python bench/oracle_study.py " + " ".join(sys.argv[1:]),
-              "top": StudyPolicy.top, "sampled": sampled, "deep": StudyPolicy.deep}
+              "top": top, "sampled": sampled, "deep": StudyPolicy.deep}
     manifest = out / f"manifest-{shard}.json"
     atomic_write(manifest, json.dumps(record, indent=1).encode())
     StudyPolicy.log = out / f"candidates-{shard}.jsonl"
@@ -261,8 +261,9 @@ def main() -> None:
     parser.add_argument("--compare", choices=["shipped", "hand", "per-hand", "objects"],
                         help="the held-out check of a score with other terms than the oracle's (see compare())")
     parser.add_argument("--groups", nargs="+", default=["train"])
+    parser.add_argument("--top", type=int, default=StudyPolicy.top, help="the first candidates rehearsed at every step")
     parser.add_argument("--sampled", type=int, default=StudyPolicy.sampled,
-                        help="candidates rehearsed per step beyond the first top (0: only those the oracle re-orders)")
+                        help="candidates rehearsed per step beyond the first --top, drawn from the next 120 (0: none)")
     parser.add_argument("--grippers", nargs="+", default=["parallel", "three-finger"])
     args = parser.parse_args()
     if args.offsets:
@@ -276,7 +277,7 @@ def main() -> None:
         return
     shard, shards = (int(x) for x in args.shard.split("/"))
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    run(args.out, shard, shards, tuple(args.groups), tuple(args.grippers), args.sampled)
+    run(args.out, shard, shards, tuple(args.groups), tuple(args.grippers), args.top, args.sampled)
 
 
 if __name__ == "__main__":
