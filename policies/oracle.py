@@ -135,24 +135,22 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
             found.terms.update(below_top_m=np.full(n, highest - tops[k]), top_m=np.full(n, tops[k] - truth.floor_z),
                                support_m=np.full(n, _lowest(truth, k) - truth.floor_z),
                                area_m2=np.full(n, len(rows) * metres_per_px ** 2),
-                               **_shape_terms(found, rows, cols, heights, tops[k], float(truth.centres_of_mass[k][2])))
+                               **_shape_terms(found, rows, cols, heights, tops[k]))
             parts.append(found)
     return Candidates.concatenate(parts)
 
 
 def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights: np.ndarray,
-                 top: float, com_z: float) -> dict[str, np.ndarray]:
-    """Where on its object each grasp lies: how far below the object's top its point is, how far above
-    the centre of mass, how far the jaws close along the object's long axis in the image (0: across
-    it), and how long the object is."""
+                 top: float) -> dict[str, np.ndarray]:
+    """Where on its object each grasp lies: how far below the object's top its point is, how far the
+    jaws close along the object's long axis in the image (0: across it), and how long the object is."""
     iu = np.clip(np.rint(found.u).astype(int), 0, heights.shape[1] - 1)
     iv = np.clip(np.rint(found.v).astype(int), 0, heights.shape[0] - 1)
     spread = np.cov(np.stack([cols, rows]).astype(float)) if len(rows) > 2 else np.eye(2)
     values, vectors = np.linalg.eigh(spread)
     closing = np.stack([np.cos(found.theta), -np.sin(found.theta)], 1)
     n = len(found)
-    return {"point_below_top_m": top - heights[iv, iu], "point_above_com_m": heights[iv, iu] - com_z,
-            "closing_along_major": np.abs(closing @ vectors[:, 1]),
+    return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
             "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
 
 
@@ -211,8 +209,6 @@ def _object_candidates(k: int, rows: np.ndarray, cols: np.ndarray, segmentation:
             u = points[:, None, 0] + middle * along[None, :, 0]
             v = points[:, None, 1] + middle * along[None, :, 1]
             offset = np.hypot(u - com_px[0], v - com_px[1]) * mpp
-            # The parallel jaw's object turns about the jaw line: the centre of mass's distance across it is the lever.
-            across = np.abs((u - com_px[0]) * along[None, :, 1] - (v - com_px[1]) * along[None, :, 0]) * mpp
             theta = np.broadcast_to((angles + math.pi * flip)[None, :], u.shape) % (2 * math.pi)
             for extra in (0.0, space.wider_m):
                 width = chord + 2 * space.jaw_gap_m / mpp + extra / mpp
@@ -227,9 +223,9 @@ def _object_candidates(k: int, rows: np.ndarray, cols: np.ndarray, segmentation:
                         - np.clip(margin, -0.03, 0.01) / 0.005 + level + 0.5 * (extra > 0))
                 fits = (width * mpp <= jaws.max_opening) & (chord > 0)
                 n = int(fits.sum())
-                terms = {"offset_m": offset[fits], "offset_across_m": across[fits], "width_m": width[fits] * mpp,
-                         "margin_d1_m": room_d1[fits], "margin_d2_m": room_d2[fits], "margin_m": margin[fits],
-                         "level": np.full(n, float(level)), "wider": np.full(n, float(extra > 0)),
+                terms = {"offset_m": offset[fits], "width_m": width[fits] * mpp, "margin_d1_m": room_d1[fits],
+                         "margin_d2_m": room_d2[fits], "margin_m": margin[fits], "level": np.full(n, float(level)),
+                         "wider": np.full(n, float(extra > 0)),
                          "chord_m": np.broadcast_to(chord * mpp, u.shape)[fits]}
                 results.append(Candidates(u[fits], v[fits], theta[fits], width[fits], np.full(n, k), cost[fits],
                                           terms))

@@ -20,11 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-FEATURES = ("offset_m", "offset_across_m", "width_m", "margin_m", "margin_d1_m", "margin_d2_m", "level", "wider",
-            "chord_m", "below_top_m", "top_m", "support_m", "area_m2", "point_below_top_m", "point_above_com_m",
-            "closing_along_major", "elongation")
-"""The terms of :class:`policies.oracle.Candidates`: what a fit reads unless told otherwise, and all that a
-score file may read."""
+FEATURES = ("offset_m", "width_m", "margin_m", "margin_d1_m", "margin_d2_m", "level", "wider", "chord_m",
+            "below_top_m", "top_m", "support_m", "area_m2", "point_below_top_m", "closing_along_major", "elongation")
+"""The terms of :class:`policies.oracle.Candidates` the network reads."""
 DEFAULT_PATH = Path(__file__).resolve().parent / "weights" / "oracle_score.json"
 
 
@@ -98,13 +96,8 @@ class SuccessScore:
     def load(cls, path: Path = DEFAULT_PATH) -> SuccessScore:
         raw = Path(path).read_bytes()
         data = json.loads(raw)
-        inputs = len(data["layers"][0]["weight"]) if data["layers"] else 0
-        if not len(data["features"]) == len(data["mean"]) == len(data["scale"]) == inputs:
-            raise ValueError(f"{path} names {len(data['features'])} terms but its network takes {inputs}")
-        unknown = sorted(set(data["features"]) - set(FEATURES))
-        if unknown:
-            raise ValueError(f"{path} scores terms the oracle does not compute: {unknown} "
-                             f"(it computes {list(FEATURES)})")
+        if tuple(data["features"]) != FEATURES:
+            raise ValueError(f"{path} scores the terms {data['features']}, not the oracle's {list(FEATURES)}")
         return cls(np.array(data["mean"]), np.array(data["scale"]),
                    [(np.array(layer["weight"]), np.array(layer["bias"])) for layer in data["layers"]], data["card"],
-                   Path(path), hashlib.sha256(raw).hexdigest(), tuple(data["features"]))
+                   Path(path), hashlib.sha256(raw).hexdigest())

@@ -249,9 +249,6 @@ def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(t
         OraclePolicy(score=str(path))
     with pytest.raises(PolicyError, match="cannot read"):
         OraclePolicy(score=str(tmp_path / "missing.json"))
-    fewer = SuccessScore.fit(terms, success, iterations=300, features=FEATURES[1:])  # an older file's terms
-    path.write_text(json.dumps(fewer.to_json()))
-    assert np.allclose(OraclePolicy(score=str(path)).score(terms), fewer(terms))
 
 
 def test_a_study_score_may_read_more_terms_than_the_oracle_but_the_oracle_refuses_it(tmp_path):
