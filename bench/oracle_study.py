@@ -1,8 +1,8 @@
 """What makes an oracle grasp fail: rehearse many of its candidates per step and log their features.
 
-Each step of the study runs the oracle's ranking (its cost alone), rehearses the first ``top`` (4)
-candidates the conversion would execute and ``sampled`` (4) more drawn from the next ``deep`` (120),
-and writes one JSON line per rehearsed candidate (its terms and the outcome). The step then executes
+Each step of the study runs the oracle's ranking (its cost alone), rehearses the first ``top`` (4,
+``--top``) candidates the conversion would execute and ``sampled`` (4, ``--sampled``) more drawn from
+the next ``deep`` (120), and writes one JSON line per rehearsed candidate (its terms and the outcome). The step then executes
 the oracle's own choice, so the scenes evolve as under the oracle. The lines are what the oracle's
 success score (:mod:`policies.oracle_score`) is fitted to (``--fit --write``); the study runs at
 seeds no table uses. Run it into an empty ``--out``: a resumed set would log its interrupted step twice.
