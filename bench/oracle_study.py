@@ -2,10 +2,11 @@
 
 Each step of the study runs the oracle's ranking (its cost alone), rehearses the first ``top`` (4,
 ``--top``) candidates the conversion would execute and ``sampled`` (4, ``--sampled``) more drawn from
-the next ``deep`` (120), and writes one JSON line per rehearsed candidate (its terms and the outcome). The step then executes
-the oracle's own choice, so the scenes evolve as under the oracle. The lines are what the oracle's
-success score (:mod:`policies.oracle_score`) is fitted to (``--fit --write``); the study runs at
-seeds no table uses. Run it into an empty ``--out``: a resumed set would log its interrupted step twice.
+the next ``deep`` (120), and writes one JSON line per rehearsed candidate (its terms and the outcome).
+The step then executes the oracle's own choice, so the scenes evolve as under the oracle. The lines are
+what the oracle's success score (:mod:`policies.oracle_score`) is fitted to (``--fit --write``); the
+study runs at seeds no table uses. Run it into an empty ``--out``: a resumed set would log its
+interrupted step twice.
 
     python bench/oracle_study.py --out /tmp/study --shard 0/2 --groups train known unknown &
     python bench/oracle_study.py --out /tmp/study --shard 1/2 --groups train known unknown
@@ -192,7 +193,8 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
 
 def _rehearsed(manifests: list[dict]) -> dict:
     """What each step of the study rehearsed, from its manifests (older ones did not say: the defaults)."""
-    said = {(m.get("top", StudyPolicy.top), m.get("sampled", 4), m.get("deep", StudyPolicy.deep)) for m in manifests}
+    said = {(m.get("top", StudyPolicy.top), m.get("sampled", StudyPolicy.sampled), m.get("deep", StudyPolicy.deep))
+            for m in manifests}
     if len(said) != 1:
         raise SystemExit(f"the study's shards rehearsed differently: {sorted(said)}")
     top, sampled, deep = said.pop()

@@ -105,3 +105,14 @@ def test_depth_noise_is_off_by_default_and_reproducible_when_on(lone_ball):
     np.testing.assert_array_equal(noisy_a, noisy_b)
     assert 0.002 < np.mean(noisy_a == 0) < 0.02
     assert 0.0001 < np.abs(noisy_a - observation.depth)[noisy_a > 0].mean() < 0.01
+
+
+def test_the_clean_depth_is_the_observed_render_before_its_noise(lone_ball):
+    scene, camera, observation, _ = lone_ball
+    seen, clean = camera.observe_with_clean_depth(rgb=False)
+    assert clean is seen.depth  # no noise model: one array
+    noisy_camera = OverheadCamera(scene, DepthNoise(), np.random.default_rng(5))
+    seen, clean = noisy_camera.observe_with_clean_depth(rgb=False, rng=np.random.default_rng(7))
+    np.testing.assert_array_equal(clean, observation.depth)
+    np.testing.assert_array_equal(seen.depth, DepthNoise().apply(clean, np.random.default_rng(7)))
+    assert not np.array_equal(seen.depth, clean)
