@@ -6,6 +6,7 @@ and of the lift, the script sums the normal force on the object: from the pads, 
 the hand. Each attempt gives one row.
 
     python bench/grip_by_opening.py --object 010_potted_meat_can --set train --gripper parallel --out grip.csv
+    python bench/grip_by_opening.py --object all --set known --gripper parallel --seeds 2 --out known.csv
 """
 
 from __future__ import annotations
@@ -88,7 +89,7 @@ def probe(name: str, group: str, gripper: str, seeds: int, per_seed: int = 12) -
 
 def summary(frame: pd.DataFrame) -> pd.DataFrame:
     bins = pd.cut(frame["opening_m"], OPENING_BINS_M)
-    return frame.groupby([frame["gripper"], bins], observed=True).agg(
+    return frame.groupby([frame["object"], frame["gripper"], bins], observed=True).agg(
         attempts=("outcome", "size"), success=("outcome", lambda o: (o == "success").mean()),
         close_pads_N=("close_pads_N", "median"), close_links_N=("close_links_N", "median"),
         lift_pads_N=("lift_pads_N", "median")).round(3).reset_index()
@@ -96,13 +97,14 @@ def summary(frame: pd.DataFrame) -> pd.DataFrame:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--object", required=True)
+    parser.add_argument("--object", nargs="+", required=True, help="object names, or all (every object of --set)")
     parser.add_argument("--set", default="train")
     parser.add_argument("--gripper", nargs="+", default=["parallel", "three-finger"])
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    frame = pd.concat([probe(args.object, args.set, gripper, args.seeds) for gripper in args.gripper])
+    names = [o.name for o in assets.load_object_set(args.set).objects] if args.object == ["all"] else args.object
+    frame = pd.concat([probe(name, args.set, gripper, args.seeds) for name in names for gripper in args.gripper])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     frame.to_csv(args.out, index=False)
     table = summary(frame)
