@@ -68,21 +68,24 @@ def probe(name: str, group: str, gripper: str, seeds: int, per_seed: int = 12) -
             pads[executor.gripper.pad_geoms] = True
             hand[executor.gripper.geom_ids] = True
             obj = np.asarray(scene.geom_object) == 0
-            start = scene.save_state()
+            start, tried = scene.save_state(), 0
             for index in order[::7]:
                 conversion = image_to_world(found.grasp(int(index)), observation, jaws, scene.arena.floor_z)
                 if conversion.grasp is None:
                     continue
                 forces: dict[str, tuple[float, float]] = {}
                 executor.on_tick = partial(_note, forces, scene, pads, hand, obj)
-                record = executor.attempt(conversion.grasp, target=0)
-                executor.on_tick = None
-                scene.restore_state(start)
+                try:
+                    record = executor.attempt(conversion.grasp, target=0)
+                finally:
+                    executor.on_tick = None
+                    scene.restore_state(start)
                 close, lift = forces.get("close", (np.nan, np.nan)), forces.get("lift", (np.nan, np.nan))
                 rows.append({"object": name, "gripper": gripper, "seed": seed, "opening_m": conversion.grasp.opening,
                              "outcome": record.outcome.value, "close_pads_N": close[0], "close_links_N": close[1],
                              "lift_pads_N": lift[0], "lift_links_N": lift[1]})
-                if sum(row["seed"] == seed for row in rows) >= per_seed:
+                tried += 1
+                if tried >= per_seed:
                     break
     return pd.DataFrame(rows)
 
