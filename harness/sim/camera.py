@@ -70,8 +70,10 @@ def _median5(image: np.ndarray, axis: int) -> np.ndarray:
     pair_low, pair_high = np.minimum(first, second), np.maximum(first, second)
     low = np.maximum(span(pair_low, 0, size), span(pair_low, 2, size))
     high = np.minimum(span(pair_high, 0, size), span(pair_high, 2, size))
-    last = span(padded, 4, size)
-    return np.maximum(np.minimum(low, high), np.minimum(np.maximum(low, high), last))
+    median = np.minimum(low, high)
+    np.maximum(low, high, out=low)  # the last steps in the arrays already made: a frame's allocations cost
+    np.minimum(low, span(padded, 4, size), out=low)
+    return np.maximum(median, low, out=median)
 
 
 class OverheadCamera:

@@ -68,18 +68,24 @@ def _world_point(observation: Observation, u: float, v: float, depth: float) -> 
 
 def _footprint_top(observation: Observation, heights: np.ndarray, centre: np.ndarray, axis: np.ndarray,
                    along_px: float, across_px: float) -> float:
-    """Highest surface inside a jaw's rectangular footprint in the image."""
-    normal = np.array([-axis[1], axis[0]])
-    s = np.linspace(-0.5, 0.5, max(2, int(along_px) + 1))
-    t = np.linspace(-0.5, 0.5, max(2, int(across_px) + 1))
-    points = centre + np.outer(s * along_px, axis)[:, None, :] + np.outer(t * across_px, normal)[None, :, :]
-    points = points.reshape(-1, 2)
+    """Highest surface inside a jaw's rectangular footprint in the image (sampled about every pixel)."""
+    along = _unit_samples(max(2, int(along_px) + 1)) * along_px
+    across = _unit_samples(max(2, int(across_px) + 1)) * across_px
+    # One image axis at a time: a few hundred points, thousands of times a set.
+    cols = (centre[0] + (along * axis[0])[:, None]) + (across * -axis[1])[None, :]
+    rows = (centre[1] + (along * axis[1])[:, None]) + (across * axis[0])[None, :]
     height, width = heights.shape
-    inside = (points[:, 0] >= 0) & (points[:, 0] <= width - 1) & (points[:, 1] >= 0) & (points[:, 1] <= height - 1)
-    if not inside.all():
+    if not (cols.min() >= 0 and cols.max() <= width - 1 and rows.min() >= 0 and rows.max() <= height - 1):
         return math.inf
-    cols, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
-    return float(np.nanmax(heights[rows, cols]))
+    return float(np.nanmax(heights[np.round(rows).astype(int), np.round(cols).astype(int)]))
+
+
+@functools.lru_cache(maxsize=256)
+def _unit_samples(count: int) -> np.ndarray:
+    """``count`` points spread evenly over [-0.5, 0.5] (read-only: shared by every footprint of that size)."""
+    samples = np.linspace(-0.5, 0.5, count)
+    samples.flags.writeable = False
+    return samples
 
 
 def _coarse_cells_at(part: HandPart, opening: float) -> np.ndarray:
