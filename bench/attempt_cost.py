@@ -105,11 +105,12 @@ def main(argv: list[str] | None = None) -> None:
     pin_to_one_core()
     import harness
 
-    figures = {"harness": str(Path(harness.__file__).resolve().parent.parent), "cases": []}
+    cases: list[dict] = []
     for workload in args.workloads:
         for gripper in args.grippers:
-            figures["cases"].append(measure(workload, gripper, args.policy, args.attempts))
-            print(json.dumps({k: v for k, v in figures["cases"][-1].items() if k != "outcomes"}), file=sys.stderr)
+            cases.append(measure(workload, gripper, args.policy, args.attempts))
+            print(json.dumps({k: v for k, v in cases[-1].items() if k != "outcomes"}), file=sys.stderr)
+    figures = {"harness": str(Path(harness.__file__).resolve().parent.parent), "cases": cases}
     args.out.write_text(json.dumps(figures, indent=2))
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import time
-from collections import Counter
+from collections import Counter, defaultdict
 from pathlib import Path
 
 from attempt_cost import pin_to_one_core
@@ -36,7 +36,7 @@ TIMED = (
 """(module, attribute path, what it is) of every timed function."""
 
 
-def _time(owner, name: str, label: str, totals: Counter, calls: Counter) -> None:
+def _time(owner, name: str, label: str, totals: defaultdict[str, float], calls: Counter[str]) -> None:
     function = getattr(owner, name)
 
     def timed(*args, **kwargs):
@@ -50,7 +50,7 @@ def _time(owner, name: str, label: str, totals: Counter, calls: Counter) -> None
     setattr(owner, name, timed)
 
 
-def _time_attempts(totals: Counter) -> None:
+def _time_attempts(totals: defaultdict[str, float]) -> None:
     """An attempt's wall time less the physics inside it (the scene's own count), so that its Python shows."""
     from harness.sim.execution import Executor
 
@@ -63,7 +63,7 @@ def _time_attempts(totals: Counter) -> None:
         finally:
             totals["Python in the attempt"] += time.perf_counter() - start - (self.scene.physics_seconds - physics)
 
-    Executor.attempt = timed_attempt
+    Executor.attempt = timed_attempt  # type: ignore[method-assign]  # a timer around it, for this run only
 
 
 def breakdown(protocol: str, policy: str, gripper: str, attempts: int) -> list[dict]:
@@ -71,8 +71,8 @@ def breakdown(protocol: str, policy: str, gripper: str, attempts: int) -> list[d
     import harness  # noqa: F401 -- sets up rendering before MuJoCo is imported
     from harness.bench import _one_trial_run
 
-    totals: Counter = Counter()
-    calls: Counter = Counter()
+    totals: defaultdict[str, float] = defaultdict(float)
+    calls: Counter[str] = Counter()
     for module_name, path, label in TIMED:
         owner: object = importlib.import_module(module_name)
         *classes, name = path.split(".")
