@@ -179,3 +179,27 @@ def test_selection_screens_in_rank_order_and_chooses_as_converting_every_candida
         assert len(asked) == len(set(asked)) and set(asked) <= set(ranked[10:])
         assert ranked.index(expected) < 10 or expected in asked
         assert ranked.index(expected) >= 74 or len(asked) <= 64
+
+
+@pytest.mark.parametrize("angle", [0.0, 0.4, 1.1, math.pi / 2])
+def test_a_jaw_footprint_sees_any_2_by_2_pixel_patch_inside_it_and_nothing_beyond(angle):
+    from harness.trials.conversion import _footprint_top
+
+    observation = _scene([])
+    axis = np.array([math.cos(angle), math.sin(angle)])
+    normal = np.array([-axis[1], axis[0]])
+    centre, along, across = np.array([100.3, 80.6]), 12.0, 5.0
+    rng = np.random.default_rng(int(angle * 10))
+    for _ in range(20):
+        heights = np.zeros((K.height, K.width))
+        s, t = rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1)  # the whole patch inside the footprint
+        col, row = np.floor(centre + s * along * axis + t * across * normal).astype(int)
+        heights[row:row + 2, col:col + 2] = 0.03
+        assert _footprint_top(observation, heights, centre, axis, along, across) == 0.03
+        heights[:] = 0.0
+        beyond = np.rint(centre + 0.5 * along * axis + (across / 2 + 3.5) * normal).astype(int)
+        heights[beyond[1] - 1:beyond[1] + 1, beyond[0] - 1:beyond[0] + 1] = 0.03
+        assert _footprint_top(observation, heights, centre, axis, along, across) == 0.0
+    off_image = np.array([2.0, 80.0])  # its far end reaches past the image's left edge
+    assert _footprint_top(observation, np.zeros((K.height, K.width)), off_image, np.array([1.0, 0.0]), 12.0, 5.0) \
+        == math.inf

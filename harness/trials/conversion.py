@@ -68,7 +68,8 @@ def _world_point(observation: Observation, u: float, v: float, depth: float) -> 
 
 def _footprint_top(observation: Observation, heights: np.ndarray, centre: np.ndarray, axis: np.ndarray,
                    along_px: float, across_px: float) -> float:
-    """Highest surface inside a jaw's rectangular footprint in the image (sampled about every pixel)."""
+    """Highest surface inside a jaw's rectangular footprint in the image, sampled on a grid about a pixel
+    apart: every 2 x 2 pixel patch inside it is seen, a lone pixel may fall between two samples."""
     along = _unit_samples(max(2, int(along_px) + 1)) * along_px
     across = _unit_samples(max(2, int(across_px) + 1)) * across_px
     # One image axis at a time: a few hundred points, thousands of times a set.
