@@ -59,7 +59,7 @@ def probe(name: str, group: str, gripper: str, seeds: int, per_seed: int = 12) -
             jaws = world.gripper.jaws()
             observation, clean = camera.observe_with_clean_depth(rgb=False)
             truth = privileged_truth(executor, clean, observation, 0, camera.segmentation(),
-                                     lambda grasps: np.ones(len(grasps), bool), None)  # type: ignore[arg-type]
+                                     lambda grasps: np.ones(len(grasps)), None)  # type: ignore[arg-type]
             oracle = OraclePolicy(score="geometric")
             oracle.reset(np.random.default_rng(seed))
             found, order = oracle.candidates(observation, jaws, truth)

@@ -41,6 +41,14 @@ from harness.contract import (
 )
 from policies.oracle_score import DEFAULT_PATH, SuccessScore
 
+SHALLOW_BELOW_M = 0.0
+"""A candidate whose TCP would not come down below its grasp point's surface (the hand stopped by what lies
+around it) pinches only the top of its object. In the oracle's Table V rows at 0cdb07a such grasps succeeded
+in 175 steps with the parallel jaw 86 % of the time, and in 132 with three fingers 95 %; those that came
+down farther succeeded in 98-99 %. They are tried after the others."""
+SHALLOW_HELD = 16
+"""The most shallow candidates held back while deeper ones are looked for: each look costs a conversion."""
+
 FAR_POINTS_PER_OBJECT = 96
 """Grasp points per object when no candidate near a centre of mass is executable: every point of an
 18 cm banana at the 1 cm spacing."""
@@ -310,6 +318,21 @@ STILL_M = 0.03
 """An object whose centre of mass has moved less than this since a grasp on it failed lies as it did."""
 
 
+def deep_first(converted: Iterator[tuple[int, float]]) -> Iterator[int]:
+    """The candidates in their order, those whose TCP stays above their grasp point's surface held back
+    until the others run out, or until :data:`SHALLOW_HELD` are held (then everything in order)."""
+    held: list[int] = []
+    for index, below in converted:
+        if below > SHALLOW_BELOW_M:
+            yield index
+            continue
+        held.append(index)
+        if len(held) == SHALLOW_HELD:
+            break
+    yield from held
+    yield from (index for index, _ in converted)
+
+
 def turn(a, b):
     """The angle between two arrows (radians, 0 to pi); arrays or numbers."""
     return np.abs((np.asarray(a) - b + math.pi) % (2 * math.pi) - math.pi)
@@ -398,12 +421,26 @@ class OraclePolicy(Policy):
 
     def screened(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
         """The candidates the harness's conversion would execute, in ``order``, screened a batch at a time
-        (so that the best are found without converting every candidate)."""
+        (so that the best are found without converting every candidate); where the truth says how far
+        each comes down (:attr:`GroundTruth.descent`), the shallow ones after the others
+        (:data:`SHALLOW_BELOW_M`)."""
+        return deep_first(self._converted(found, order, ground_truth))
+
+    def _converted(self, found: Candidates, order: np.ndarray,
+                   ground_truth: GroundTruth) -> Iterator[tuple[int, float]]:
+        """(candidate, how far below its grasp point's surface its TCP comes down; inf: not told) for each
+        candidate the conversion would execute, in ``order``."""
         assert ground_truth.screen is not None
         start, size = 0, 1
         while start < len(order):
             batch = order[start:start + size]
-            yield from batch[ground_truth.screen([found.grasp(int(i)) for i in batch])].tolist()
+            grasps = [found.grasp(int(i)) for i in batch]
+            if ground_truth.descent is not None:
+                below = ground_truth.descent(grasps)
+                passed = np.isfinite(below)
+                yield from zip(batch[passed].tolist(), below[passed].tolist(), strict=True)
+            else:
+                yield from ((i, math.inf) for i in batch[ground_truth.screen(grasps)].tolist())
             start, size = start + size, min(2 * size, self.screen_batch)
 
     def executable(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:

@@ -104,6 +104,11 @@ class GroundTruth:
     screen: Callable[[Sequence[ImageGrasp]], np.ndarray] | None = None
     """The harness's own image-to-world conversion (eq. 11, jaw footprints, palm and hand parts) over
     candidates: True where a candidate would be executed if chosen."""
+    descent: Callable[[Sequence[ImageGrasp]], np.ndarray] | None = None
+    """The same conversion's grasp depth over candidates: how far below its grasp point's surface each
+    candidate's TCP would come down, metres (NaN where it would not be executed). Where the hand is
+    stopped by what lies around, the TCP stays above that surface and the pads pinch only the top
+    of the object."""
     rehearse: Callable[..., Rehearsal] | None = None
     """``rehearse(candidate, stop_early=True)``: run the candidate's attempt in a copy of the current
     physics state and say how it went (stopping at the first sign of failure unless told not to); the

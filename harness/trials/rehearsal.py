@@ -82,28 +82,35 @@ class Rehearsals:
                          record.detail, record.sim_seconds)
 
 
-def screen_for(convert: Callable[[ImageGrasp], Conversion],
-               eq11: Callable[[Sequence[ImageGrasp]], np.ndarray]) -> Callable[[Sequence[ImageGrasp]], np.ndarray]:
-    """The conversion as a privileged policy may ask it: True where a candidate would be executed."""
-    def screen(candidates: Sequence[ImageGrasp]) -> np.ndarray:
+def descent_for(convert: Callable[[ImageGrasp], Conversion],
+                eq11: Callable[[Sequence[ImageGrasp]], np.ndarray]) -> Callable[[Sequence[ImageGrasp]], np.ndarray]:
+    """The conversion as a privileged policy may ask it (:attr:`GroundTruth.descent`): how far below its
+    grasp point's surface each candidate's TCP comes down, NaN where it would not be executed."""
+    def descent(candidates: Sequence[ImageGrasp]) -> np.ndarray:
         candidates = list(candidates)
-        possible = eq11(candidates)
-        return np.array([bool(ok) and convert(c).ok for ok, c in zip(possible, candidates, strict=True)], bool)
-    return screen
+        below = np.full(len(candidates), np.nan)
+        for k in np.flatnonzero(eq11(candidates)).tolist():
+            grasp = convert(candidates[k]).grasp
+            if grasp is not None:
+                below[k] = grasp.point[2] - grasp.depth
+        return below
+    return descent
 
 
 def privileged_truth(executor: Executor, clean_depth: np.ndarray, observation: Observation, target: int | None,
-                     segmentation: np.ndarray, screen: Callable[[Sequence[ImageGrasp]], np.ndarray],
+                     segmentation: np.ndarray, descent: Callable[[Sequence[ImageGrasp]], np.ndarray],
                      rehearsals: Rehearsals, blocked: Sequence[ImageGrasp] = (),
                      failed: Sequence[FailedGrasp] = ()) -> GroundTruth:
     """The scene's ground truth with the view's segmentation and noise-free heights (from
     ``clean_depth``, the observation's render before its noise), indexed as the truth's objects are;
-    the conversion, rehearsals, the grasps just blocked here and the set's latest failures."""
+    the conversion (``descent``, :func:`descent_for`, and the screen it gives), rehearsals, the grasps
+    just blocked here and the set's latest failures."""
     scene = executor.scene
     truth = scene.ground_truth(target)
     listed = sorted(scene.active)
     lookup = np.full(len(scene.objects) + 1, -1, np.int32)  # the last entry maps -1 (no object) to -1
     lookup[listed] = np.arange(len(listed))
     clean = observation if clean_depth is observation.depth else replace(observation, depth=clean_depth)
-    return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean), screen=screen,
+    return replace(truth, segmentation=lookup[segmentation], heights=surface_heights(clean),
+                   screen=lambda candidates: np.isfinite(descent(candidates)), descent=descent,
                    rehearse=rehearsals, blocked=tuple(blocked), failed=tuple(failed))

@@ -21,7 +21,7 @@ from harness.contract import FailedGrasp, ImageGrasp, Observation, Policy, surfa
 from harness.sim.camera import OverheadCamera, denoise_depth
 from harness.sim.execution import AttemptRecord, Executor
 from harness.trials.conversion import Conversion, ConversionSettings, eq11_screen, image_to_world
-from harness.trials.rehearsal import Rehearsals, planned_target, privileged_truth, screen_for
+from harness.trials.rehearsal import Rehearsals, descent_for, planned_target, privileged_truth
 
 NO_GRASP = "no_grasp"
 FLOOR_BAND_M = 0.004
@@ -152,7 +152,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     if policy.needs_ground_truth:
         segmentation = camera.segmentation()
         rehearsals = Rehearsals(executor, convert, segmentation, require_target)
-        truth = privileged_truth(executor, clean_depth, observation, target, segmentation, screen_for(convert, eq11),
+        truth = privileged_truth(executor, clean_depth, observation, target, segmentation, descent_for(convert, eq11),
                                  rehearsals, blocked, failed)
     start = time.perf_counter()
     try:
