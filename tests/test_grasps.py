@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -203,3 +204,22 @@ def test_a_jaw_footprint_sees_any_2_by_2_pixel_patch_inside_it_and_nothing_beyon
     off_image = np.array([2.0, 80.0])  # its far end reaches past the image's left edge
     assert _footprint_top(observation, np.zeros((K.height, K.width)), off_image, np.array([1.0, 0.0]), 12.0, 5.0) \
         == math.inf
+
+
+def test_a_privileged_policy_is_told_how_far_below_its_point_each_grasp_comes_down():
+    from harness.trials.conversion import eq11_screen
+    from harness.trials.rehearsal import descent_for
+
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05)])
+    blocked = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05), (0.035, 0.08, -0.04, 0.04, 0.10)])
+    for view, executed in ((observation, True), (blocked, False)):
+        descent = descent_for(lambda g, v=view: image_to_world(g, v, JAWS, 0.0),
+                              lambda gs, v=view: eq11_screen(list(gs), v, 0.0))
+        grasp = _grasp_across_box()
+        below = descent([grasp, replace(grasp, width_px=-1.0)])
+        conversion = image_to_world(grasp, view, JAWS, 0.0)
+        assert conversion.ok == executed and math.isnan(below[1])
+        if executed:
+            assert conversion.grasp is not None and below[0] == conversion.grasp.point[2] - conversion.grasp.depth > 0
+        else:
+            assert math.isnan(below[0])

@@ -229,6 +229,50 @@ def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_th
     assert list(oracle.executable(found, order, alone)) == list(oracle.screened(found, order, alone))
 
 
+def test_candidates_whose_tcp_stays_above_their_point_are_tried_after_the_others():
+    from dataclasses import replace
+
+    from policies.oracle import SHALLOW_HELD, deep_first
+
+    physics = _Physics(succeeds_from=None, refuse_every=3)
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05), (0.1, 0.05, 0.03, 0.02, 0.06)])
+    oracle = OraclePolicy(score="geometric")
+    oracle.reset(np.random.default_rng(5))
+    found, order = oracle.candidates(observation, JAWS, truth)
+    in_order = list(oracle.screened(found, order, replace(truth, screen=physics.screen)))
+
+    def is_shallow(grasp) -> bool:  # a quarter of them would come down no lower than their point's surface
+        return hash((grasp.u, grasp.v, grasp.theta, "shallow")) % 4 == 0
+
+    def descent(grasps):
+        return np.array([np.nan if not ok else (-0.004 if is_shallow(g) else 0.012)
+                         for g, ok in zip(grasps, physics.screen(grasps), strict=True)])
+
+    shallow = {i for i in in_order if is_shallow(found.grasp(i))}
+    assert 0 < len(shallow) < len(in_order)
+
+    told = replace(truth, screen=physics.screen, descent=descent)
+    deferred = list(oracle.screened(found, order, told))
+    expected: list[int] = []
+    held: list[int] = []
+    for position, index in enumerate(in_order):
+        if index not in shallow:
+            expected.append(index)
+        elif len(held) < SHALLOW_HELD - 1:
+            held.append(index)
+        else:  # the last one held: those held, then everything in its order
+            expected += [*held, index, *in_order[position + 1:]]
+            break
+    else:
+        expected += held
+    assert deferred == expected and deferred[0] not in shallow and sorted(deferred) == sorted(in_order)
+    assert list(oracle.executable(found, order, told)) == deferred  # the geometric order: no score
+    # Holding back is bounded: after SHALLOW_HELD shallow ones, the rest come in their order.
+    many = [(i, 0.0) for i in range(SHALLOW_HELD + 3)] + [(100, 0.01)]
+    assert list(deep_first(iter(many))) == [*range(SHALLOW_HELD + 3), 100]
+    assert list(deep_first(iter([(1, 0.0), (2, 0.01), (3, math.inf)]))) == [2, 3, 1]
+
+
 def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(tmp_path):
     import json
 
