@@ -15,7 +15,8 @@ rules cannot (a small light object is pushed where a heavy one is held); ``score
 every step with a target named, keep the cost's order alone. A candidate like one that was just
 blocked here (the truth's ``blocked``: nothing has moved since) goes to the back; an object on which
 a grasp failed (the truth's ``failed``), lying as it did then, comes after the others, and that grasp
-after its other grasps.
+after its other grasps. A candidate whose TCP the conversion would leave above its grasp point's surface
+(the truth's ``descent``) is tried after the others: its pads would pinch only the object's top.
 """
 
 from __future__ import annotations
@@ -43,9 +44,10 @@ from policies.oracle_score import DEFAULT_PATH, SuccessScore
 
 SHALLOW_BELOW_M = 0.0
 """A candidate whose TCP would not come down below its grasp point's surface (the hand stopped by what lies
-around it) pinches only the top of its object. In the oracle's Table V rows at 0cdb07a such grasps succeeded
-in 175 steps with the parallel jaw 86 % of the time, and in 132 with three fingers 95 %; those that came
-down farther succeeded in 98-99 %. They are tried after the others."""
+around it) pinches only the top of its object, and a round one slips out. Before they were tried after the
+others, such grasps succeeded in 85 % of 175 of the oracle's Table V steps with the parallel jaw and in 95 %
+of 132 with three fingers, against 99 % for the others; in two more seeds of ``clutter10``, 87 % of 112
+against 97 % with the parallel jaw."""
 SHALLOW_HELD = 16
 """The most shallow candidates held back while deeper ones are looked for: each look costs a conversion."""
 
