@@ -2,8 +2,10 @@
 
 Each step of the study runs the oracle's ranking (its cost alone), rehearses the first ``top`` (4,
 ``--top``) candidates the conversion would execute and ``sampled`` (4, ``--sampled``) more drawn from
-the next ``deep`` (120), and writes one JSON line per rehearsed candidate (its terms and the outcome).
-The step then executes the oracle's own choice, so the scenes evolve as under the oracle. The lines are
+the next ``deep`` (120), and writes one JSON line per rehearsed candidate (its terms, ``descent_m``: how
+far below its grasp point's surface its TCP comes down, and the outcome). The step then executes the
+oracle's own choice (the cost's first, shallow ones after the others), so the scenes evolve as under the
+geometric oracle. The lines are
 what the oracle's success score (:mod:`policies.oracle_score`) is fitted to (``--fit --write``); the
 study runs at seeds no table uses. Run it into an empty ``--out``: a resumed set would log its
 interrupted step twice.
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import gzip
 import json
+import math
 import os
 import sys
 from collections import Counter
@@ -33,7 +36,7 @@ from harness.trials.protocols import load
 from harness.trials.results import git_commit
 from harness.trials.runner import SetSpec, run_set
 from policies import registry
-from policies.oracle import OraclePolicy
+from policies.oracle import OraclePolicy, deep_first
 from policies.oracle_score import FEATURES, SuccessScore
 
 STUDY_SEEDS = (201, 202, 203)
@@ -56,8 +59,10 @@ class StudyPolicy(OraclePolicy):
         found, order = self.candidates(observation, jaws, ground_truth)
         assert ground_truth is not None and ground_truth.rehearse is not None
         executable: list[int] = []
-        for index in self.screened(found, order, ground_truth):
+        descent: list[float] = []
+        for index, below in self._converted(found, order, ground_truth):  # the cost's order, shallow ones too
             executable.append(index)
+            descent.append(below)
             if len(executable) >= self.top + (self.deep if self.sampled else 0):
                 break
         if not executable:
@@ -72,12 +77,14 @@ class StudyPolicy(OraclePolicy):
             result = ground_truth.rehearse(found.grasp(index))
             line = {**self.context, "rank": rank, "object": ground_truth.names[int(found.obj[index])],
                     "cost": float(found.cost[index]), "outcome": result.outcome, "success": result.success,
+                    "descent_m": descent[rank] if math.isfinite(descent[rank]) else None,
                     **{name: float(values[index]) for name, values in found.terms.items()}}
             lines.append(json.dumps(line))
         if self.log is not None:
             with self.log.open("a") as handle:
                 handle.write("\n".join(lines) + "\n")
-        return [found.grasp(executable[0], 1.0)]
+        first = next(deep_first(zip(executable, descent, strict=True)))  # as the oracle would choose
+        return [found.grasp(first, 1.0)]
 
 
 def specs(groups: tuple[str, ...]) -> list[SetSpec]:
