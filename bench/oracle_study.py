@@ -60,7 +60,7 @@ class StudyPolicy(OraclePolicy):
         assert ground_truth is not None and ground_truth.rehearse is not None
         executable: list[int] = []
         descent: list[float] = []
-        for index, below in self._converted(found, order, ground_truth):  # the cost's order, shallow ones too
+        for index, below in self.converted(found, order, ground_truth):  # the cost's order, shallow ones too
             executable.append(index)
             descent.append(below)
             if len(executable) >= self.top + (self.deep if self.sampled else 0):

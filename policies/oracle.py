@@ -321,8 +321,8 @@ STILL_M = 0.03
 
 
 def deep_first(converted: Iterator[tuple[int, float]]) -> Iterator[int]:
-    """The candidates in their order, those whose TCP stays above their grasp point's surface held back
-    until the others run out, or until :data:`SHALLOW_HELD` are held (then everything in order)."""
+    """The candidates in their order; those whose TCP would not come down below their grasp point's
+    surface are held back until the others run out, or until :data:`SHALLOW_HELD` are (then all in order)."""
     held: list[int] = []
     for index, below in converted:
         if below > SHALLOW_BELOW_M:
@@ -426,10 +426,10 @@ class OraclePolicy(Policy):
         (so that the best are found without converting every candidate); where the truth says how far
         each comes down (:attr:`GroundTruth.descent`), the shallow ones after the others
         (:data:`SHALLOW_BELOW_M`)."""
-        return deep_first(self._converted(found, order, ground_truth))
+        return deep_first(self.converted(found, order, ground_truth))
 
-    def _converted(self, found: Candidates, order: np.ndarray,
-                   ground_truth: GroundTruth) -> Iterator[tuple[int, float]]:
+    def converted(self, found: Candidates, order: np.ndarray,
+                  ground_truth: GroundTruth) -> Iterator[tuple[int, float]]:
         """(candidate, how far below its grasp point's surface its TCP comes down; inf: not told) for each
         candidate the conversion would execute, in ``order``."""
         assert ground_truth.screen is not None
