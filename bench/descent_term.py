@@ -1,0 +1,72 @@
+"""Would the oracle choose better if its score knew how far each grasp comes down? An offline check on a study.
+
+The study must have been run since the study lines carry ``descent_m`` (``bench/oracle_study.py``). For
+each hand, and for the first 4 and 8 rehearsed candidates of every step, it gives the success rate the
+steps would have had if each had executed its best candidate by each of these scores:
+- the cost's order;
+- the cost's order with shallow candidates last (the oracle's rule: the TCP not below the grasp point);
+- the shipped score;
+- the shipped score with shallow candidates last (the oracle as shipped);
+- a score refitted on the shipped terms;
+- a score refitted on those terms and ``descent_m``.
+The two refits are held out: each group and seed in turn is scored by a score fitted without it.
+
+    python bench/descent_term.py --study results/reference/bench/shallow_grasps/study --out offline.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from oracle_study import held_out_scores, offline_choice, read_lines
+
+from policies.oracle import SHALLOW_BELOW_M
+from policies.oracle_score import DEFAULT_PATH, FEATURES, SuccessScore
+
+LAST = 1000.0
+"""Taken off a shallow candidate's score: more than any score spans, so it comes after every other."""
+
+
+def choices(study: Path) -> list[dict]:
+    lines = [line for line in read_lines(study) if line.get("descent_m") is not None]
+    if not lines:
+        raise SystemExit(f"{study} has no study lines with descent_m: run bench/oracle_study.py into it first")
+    terms = {name: np.array([line[name] for line in lines], float) for name in (*FEATURES, "descent_m")}
+    success = np.array([line["success"] for line in lines], bool)
+    rank = np.array([line["rank"] for line in lines])
+    hands = np.array([line["gripper"] for line in lines])
+    shallow = terms["descent_m"] <= SHALLOW_BELOW_M
+    shipped = SuccessScore.load(DEFAULT_PATH)({name: terms[name] for name in FEATURES})
+    scores = {"cost": -rank.astype(float), "cost, shallow last": -rank - LAST * shallow,
+              "shipped": shipped, "shipped, shallow last": shipped - LAST * shallow,
+              "refit": held_out_scores(lines, terms, success, tuple(FEATURES)),
+              "refit with descent": held_out_scores(lines, terms, success, (*FEATURES, "descent_m"))}
+    rows = []
+    for hand in ("parallel", "three-finger"):
+        for first in (4, 8):
+            kept = (hands == hand) & (rank < first)
+            chosen = [line for line, keep in zip(lines, kept, strict=True) if keep]
+            steps = sorted({line["step"] for line in chosen})
+            rows.append({"hand": hand, "rerank": first, "steps": len(steps),
+                         **{name: round(offline_choice(chosen, score[kept]), 4) for name, score in scores.items()},
+                         "any of them": round(float(np.mean([any(line["success"] for line in chosen
+                                                                 if line["step"] == step) for step in steps])), 4)})
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--study", type=Path, required=True)
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    rows = choices(args.study)
+    for row in rows:
+        print(row)
+    args.out.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
