@@ -21,7 +21,7 @@ import json
 from pathlib import Path
 
 import numpy as np
-from oracle_study import held_out_scores, offline_choice, read_lines
+from oracle_study import any_success, held_out_scores, offline_choice, read_lines
 
 from policies.oracle import SHALLOW_BELOW_M
 from policies.oracle_score import DEFAULT_PATH, FEATURES, SuccessScore
@@ -49,11 +49,9 @@ def choices(study: Path) -> list[dict]:
         for first in (4, 8):
             kept = (hands == hand) & (rank < first)
             chosen = [line for line, keep in zip(lines, kept, strict=True) if keep]
-            steps = sorted({line["step"] for line in chosen})
-            rows.append({"hand": hand, "rerank": first, "steps": len(steps),
+            rows.append({"hand": hand, "rerank": first, "steps": len({line["step"] for line in chosen}),
                          **{name: round(offline_choice(chosen, score[kept]), 4) for name, score in scores.items()},
-                         "any of them": round(float(np.mean([any(line["success"] for line in chosen
-                                                                 if line["step"] == step) for step in steps])), 4)})
+                         "any of them": round(any_success(chosen), 4)})
     return rows
 
 

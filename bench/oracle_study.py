@@ -141,6 +141,14 @@ def offline_choice(lines: list[dict], score: np.ndarray) -> float:
     return float(np.mean([ok for _, ok in best.values()]))
 
 
+def any_success(lines: list[dict]) -> float:
+    """Success rate if each step had executed whichever of its rehearsed candidates succeeded, if any."""
+    best: dict[str, bool] = {}
+    for line in lines:
+        best[line["step"]] = best.get(line["step"], False) or bool(line["success"])
+    return float(np.mean(list(best.values())))
+
+
 def held_out_scores(lines: list[dict], terms: dict[str, np.ndarray], success: np.ndarray,
                     features: tuple[str, ...], pools: list[np.ndarray] | None = None) -> np.ndarray:
     """Each line's score from a fit without its (group, seed): every such fold held out in turn, within
@@ -175,9 +183,7 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
         figures[gripper] = {"cost_order": round(offline_choice(chosen, rank[mine]), 4),
                             "score_held_out": round(offline_choice(chosen, held_out[mine]), 4),
                             "score_held_out_first_rerank": round(offline_choice(first, held_out[mine & top]), 4),
-                            "any_rehearsed": round(float(np.mean([any(line["success"] for line in chosen
-                                                                      if line["step"] == step)
-                                                                  for step in {line["step"] for line in chosen}])), 4)}
+                            "any_rehearsed": round(any_success(chosen), 4)}
     print(json.dumps(figures, indent=1))
     if write is not None:
         model = SuccessScore.fit(terms, success)
