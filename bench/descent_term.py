@@ -4,11 +4,11 @@ The study must have been run since the study lines carry ``descent_m`` (``bench/
 each hand, and for the first 4 and 8 rehearsed candidates of every step, it gives the success rate the
 steps would have had if each had executed its best candidate by each of these scores:
 - the cost's order;
-- the cost's order with shallow candidates last (the oracle's rule: the TCP not below the grasp point);
-- the shipped score;
-- the shipped score with shallow candidates last (the oracle as shipped);
-- a score refitted on the shipped terms;
-- a score refitted on those terms and ``descent_m``.
+- the cost's order with shallow candidates last (the TCP not below the grasp point);
+- the shipped score (the oracle's order; fitted to this study if it is the one the card names, so in sample);
+- the shipped score with shallow candidates last;
+- a score refitted without ``descent_m``;
+- a score refitted on every term the shipped one reads.
 The two refits are held out: each group and seed in turn is scored by a score fitted without it.
 
     python bench/descent_term.py --study results/reference/bench/shallow_grasps/study --out offline.json
@@ -21,29 +21,28 @@ import json
 from pathlib import Path
 
 import numpy as np
-from oracle_study import any_success, held_out_scores, offline_choice, read_lines
+from oracle_study import any_success, held_out_scores, offline_choice, study_lines
 
 from policies.oracle import SHALLOW_BELOW_M
 from policies.oracle_score import DEFAULT_PATH, FEATURES, SuccessScore
 
+WITHOUT_DESCENT = tuple(name for name in FEATURES if name != "descent_m")
 LAST = 1000.0
 """Taken off a shallow candidate's score: more than any score spans, so it comes after every other."""
 
 
 def choices(study: Path) -> list[dict]:
-    lines = [line for line in read_lines(study) if line.get("descent_m") is not None]
-    if not lines:
-        raise SystemExit(f"{study} has no study lines with descent_m: run bench/oracle_study.py into it first")
-    terms = {name: np.array([line[name] for line in lines], float) for name in (*FEATURES, "descent_m")}
+    lines = study_lines(study)
+    terms = {name: np.array([line[name] for line in lines], float) for name in FEATURES}
     success = np.array([line["success"] for line in lines], bool)
     rank = np.array([line["rank"] for line in lines])
     hands = np.array([line["gripper"] for line in lines])
     shallow = terms["descent_m"] <= SHALLOW_BELOW_M
-    shipped = SuccessScore.load(DEFAULT_PATH)({name: terms[name] for name in FEATURES})
+    shipped = SuccessScore.load(DEFAULT_PATH)(terms)
     scores = {"cost": -rank.astype(float), "cost, shallow last": -rank - LAST * shallow,
               "shipped": shipped, "shipped, shallow last": shipped - LAST * shallow,
-              "refit": held_out_scores(lines, terms, success, tuple(FEATURES)),
-              "refit with descent": held_out_scores(lines, terms, success, (*FEATURES, "descent_m"))}
+              "refit without descent": held_out_scores(lines, terms, success, WITHOUT_DESCENT),
+              "refit": held_out_scores(lines, terms, success, FEATURES)}
     rows = []
     for hand in ("parallel", "three-finger"):
         for first in (4, 8):

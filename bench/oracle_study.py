@@ -132,6 +132,17 @@ def read_lines(out: Path) -> list[dict]:
     return lines
 
 
+def study_lines(out: Path) -> list[dict]:
+    """The lines of a study that logged every term the score reads (since ``descent_m``, 2f53d5b)."""
+    lines = read_lines(out)
+    if not lines:
+        raise SystemExit(f"no study lines under {out}: run the study first")
+    lacking = sorted({name for line in lines for name in FEATURES if name not in line})
+    if lacking:
+        raise SystemExit(f"the study under {out} did not log {', '.join(lacking)}: run the study again")
+    return [{**line, "descent_m": math.nan if line["descent_m"] is None else line["descent_m"]} for line in lines]
+
+
 def offline_choice(lines: list[dict], score: np.ndarray) -> float:
     """Success rate if each step executed its rehearsed candidate of the highest ``score``."""
     best: dict[str, tuple[float, bool]] = {}
@@ -166,9 +177,7 @@ def held_out_scores(lines: list[dict], terms: dict[str, np.ndarray], success: np
 
 def fit(out: Path, write: Path | None, command: str) -> dict:
     """Fit the success score to every logged rehearsal; check it with each (group, seed) held out in turn."""
-    lines = read_lines(out)
-    if not lines:
-        raise SystemExit(f"no study lines under {out}: run the study first")
+    lines = study_lines(out)
     terms = {name: np.array([line[name] for line in lines], float) for name in FEATURES}
     success = np.array([line["success"] for line in lines], bool)
     held_out = held_out_scores(lines, terms, success, FEATURES)
@@ -219,7 +228,7 @@ def compare(out: Path, variant: str) -> dict:
     group and seed held out in turn; the best scored of a step's first ``rerank`` rehearsed candidates)
     for the shipped terms (``shipped``), with the hand as a term (``hand``), one score per hand
     (``per-hand``) or the object's name as terms (``objects``, one indicator per object)."""
-    lines = read_lines(out)
+    lines = study_lines(out)
     names = sorted({line["object"] for line in lines})
     extra: dict[str, np.ndarray] = {}
     if variant == "hand":

@@ -21,7 +21,7 @@ class CeilingPolicy(OraclePolicy):
     inputs = "ground truth and rehearsals in physics"
 
     def __init__(self, rehearsals: int = 12, angle_step_deg: float = 15.0, jitter: float = 1.0,
-                 score: str = "learned", rerank: int = 4, score_jitter: float = 0.5) -> None:
+                 score: str = "learned", rerank: int = 8, score_jitter: float = 0.5) -> None:
         super().__init__(angle_step_deg=angle_step_deg, jitter=jitter, score=score, rerank=rerank,
                          score_jitter=score_jitter)
         self.rehearsals = int(rehearsals)

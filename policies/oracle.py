@@ -391,7 +391,7 @@ class OraclePolicy(Policy):
     costs a full conversion."""
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0,
-                 score: str = "learned", rerank: int = 4, score_jitter: float = 0.5) -> None:
+                 score: str = "learned", rerank: int = 8, score_jitter: float = 0.5) -> None:
         self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight))
         self.jitter = float(jitter)
         """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
@@ -447,16 +447,19 @@ class OraclePolicy(Policy):
 
     def executable(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
         """The executable candidates best first: in a pile, the first :attr:`rerank` of the cost's order
-        sorted by the success score, then the rest in the cost's order. With a target named (one object
-        alone) the cost's order stands: the score was fitted to piles only."""
-        screened = self.screened(found, order, ground_truth)
+        sorted by the success score (which reads how far each comes down), then the rest in the cost's
+        order, shallow ones last (:func:`deep_first`). With a target named (one object alone) the cost's
+        order stands: the score was fitted to piles only."""
+        converted = self.converted(found, order, ground_truth)
         if self.score is not None and ground_truth.target is None:
-            first = np.array(list(itertools.islice(screened, self.rerank)), int)
-            if len(first):
-                logit = self.score({name: values[first] for name, values in found.terms.items()})
+            first = list(itertools.islice(converted, self.rerank))
+            if first:
+                index = np.array([i for i, _ in first], int)
+                terms = {name: values[index] for name, values in found.terms.items()}
+                logit = self.score({**terms, "descent_m": np.array([below for _, below in first])})
                 logit = logit + self.rng.uniform(0.0, self.score_jitter, len(first))
-                yield from first[np.argsort(-logit, kind="stable")].tolist()
-        yield from screened
+                yield from index[np.argsort(-logit, kind="stable")].tolist()
+        yield from deep_first(converted)
 
     def options(self, observation: Observation, jaws: JawGeometry,
                 ground_truth: GroundTruth) -> Iterator[tuple[Candidates, int]]:

@@ -21,8 +21,11 @@ from pathlib import Path
 import numpy as np
 
 FEATURES = ("offset_m", "width_m", "margin_m", "margin_d1_m", "margin_d2_m", "level", "wider", "chord_m",
-            "below_top_m", "top_m", "support_m", "area_m2", "point_below_top_m", "closing_along_major", "elongation")
-"""The terms of :class:`policies.oracle.Candidates` the network reads."""
+            "below_top_m", "top_m", "support_m", "area_m2", "point_below_top_m", "closing_along_major", "elongation",
+            "descent_m")
+"""The terms the network reads: those of :class:`policies.oracle.Candidates`, and ``descent_m``, how far
+below its grasp point's surface the harness's conversion brings the candidate's TCP (the truth's
+``descent``): a grasp that cannot come down pinches only the object's top."""
 DEFAULT_PATH = Path(__file__).resolve().parent / "weights" / "oracle_score.json"
 
 

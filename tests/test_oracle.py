@@ -219,7 +219,9 @@ def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_th
     screened = list(oracle.screened(found, order, truth))
     executable = list(oracle.executable(found, order, truth))
     assert sorted(executable) == sorted(screened) and executable[10:] == screened[10:]
-    score = oracle.score({name: values[screened[:10]] for name, values in found.terms.items()})
+    unknown = np.full(10, np.inf)  # the truth says nothing of how far each comes down: read as the average
+    terms = {name: values[screened[:10]] for name, values in found.terms.items()}
+    score = oracle.score({**terms, "descent_m": unknown})
     assert executable[:10] == [screened[i] for i in np.argsort(-score, kind="stable")]
     oracle.reset(np.random.default_rng(3))
     best = oracle.plan(observation, JAWS, truth)[0]
@@ -271,6 +273,35 @@ def test_candidates_whose_tcp_stays_above_their_point_are_tried_after_the_others
     many = [(i, 0.0) for i in range(SHALLOW_HELD + 3)] + [(100, 0.01)]
     assert list(deep_first(iter(many))) == [*range(SHALLOW_HELD + 3), 100]
     assert list(deep_first(iter([(1, 0.0), (2, 0.01), (3, math.inf)]))) == [2, 3, 1]
+
+
+def test_the_score_reads_how_far_each_first_candidate_comes_down_and_the_rest_keep_shallow_ones_last():
+    from dataclasses import replace
+
+    from policies.oracle import deep_first
+
+    physics = _Physics(succeeds_from=None, refuse_every=3)
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05), (0.1, 0.05, 0.03, 0.02, 0.06)])
+
+    def descent(grasps):  # every third executable one stays at its point's surface
+        return np.array([np.nan if not ok else (0.0 if int(g.u) % 3 == 0 else 0.012)
+                         for g, ok in zip(grasps, physics.screen(grasps), strict=True)])
+
+    told = replace(truth, screen=physics.screen, descent=descent)
+    oracle = OraclePolicy(rerank=6, score_jitter=0.0)
+    oracle.reset(np.random.default_rng(2))
+    found, order = oracle.candidates(observation, JAWS, told)
+    assert oracle.score is not None and "descent_m" in oracle.score.features
+    converted = list(oracle.converted(found, order, told))
+    first = np.array([i for i, _ in converted[:6]])
+    below = np.array([b for _, b in converted[:6]])
+    assert 0.0 in below and 0.012 in below
+    terms = {name: values[first] for name, values in found.terms.items()}
+    score = oracle.score({**terms, "descent_m": below})
+    assert not np.allclose(score, oracle.score({**terms, "descent_m": np.full(6, 0.012)}))
+    executable = list(oracle.executable(found, order, told))
+    assert executable[:6] == first[np.argsort(-score, kind="stable")].tolist()
+    assert executable[6:] == list(deep_first(iter(converted[6:])))
 
 
 def test_a_success_score_fits_a_rule_survives_its_file_and_refuses_other_terms(tmp_path):
