@@ -11,12 +11,14 @@ object lies in the pile; ties are broken with the step's generator, so a grasp t
 not repeated unchanged. Of the candidates the harness's image-to-world conversion (paper A, eq. 11,
 and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
 success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
-rules cannot (a small light object is pushed where a heavy one is held); ``score="geometric"``, and
-every step with a target named, keep the cost's order alone. A candidate like one that was just
+rules cannot (a small light object is pushed where a heavy one is held; a hand stopped short of the
+grasp point pinches only the object's top); ``score="geometric"``, and every step with a target named,
+keep the cost's order alone. A candidate like one that was just
 blocked here (the truth's ``blocked``: nothing has moved since) goes to the back; an object on which
 a grasp failed (the truth's ``failed``), lying as it did then, comes after the others, and that grasp
-after its other grasps. A candidate whose TCP the conversion would leave above its grasp point's surface
-(the truth's ``descent``) is tried after the others: its pads would pinch only the object's top.
+after its other grasps. Of the candidates the score does not re-order, one whose TCP the conversion would leave
+above its grasp point's surface (the truth's ``descent``) is tried after the others: its pads would pinch
+only the object's top.
 """
 
 from __future__ import annotations

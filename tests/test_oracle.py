@@ -372,3 +372,24 @@ def test_where_no_grasp_near_any_centre_of_mass_is_executable_the_oracle_and_cei
     assert len(physics.rehearsed) == 1 and from_centre_m(plan[0]) > 0.07 and plan[0].confidence == 1.0
     oracle.reset(np.random.default_rng(0))
     assert oracle.plan(observation, JAWS, replace(truth, screen=lambda cs: np.zeros(len(cs), bool))) == []
+
+
+def test_the_shipped_success_score_is_what_its_recorded_fit_gives_on_the_committed_study_lines():
+    import sys
+    from pathlib import Path
+
+    from policies.oracle_score import FEATURES, SuccessScore
+
+    root = Path(__file__).resolve().parents[1]
+    shipped = SuccessScore.load()
+    assert shipped.card["fit_command"].endswith(f"--out {shipped.card['data']} --fit --write "
+                                                "policies/weights/oracle_score.json")
+    sys.path.insert(0, str(root / "bench"))
+    try:
+        from oracle_study import study_lines
+    finally:
+        sys.path.remove(str(root / "bench"))
+    lines = study_lines(root / shipped.card["data"])
+    terms = {name: np.array([line[name] for line in lines], float) for name in FEATURES}
+    refit = SuccessScore.fit(terms, np.array([line["success"] for line in lines], bool))
+    assert np.allclose(refit(terms), shipped(terms), atol=1e-6)
