@@ -3,7 +3,8 @@
 It ranks the oracle's candidates the same way, keeps those the harness's conversion would execute
 (:attr:`GroundTruth.screen`), and rehearses them in turn (:attr:`GroundTruth.rehearse`, a copy of
 the step's physics state) until one succeeds or ``rehearsals`` have been run; that one is executed,
-else the best ranked. A candidate that lands within a centimetre of a failed one, across the same
+else the first whose rehearsal the protocol counts all the same (several objects in one grasp, paper
+A), else the best ranked. A candidate that lands within a centimetre of a failed one, across the same
 direction, is skipped: it would fail the same way. What the ceiling cannot grasp, no top-down
 policy of this hand can be expected to grasp here: every table can show it beside the others.
 """
@@ -35,18 +36,23 @@ class CeilingPolicy(OraclePolicy):
                               "with the ground truth")
         failed: list[tuple[Candidates, int]] = []
         best: tuple[Candidates, int] | None = None
+        counted: tuple[Candidates, int] | None = None
         for option in self.options(observation, jaws, ground_truth):
             if best is None:
                 best = option
             if any(_alike(option, other) for other in failed):
                 continue
             found, index = option
-            if ground_truth.rehearse(found.grasp(index)).success:
+            rehearsal = ground_truth.rehearse(found.grasp(index))
+            if rehearsal.success:
                 return [found.grasp(index, 1.0)]
+            if rehearsal.counted and counted is None:
+                counted = option
             failed.append(option)
             if len(failed) >= self.rehearsals:
                 break
-        return [best[0].grasp(best[1], 0.9)] if best is not None else []
+        chosen = counted or best
+        return [chosen[0].grasp(chosen[1], 0.9)] if chosen is not None else []
 
 
 def _alike(a: tuple[Candidates, int], b: tuple[Candidates, int]) -> bool:

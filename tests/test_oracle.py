@@ -141,8 +141,9 @@ def test_after_a_failure_the_other_objects_come_first_and_then_another_grasp_on_
 class _Physics:
     """A fake harness: which candidates convert and how their rehearsals go."""
 
-    def __init__(self, succeeds_from: int | None, refuse_every: int = 3) -> None:
-        self.succeeds_from, self.refuse_every = succeeds_from, refuse_every
+    def __init__(self, succeeds_from: int | None, refuse_every: int = 3, several_at: tuple[int, ...] = ()) -> None:
+        """``several_at``: the rehearsals (0 first) that carry several objects, which the protocol counts."""
+        self.succeeds_from, self.refuse_every, self.several_at = succeeds_from, refuse_every, several_at
         self.rehearsed: list[tuple[float, float, float, float]] = []
 
     def screen(self, candidates):
@@ -151,7 +152,9 @@ class _Physics:
     def rehearse(self, candidate) -> Rehearsal:
         self.rehearsed.append((candidate.u, candidate.v, candidate.theta, candidate.width_px))
         success = self.succeeds_from is not None and len(self.rehearsed) > self.succeeds_from
-        return Rehearsal("success" if success else "dropped", success, stopped_early=not success)
+        if len(self.rehearsed) - 1 in self.several_at:
+            return Rehearsal("multiple", False, counted=True)
+        return Rehearsal("success" if success else "dropped", success, stopped_early=not success, counted=success)
 
 
 def _ceiling_plan(physics: _Physics, rehearsals: int = 5):
@@ -180,6 +183,16 @@ def test_the_ceiling_keeps_to_its_budget_skips_look_alikes_and_falls_back_on_its
         for b in physics.rehearsed[:i]:
             turn = abs((a[2] - b[2] + math.pi) % (2 * math.pi) - math.pi)
             assert not (math.hypot(a[0] - b[0], a[1] - b[1]) < 8 and turn < math.radians(20) and abs(a[3] - b[3]) < 8)
+
+
+def test_where_nothing_succeeds_the_ceiling_executes_the_first_rehearsal_the_protocol_counts():
+    physics = _Physics(succeeds_from=None, several_at=(2, 3))
+    plan = _ceiling_plan(physics, rehearsals=5)
+    assert len(physics.rehearsed) == 5  # a clean success is still looked for first
+    assert (plan[0].u, plan[0].v, plan[0].theta, plan[0].width_px) == physics.rehearsed[2]
+    physics = _Physics(succeeds_from=3, several_at=(1,))
+    plan = _ceiling_plan(physics, rehearsals=5)
+    assert len(physics.rehearsed) == 4 and (plan[0].u, plan[0].v) == physics.rehearsed[3][:2]
 
 
 def test_the_ceiling_needs_the_harness_rehearsals():

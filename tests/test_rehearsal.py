@@ -91,3 +91,23 @@ def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
     assert [r.outcome for r, o in pairs if not r.stopped_early] == [o for r, o in pairs if not r.stopped_early]
     assert sum(not r.stopped_early and o != "success" for r, o in pairs) >= 2  # whole failures compared too
     assert 5 <= sum(o == "success" for o in outcomes) <= 47, "the draw should give successes and failures"
+
+
+@pytest.mark.parametrize("multiple_counts", [True, False])
+def test_a_rehearsal_that_carries_several_objects_counts_only_where_the_protocol_credits_it(multiple_counts):
+    from types import SimpleNamespace
+
+    from harness.contract import ImageGrasp, WorldGrasp
+    from harness.sim.execution import AttemptRecord, Outcome
+    from harness.trials.conversion import Conversion
+
+    outcomes = iter([Outcome.MULTIPLE, Outcome.SUCCESS, Outcome.DROPPED])
+    scene = SimpleNamespace(save_state=lambda: "start", restore_state=lambda state: None)
+    executor = SimpleNamespace(scene=scene, on_tick=None,
+                               attempt=lambda grasp, **_: AttemptRecord(next(outcomes), target="a"))
+    grasp = WorldGrasp(np.zeros(3), 0.0, 0.05, 0.01)
+    rehearsals = Rehearsals(executor, lambda candidate: Conversion(grasp),  # type: ignore[arg-type]
+                            np.zeros((4, 4), np.int32), require_target=True, multiple_counts=multiple_counts)
+    several, alone, dropped = (rehearsals(ImageGrasp(1.0, 1.0, 0.0, 10.0)) for _ in range(3))
+    assert (several.outcome, several.success, several.counted) == ("multiple", False, multiple_counts)
+    assert alone.success and alone.counted and not dropped.counted

@@ -133,6 +133,9 @@ class Rehearsal:
     """The rehearsal stopped at the first sign of failure; the outcome is the failure it saw."""
     detail: str = ""
     sim_seconds: float = 0.0
+    counted: bool = False
+    """The step's protocol would count the attempt a success: a success, or several objects in one grasp
+    where the protocol credits one of them (paper A)."""
 
 
 def project_camera_points(points_camera: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:

@@ -41,9 +41,11 @@ class Rehearsals:
     rehearsal does."""
 
     def __init__(self, executor: Executor, convert: Callable[[ImageGrasp], Conversion], segmentation: np.ndarray,
-                 require_target: bool) -> None:
+                 require_target: bool, multiple_counts: bool = False) -> None:
+        """``require_target`` and ``multiple_counts`` are the protocol's rules: success is the target's, and
+        several objects in one grasp count (:attr:`Rehearsal.counted`)."""
         self.executor, self.convert, self.segmentation = executor, convert, segmentation
-        self.require_target = require_target
+        self.require_target, self.multiple_counts = require_target, multiple_counts
         self.scene = executor.scene
         self.start = self.scene.save_state()
         self.scene.restore_state(self.start)
@@ -78,8 +80,9 @@ class Rehearsals:
             self.scene.restore_state(self.start)
         self.outcomes.append(record.outcome.value)
         self.sim_seconds += record.sim_seconds
-        return Rehearsal(record.outcome.value, record.outcome == Outcome.SUCCESS, bool(record.stopped_early),
-                         record.detail, record.sim_seconds)
+        success = record.outcome == Outcome.SUCCESS
+        return Rehearsal(record.outcome.value, success, bool(record.stopped_early), record.detail, record.sim_seconds,
+                         counted=success or (record.outcome == Outcome.MULTIPLE and self.multiple_counts))
 
 
 def descent_for(convert: Callable[[ImageGrasp], Conversion],

@@ -272,7 +272,8 @@ class SetRunner:
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
                            require_target=protocol.require_target, depth_rng=self._depth_rng(),
-                           blocked=self.blocked, failed=self.failed)
+                           blocked=self.blocked, failed=self.failed,
+                           multiple_counts=protocol.multiple_counts_as_success)
         verdict = self.rules.settle(result, self.workspace)
         grasp = result.candidate
         # Both kept as a checkpoint keeps them, so that a resumed run sees the same.

@@ -122,13 +122,15 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
               confidence_threshold: float = 0.5, settings: ConversionSettings = ConversionSettings(),
               hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
               require_target: bool = True, depth_rng: np.random.Generator | None = None,
-              blocked: Sequence[ImageGrasp] = (), failed: Sequence[FailedGrasp] = ()) -> TrialResult:
+              blocked: Sequence[ImageGrasp] = (), failed: Sequence[FailedGrasp] = (),
+              multiple_counts: bool = False) -> TrialResult:
     """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
     see a black image and the attempt skips a render). ``depth_rng`` draws the depth noise of this
     step, if the camera has a noise model. ``target`` (an object index) is what an oracle is told to
     grasp; the attempt is judged against the object under the chosen grasp pixel. ``blocked``: the
     grasps blocked here since anything last moved, ``failed`` the set's latest failures (privileged
-    policies see both in the truth)."""
+    policies see both in the truth). ``multiple_counts``: the protocol credits several objects in one grasp
+    (what a rehearsal reports as counted)."""
     scene = executor.scene
     colour = "rgb" in policy.inputs if rgb is None else rgb
     observation, clean_depth = camera.observe_with_clean_depth(colour, depth_rng)
@@ -151,7 +153,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     truth, rehearsals = None, None
     if policy.needs_ground_truth:
         segmentation = camera.segmentation()
-        rehearsals = Rehearsals(executor, convert, segmentation, require_target)
+        rehearsals = Rehearsals(executor, convert, segmentation, require_target, multiple_counts)
         truth = privileged_truth(executor, clean_depth, observation, target, segmentation, descent_for(convert, eq11),
                                  rehearsals, blocked, failed)
     start = time.perf_counter()
