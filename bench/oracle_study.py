@@ -87,27 +87,31 @@ class StudyPolicy(OraclePolicy):
         return [found.grasp(first, 1.0)]
 
 
-def specs(groups: tuple[str, ...]) -> list[SetSpec]:
+def specs(groups: tuple[str, ...], seeds: tuple[int, ...] = STUDY_SEEDS) -> list[SetSpec]:
     """Table V's clutter protocols at seeds no table uses: the parallel jaw at every study seed, three
     fingers at the first two."""
     return [SetSpec(load(protocol, QUOTA), StudyPolicy.name, gripper, group, seed, run_id="oracle-study")
-            for group in groups for gripper, seeds in (("parallel", STUDY_SEEDS), ("three-finger", STUDY_SEEDS[:2]))
-            for protocol in ("clutter10", "clutter5") for seed in seeds]
+            for group in groups for gripper, these in (("parallel", seeds), ("three-finger", seeds[:2]))
+            for protocol in ("clutter10", "clutter5") for seed in these]
 
 
 def run(out: Path, shard: int, shards: int, groups: tuple[str, ...], grippers: tuple[str, ...],
-        top: int = StudyPolicy.top, sampled: int = StudyPolicy.sampled) -> None:
+        top: int = StudyPolicy.top, sampled: int = StudyPolicy.sampled, seeds: tuple[int, ...] = STUDY_SEEDS,
+        label: str = "") -> None:
     """``top``: the first candidates rehearsed at every step; ``sampled``: how many more are drawn from
-    the next ``deep`` (0: none, and the screening goes no deeper)."""
+    the next ``deep`` (0: none, and the screening goes no deeper); ``label`` starts the names of the shard's
+    files, so that a study at other seeds can join an earlier one in its folder."""
     registry.BUILTIN[StudyPolicy.name] = StudyPolicy
     StudyPolicy.top, StudyPolicy.sampled = top, sampled
     out.mkdir(parents=True, exist_ok=True)
     record = {"git_commit": git_commit(), "command": "python bench/oracle_study.py " + " ".join(sys.argv[1:]),
-              "top": top, "sampled": sampled, "deep": StudyPolicy.deep}
-    manifest = out / f"manifest-{shard}.json"
+              "top": top, "sampled": sampled, "deep": StudyPolicy.deep, "seeds": list(seeds)}
+    manifest = out / f"manifest-{label}{shard}.json"
+    if manifest.exists():
+        raise SystemExit(f"{manifest} exists: a study runs into an empty folder, or under another --label")
     atomic_write(manifest, json.dumps(record, indent=1).encode())
-    StudyPolicy.log = out / f"candidates-{shard}.jsonl"
-    for number, spec in enumerate(s for s in specs(groups) if s.gripper in grippers):
+    StudyPolicy.log = out / f"candidates-{label}{shard}.jsonl"
+    for number, spec in enumerate(s for s in specs(groups, seeds) if s.gripper in grippers):
         if number % shards != shard:
             continue
         StudyPolicy.context = {"protocol": spec.protocol.name, "gripper": spec.gripper, "group": spec.group,
@@ -197,11 +201,12 @@ def fit(out: Path, write: Path | None, command: str) -> dict:
     if write is not None:
         model = SuccessScore.fit(terms, success)
         groups = sorted({line["group"] for line in lines})
+        seeds = sorted({int(line["seed"]) for line in lines})
         study = [json.loads(path.read_text()) for path in sorted(out.glob("manifest-*.json"))]
         model.card = {"fit_command": command, "data": str(out), "data_manifests": study,
                       "fitted_on": f"rehearsals of the oracle's candidates in clutter5 and clutter10 on the "
-                                   f"{', '.join(groups)} objects at seeds {', '.join(map(str, STUDY_SEEDS))}",
-                      "git_commit": git_commit(), "study": {"seeds": list(STUDY_SEEDS), "quota": QUOTA,
+                                   f"{', '.join(groups)} objects at seeds {', '.join(map(str, seeds))}",
+                      "git_commit": git_commit(), "study": {"seeds": seeds, "quota": QUOTA,
                                                             **_rehearsed(study)},
                       "offline": figures,
                       "offline_note": "success rate if each step of the study executed, of the candidates it "
@@ -289,6 +294,9 @@ def main() -> None:
     parser.add_argument("--sampled", type=int, default=StudyPolicy.sampled,
                         help="candidates rehearsed per step beyond the first --top, drawn from the next 120 (0: none)")
     parser.add_argument("--grippers", nargs="+", default=["parallel", "three-finger"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(STUDY_SEEDS),
+                        help="the parallel jaw at each, three fingers at the first two (none a table uses)")
+    parser.add_argument("--label", default="", help="starts the names of the shard's files (a second study's)")
     args = parser.parse_args()
     if args.offsets:
         offsets(args.out, args.write)
@@ -301,7 +309,8 @@ def main() -> None:
         return
     shard, shards = (int(x) for x in args.shard.split("/"))
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    run(args.out, shard, shards, tuple(args.groups), tuple(args.grippers), args.top, args.sampled)
+    run(args.out, shard, shards, tuple(args.groups), tuple(args.grippers), args.top, args.sampled,
+        tuple(args.seeds), args.label)
 
 
 if __name__ == "__main__":
