@@ -423,17 +423,11 @@ class OraclePolicy(Policy):
         found.cost += failure_cost(found, ground_truth)
         return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
-    def screened(self, found: Candidates, order: np.ndarray, ground_truth: GroundTruth) -> Iterator[int]:
-        """The candidates the harness's conversion would execute, in ``order``, screened a batch at a time
-        (so that the best are found without converting every candidate); where the truth says how far
-        each comes down (:attr:`GroundTruth.descent`), the shallow ones after the others
-        (:data:`SHALLOW_BELOW_M`)."""
-        return deep_first(self.converted(found, order, ground_truth))
-
     def converted(self, found: Candidates, order: np.ndarray,
                   ground_truth: GroundTruth) -> Iterator[tuple[int, float]]:
         """(candidate, how far below its grasp point's surface its TCP comes down; inf: not told) for each
-        candidate the conversion would execute, in ``order``."""
+        candidate the harness's conversion would execute, in ``order``, screened a batch at a time (so that
+        the best are found without converting every candidate)."""
         assert ground_truth.screen is not None
         start, size = 0, 1
         while start < len(order):

@@ -9,7 +9,7 @@ import pytest
 
 from harness.contract import CameraIntrinsics, GroundTruth, JawGeometry, Observation, PolicyError, Rehearsal
 from policies.ceiling import CeilingPolicy
-from policies.oracle import OraclePolicy, _chord, ground_truth_candidates
+from policies.oracle import OraclePolicy, _chord, deep_first, ground_truth_candidates
 
 FLOOR = 0.02
 CAMERA_HEIGHT = 0.85
@@ -229,7 +229,7 @@ def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_th
     oracle.reset(np.random.default_rng(3))
     found, order = oracle.candidates(observation, JAWS, truth)
     assert oracle.score is not None
-    screened = list(oracle.screened(found, order, truth))
+    screened = list(deep_first(oracle.converted(found, order, truth)))
     executable = list(oracle.executable(found, order, truth))
     assert sorted(executable) == sorted(screened) and executable[10:] == screened[10:]
     unknown = np.full(10, np.inf)  # the truth says nothing of how far each comes down: read as the average
@@ -241,20 +241,20 @@ def test_the_success_score_reorders_the_first_executable_candidates_and_keeps_th
     assert (best.u, best.v, best.theta) == (found.u[executable[0]], found.v[executable[0]], found.theta[executable[0]])
     alone = replace(truth, target=1)  # one object named: the score, fitted to piles, stays out of it
     found, order = oracle.candidates(observation, JAWS, alone)
-    assert list(oracle.executable(found, order, alone)) == list(oracle.screened(found, order, alone))
+    assert list(oracle.executable(found, order, alone)) == list(deep_first(oracle.converted(found, order, alone)))
 
 
 def test_candidates_whose_tcp_stays_above_their_point_are_tried_after_the_others():
     from dataclasses import replace
 
-    from policies.oracle import SHALLOW_HELD, deep_first
+    from policies.oracle import SHALLOW_HELD
 
     physics = _Physics(succeeds_from=None, refuse_every=3)
     observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05), (0.1, 0.05, 0.03, 0.02, 0.06)])
     oracle = OraclePolicy(score="geometric")
     oracle.reset(np.random.default_rng(5))
     found, order = oracle.candidates(observation, JAWS, truth)
-    in_order = list(oracle.screened(found, order, replace(truth, screen=physics.screen)))
+    in_order = list(deep_first(oracle.converted(found, order, replace(truth, screen=physics.screen))))
 
     def is_shallow(grasp) -> bool:  # a quarter of them would come down no lower than their point's surface
         return hash((grasp.u, grasp.v, grasp.theta, "shallow")) % 4 == 0
@@ -267,7 +267,7 @@ def test_candidates_whose_tcp_stays_above_their_point_are_tried_after_the_others
     assert 0 < len(shallow) < len(in_order)
 
     told = replace(truth, screen=physics.screen, descent=descent)
-    deferred = list(oracle.screened(found, order, told))
+    deferred = list(deep_first(oracle.converted(found, order, told)))
     expected: list[int] = []
     held: list[int] = []
     for position, index in enumerate(in_order):
@@ -290,8 +290,6 @@ def test_candidates_whose_tcp_stays_above_their_point_are_tried_after_the_others
 
 def test_the_score_reads_how_far_each_first_candidate_comes_down_and_the_rest_keep_shallow_ones_last():
     from dataclasses import replace
-
-    from policies.oracle import deep_first
 
     physics = _Physics(succeeds_from=None, refuse_every=3)
     observation, truth = _view([(0.0, 0.0, 0.02, 0.04, 0.05), (0.1, 0.05, 0.03, 0.02, 0.06)])
