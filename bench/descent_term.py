@@ -12,6 +12,9 @@ steps would have had if each had executed its best candidate by each of these sc
 The two refits are held out: each group and seed in turn is scored by a score fitted without it.
 
     python bench/descent_term.py --study results/reference/bench/shallow_grasps/study --out offline.json
+
+With ``--more``, a second study at other seeds instead: how the shipped score chooses on steps it was
+not fitted to, and whether a fit to both studies would choose better there.
 """
 
 from __future__ import annotations
@@ -54,12 +57,41 @@ def choices(study: Path) -> list[dict]:
     return rows
 
 
+def unseen(study: Path, more: Path) -> list[dict]:
+    """On the steps of ``more``, a study at seeds the shipped score was not fitted to: the cost's order, the
+    shipped score, and a score fitted to ``study`` and ``more`` without the step's group and seed (would
+    twice the rehearsals choose better?)."""
+    first, second = study_lines(study), study_lines(more)
+    terms = {name: np.array([line[name] for line in first + second], float) for name in FEATURES}
+    success = np.array([line["success"] for line in first + second], bool)
+    folds = np.array([""] * len(first) + [f"{line['group']}-{line['seed']}" for line in second])
+    refit = np.zeros(len(folds))
+    for fold in sorted(set(folds) - {""}):
+        train, test = folds != fold, folds == fold
+        model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train])
+        refit[test] = model({name: values[test] for name, values in terms.items()})
+    ours = {name: values[len(first):] for name, values in terms.items()}
+    rank = np.array([line["rank"] for line in second])
+    hands = np.array([line["gripper"] for line in second])
+    scores = {"cost": -rank.astype(float), "shipped": SuccessScore.load(DEFAULT_PATH)(ours),
+              "refit on both, held out": refit[len(first):]}
+    rows = []
+    for hand in ("parallel", "three-finger"):
+        kept = hands == hand
+        chosen = [line for line, keep in zip(second, kept, strict=True) if keep]
+        rows.append({"hand": hand, "rerank": int(rank.max()) + 1, "steps": len({line["step"] for line in chosen}),
+                     **{name: round(offline_choice(chosen, score[kept]), 4) for name, score in scores.items()},
+                     "any of them": round(any_success(chosen), 4)})
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--study", type=Path, required=True)
+    parser.add_argument("--more", type=Path, help="a study at other seeds (the shipped score, a refit on both)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
-    rows = choices(args.study)
+    rows = unseen(args.study, args.more) if args.more else choices(args.study)
     for row in rows:
         print(row)
     args.out.write_text(json.dumps(rows, indent=1))
