@@ -39,7 +39,7 @@ def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None,
 
     timer = execution.mujoco.mjtTimer  # MuJoCo as the harness loaded it (its GL backend chosen first)
     timers = {label: int(getattr(timer, name)) for label, name in TIMERS.items()}
-    step_timer = int(timer.mjTIMER_STEP)
+    timers["step"] = int(timer.mjTIMER_STEP)
     totals: defaultdict[str, defaultdict[str, float]] = defaultdict(lambda: defaultdict(float))
     phase = ["other"]
     run, step, noslip_of = execution.Executor._run, Scene.step, Scene.noslip
@@ -53,7 +53,7 @@ def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None,
 
     def timed(self, count=1):
         data = self.data
-        before = {label: data.timer[i].duration for label, i in {**timers, "step": step_timer}.items()}
+        before = {label: data.timer[i].duration for label, i in timers.items()}
         start = time.perf_counter()
         step(self, count)
         row = totals[phase[0]]
@@ -61,7 +61,7 @@ def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None,
         row["steps"] += count
         row["contacts"] += data.ncon * count
         row["rows"] += data.nefc * count
-        for label, i in {**timers, "step": step_timer}.items():
+        for label, i in timers.items():
             row[label] += data.timer[i].duration - before[label]
 
     def with_noslip(self, on):
