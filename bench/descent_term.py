@@ -39,22 +39,13 @@ def choices(study: Path) -> list[dict]:
     terms = {name: np.array([line[name] for line in lines], float) for name in FEATURES}
     success = np.array([line["success"] for line in lines], bool)
     rank = np.array([line["rank"] for line in lines])
-    hands = np.array([line["gripper"] for line in lines])
     shallow = terms["descent_m"] <= SHALLOW_BELOW_M
     shipped = SuccessScore.load(DEFAULT_PATH)(terms)
     scores = {"cost": -rank.astype(float), "cost, shallow last": -rank - LAST * shallow,
               "shipped": shipped, "shipped, shallow last": shipped - LAST * shallow,
               "refit without descent": held_out_scores(lines, terms, success, WITHOUT_DESCENT),
               "refit": held_out_scores(lines, terms, success, FEATURES)}
-    rows = []
-    for hand in ("parallel", "three-finger"):
-        for first in (4, 8):
-            kept = (hands == hand) & (rank < first)
-            chosen = [line for line, keep in zip(lines, kept, strict=True) if keep]
-            rows.append({"hand": hand, "rerank": first, "steps": len({line["step"] for line in chosen}),
-                         **{name: round(offline_choice(chosen, score[kept]), 4) for name, score in scores.items()},
-                         "any of them": round(any_success(chosen), 4)})
-    return rows
+    return _rows(lines, scores, (4, 8))
 
 
 def unseen(study: Path, more: Path) -> list[dict]:
@@ -72,16 +63,24 @@ def unseen(study: Path, more: Path) -> list[dict]:
         refit[test] = model({name: values[test] for name, values in terms.items()})
     ours = {name: values[len(first):] for name, values in terms.items()}
     rank = np.array([line["rank"] for line in second])
-    hands = np.array([line["gripper"] for line in second])
     scores = {"cost": -rank.astype(float), "shipped": SuccessScore.load(DEFAULT_PATH)(ours),
               "refit on both, held out": refit[len(first):]}
+    return _rows(second, scores, (int(rank.max()) + 1,))
+
+
+def _rows(lines: list[dict], scores: dict[str, np.ndarray], firsts: tuple[int, ...]) -> list[dict]:
+    """Per hand and for each number of first candidates: the success rate had each step executed its best
+    by each score, and by any of them."""
+    rank = np.array([line["rank"] for line in lines])
+    hands = np.array([line["gripper"] for line in lines])
     rows = []
     for hand in ("parallel", "three-finger"):
-        kept = hands == hand
-        chosen = [line for line, keep in zip(second, kept, strict=True) if keep]
-        rows.append({"hand": hand, "rerank": int(rank.max()) + 1, "steps": len({line["step"] for line in chosen}),
-                     **{name: round(offline_choice(chosen, score[kept]), 4) for name, score in scores.items()},
-                     "any of them": round(any_success(chosen), 4)})
+        for first in firsts:
+            kept = (hands == hand) & (rank < first)
+            chosen = [line for line, keep in zip(lines, kept, strict=True) if keep]
+            rows.append({"hand": hand, "rerank": first, "steps": len({line["step"] for line in chosen}),
+                         **{name: round(offline_choice(chosen, score[kept]), 4) for name, score in scores.items()},
+                         "any of them": round(any_success(chosen), 4)})
     return rows
 
 
