@@ -2,9 +2,11 @@
 constraint rows and MuJoCo's own timers (the constraint solve, the projection that noslip needs, collision).
 
 Runs one real set through the protocol runner with the oracle and puts a timer around every
-``Scene.step``, attributed to the phase the executor is running (``other``: settling and the rest).
-``--noslip`` and ``--lift-speed``/``--lower-speed`` run the same set as it would be with other settings,
-to size what a change could save before it is made; the outcomes are printed to compare.
+``Scene.step``, attributed to the phase the executor is running (``settle``: the objects coming to rest after
+the attempt; ``other``: outside attempts, the pile's drop and settling between steps).
+``--noslip`` and ``--descend-speed``/``--lift-speed``/``--carry-speed``/``--lower-speed`` run the same set
+as it would be with other settings, to size what a change could save before it is made; the outcomes are
+printed to compare.
 
     python bench/phase_cost.py [--protocol single] [--gripper three-finger] [--attempts 30] [--noslip 10] \\
         [--out phases.csv]
@@ -25,10 +27,12 @@ from attempt_cost import pin_to_one_core
 TIMERS = {"constraint solve": "mjTIMER_CONSTRAINT", "constraint projection": "mjTIMER_POS_PROJECT",
           "narrow-phase collision": "mjTIMER_COL_NARROW", "broad-phase collision": "mjTIMER_COL_BROAD"}
 """MuJoCo's timers read, as shares of its ``mjTIMER_STEP``."""
+SPEEDS = ("descend", "lift", "carry", "lower")
+"""Motions whose speed (``ExecutionConfig.<phase>_speed``) a what-if may set."""
 
 
-def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None, lift_speed: float | None,
-            lower_speed: float | None) -> tuple[list[dict], Counter[str]]:
+def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None,
+            speeds: dict[str, float]) -> tuple[list[dict], Counter[str]]:
     import pandas as pd
 
     from harness.sim import execution
@@ -42,12 +46,12 @@ def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None,
     timers["step"] = int(timer.mjTIMER_STEP)
     totals: defaultdict[str, defaultdict[str, float]] = defaultdict(lambda: defaultdict(float))
     phase = ["other"]
-    run, step, noslip_of = execution.Executor._run, Scene.step, Scene.noslip
+    run, step, noslip_of = execution.Executor._phase, Scene.step, Scene.noslip
 
-    def in_phase(self, name, seconds, until=None):
+    def in_phase(self, name, body):
         phase[0] = name
         try:
-            return run(self, name, seconds, until)
+            return run(self, name, body)
         finally:
             phase[0] = "other"
 
@@ -69,14 +73,13 @@ def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None,
         if noslip is not None:
             self.model.opt.noslip_iterations = noslip if on else 0
 
-    speeds = {k: v for k, v in (("lift_speed", lift_speed), ("lower_speed", lower_speed)) if v is not None}
     made = execution.Executor.__init__
 
     def with_speeds(self, *args, **kwargs):
         made(self, *args, **kwargs)
         self.config = dataclasses.replace(self.config, **speeds)
 
-    execution.Executor._run, Scene.step, Scene.noslip = in_phase, timed, with_noslip  # type: ignore[method-assign]
+    execution.Executor._phase, Scene.step, Scene.noslip = in_phase, timed, with_noslip  # type: ignore[method-assign]
     execution.Executor.__init__ = with_speeds  # type: ignore[method-assign]
     try:
         protocol = protocols.load(protocol_name, {"max_attempts": str(attempts)})
@@ -87,7 +90,7 @@ def measure(protocol_name: str, gripper: str, attempts: int, noslip: int | None,
                       lambda: make_policy("oracle")).run()
             outcomes = Counter(pd.read_csv(next((out / "sets").glob("*.csv")))["outcome"])
     finally:
-        execution.Executor._run, Scene.step, Scene.noslip = run, step, noslip_of  # type: ignore[method-assign]
+        execution.Executor._phase, Scene.step, Scene.noslip = run, step, noslip_of  # type: ignore[method-assign]
         execution.Executor.__init__ = made  # type: ignore[method-assign]
     count = sum(outcomes.values())
     rows = []
@@ -106,13 +109,13 @@ def main() -> None:
     parser.add_argument("--gripper", default="three-finger")
     parser.add_argument("--attempts", type=int, default=30)
     parser.add_argument("--noslip", type=int, help="noslip iterations while holding (default: the harness's)")
-    parser.add_argument("--lift-speed", type=float)
-    parser.add_argument("--lower-speed", type=float)
+    for phase in SPEEDS:
+        parser.add_argument(f"--{phase}-speed", type=float)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     pin_to_one_core()
-    rows, outcomes = measure(args.protocol, args.gripper, args.attempts, args.noslip, args.lift_speed,
-                             args.lower_speed)
+    speeds = {f"{phase}_speed": value for phase in SPEEDS if (value := getattr(args, f"{phase}_speed")) is not None}
+    rows, outcomes = measure(args.protocol, args.gripper, args.attempts, args.noslip, speeds)
     import pandas as pd
 
     table = pd.DataFrame(rows)
