@@ -62,11 +62,9 @@ class ExecutionConfig:
     carry_clearance: float = 0.04
     """The lift raises what the hand holds this far above the taller of the bin's and the receptacle's
     walls (and the TCP at least to :attr:`release_height`) before the carry."""
-    lift_speed: float = 0.5
-    carry_speed: float = 1.5
-    lower_speed: float = 1.0
-    """The holding motions, at speeds a real arm carries at: twice (the carry 1.5 times) those the harness
-    first used, and 232 fixed attempts (``harness bench --parts fidelity``) keep their outcome in 99.6 %."""
+    lift_speed: float = 0.25
+    carry_speed: float = 1.0
+    lower_speed: float = 0.5
     release_height: float = 0.13
     """TCP height when the fingers open over the receptacle: a short drop that does not bounce out."""
     turn_speed: float = 3.0

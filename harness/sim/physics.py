@@ -30,9 +30,8 @@ class PhysicsOptions:
     """Required with a high impratio; pyramidal cones dropped objects during lifts."""
     impratio: float = 10.0
     """Friction-to-normal impedance ratio; 10 (Menagerie Robotiq) to 20 (robosuite) stop slip."""
-    noslip_iterations: int = 5
-    """Post-solve slip removal; cuts creep of a held object about 100x (five iterations, where there
-    were ten, keep the outcome of 99.6 % of 232 fixed attempts). It runs only while something
+    noslip_iterations: int = 10
+    """Post-solve slip removal; cuts creep of a held object about 100x. It runs only while something
     is held (:meth:`harness.sim.scene.Scene.noslip`): it acts on every contact, the pile's too, and
     doubles to triples the cost of a step (measured)."""
     solver: str = "Newton"
