@@ -55,12 +55,8 @@ def unseen(study: Path, more: Path) -> list[dict]:
     first, second = study_lines(study), study_lines(more)
     terms = {name: np.array([line[name] for line in first + second], float) for name in FEATURES}
     success = np.array([line["success"] for line in first + second], bool)
-    folds = np.array([""] * len(first) + [f"{line['group']}-{line['seed']}" for line in second])
-    refit = np.zeros(len(folds))
-    for fold in sorted(set(folds) - {""}):
-        train, test = folds != fold, folds == fold
-        model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train])
-        refit[test] = model({name: values[test] for name, values in terms.items()})
+    refit = held_out_scores(first + second, terms, success, FEATURES,
+                            always_fitted=np.arange(len(first) + len(second)) < len(first))
     ours = {name: values[len(first):] for name, values in terms.items()}
     rank = np.array([line["rank"] for line in second])
     scores = {"cost": -rank.astype(float), "shipped": SuccessScore.load(DEFAULT_PATH)(ours),

@@ -165,14 +165,17 @@ def any_success(lines: list[dict]) -> float:
 
 
 def held_out_scores(lines: list[dict], terms: dict[str, np.ndarray], success: np.ndarray,
-                    features: tuple[str, ...], pools: list[np.ndarray] | None = None) -> np.ndarray:
+                    features: tuple[str, ...], pools: list[np.ndarray] | None = None,
+                    always_fitted: np.ndarray | None = None) -> np.ndarray:
     """Each line's score from a fit without its (group, seed): every such fold held out in turn, within
-    each pool of lines (default: all of them, one pool) that is fitted apart."""
+    each pool of lines (default: all of them, one pool) that is fitted apart. Lines in ``always_fitted``
+    are in every fit and never scored (0)."""
     folds = np.array([f"{line['group']}-{line['seed']}" for line in lines])
+    fitted = np.zeros(len(lines), bool) if always_fitted is None else always_fitted
     held_out = np.zeros(len(lines))
     for pool in pools if pools is not None else [np.ones(len(lines), bool)]:
-        for fold in sorted(set(folds[pool])):
-            train, test = pool & (folds != fold), pool & (folds == fold)
+        for fold in sorted(set(folds[pool & ~fitted])):
+            train, test = (pool & (folds != fold)) | fitted, pool & (folds == fold) & ~fitted
             model = SuccessScore.fit({name: values[train] for name, values in terms.items()}, success[train],
                                      features=features)
             held_out[test] = model({name: values[test] for name, values in terms.items()})
