@@ -14,6 +14,7 @@ interrupted step twice.
     python bench/oracle_study.py --out /tmp/study --shard 1/2 --groups train known unknown
     python bench/oracle_study.py --out /tmp/study --fit --write policies/weights/oracle_score.json
     python bench/oracle_study.py --out results/reference/oracle_study --compare hand   # other terms, held out
+    python bench/oracle_study.py --out STUDY --axes MORE_STUDY --write F   # success by elongation, closing axis
 """
 
 from __future__ import annotations
@@ -281,15 +282,39 @@ def offsets(out: Path, write: Path | None):
     return table
 
 
+ELONGATION_BINS = (0.0, 1.3, 1.8, 3.0)
+CLOSING_BINS = (0.0, 0.3, 0.7)
+"""Lower edges of the elongation and closing-along-the-long-axis bins of :func:`axes` (the last run on)."""
+
+
+def axes(outs: list[Path], write: Path | None):
+    """Rehearsed success by hand, by how elongated the object is and by how far the jaws close along its long
+    axis: what the oracle's ``along_weight`` rests on."""
+    import pandas as pd
+
+    frame = pd.DataFrame([line for out in outs for line in read_lines(out)])
+    frame["elongation_from"] = np.array(ELONGATION_BINS)[np.digitize(frame["elongation"], ELONGATION_BINS) - 1]
+    frame["closing_along_from"] = np.array(CLOSING_BINS)[np.digitize(frame["closing_along_major"], CLOSING_BINS) - 1]
+    table = frame.groupby(["gripper", "elongation_from", "closing_along_from"]).agg(
+        rehearsals=("success", "size"), success=("success", "mean")).round(4).reset_index()
+    if write is not None:
+        table.to_csv(write, index=False)
+    print(table.to_string(index=False))
+    return table
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--shard", default="0/1")
     parser.add_argument("--fit", action="store_true", help="fit the success score to what the study logged")
     parser.add_argument("--write", type=Path, default=None,
-                        help="with --fit: write the score there; with --offsets: the table")
+                        help="with --fit: write the score there; with --offsets or --axes: the table")
     parser.add_argument("--offsets", action="store_true",
                         help="success by hand and distance from the centre of mass, from what the study logged")
+    parser.add_argument("--axes", nargs="*", type=Path, default=None, metavar="MORE",
+                        help="success by hand, elongation and closing along the long axis, from what the study "
+                             "(and the MORE studies) logged")
     parser.add_argument("--compare", choices=["shipped", "hand", "per-hand", "objects"],
                         help="the held-out check of a score with other terms than the oracle's (see compare())")
     parser.add_argument("--groups", nargs="+", default=["train"])
@@ -303,6 +328,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.offsets:
         offsets(args.out, args.write)
+        return
+    if args.axes is not None:
+        axes([args.out, *args.axes], args.write)
         return
     if args.compare:
         compare(args.out, args.compare)

@@ -1,24 +1,23 @@
 """The oracle: grasps chosen from ground truth, the cheap reference every table can be read against.
 
-Candidates span the space the hand allows, for every object in view (or the trial's target):
-points over the object's top surface near its centre of mass, jaw directions every 15 degrees,
-and for each the chord across the object that the descending jaws must straddle, measured at three
-depths below the point (a ball's widest circle, the shoulders of a box, the rim of a cup) over each
-jaw's own width (the d2 pair's 8.3 cm takes in a banana's curve), plus a wider opening. Every
-candidate is ranked by how far it grasps from the centre of mass, how wide it opens, how much room
-both jaws have to come down (the wider d2 jaw is put on the side with more room) and how high its
-object lies in the pile; ties are broken with the step's generator, so a grasp that was blocked is
-not repeated unchanged. Of the candidates the harness's image-to-world conversion (paper A, eq. 11,
-and the jaw footprints) would execute, the first ``rerank`` in that order are then re-ordered by a
-success score fitted to rehearsals in piles (:mod:`policies.oracle_score`), which weighs what the
-rules cannot (a small light object is pushed where a heavy one is held; a hand stopped short of the
-grasp point pinches only the object's top); ``score="geometric"``, and every step with a target named,
-keep the cost's order alone. A candidate like one that was just
-blocked here (the truth's ``blocked``: nothing has moved since) goes to the back; an object on which
-a grasp failed (the truth's ``failed``), lying as it did then, comes after the others, and that grasp
-after its other grasps. Of the candidates the score does not re-order, one whose TCP the conversion would leave
-above its grasp point's surface (the truth's ``descent``) is tried after the others: its pads would pinch
-only the object's top.
+Candidates span the space the hand allows, for every object in view (or the trial's target): points over the
+object's top surface near its centre of mass, jaw directions every 15 degrees, and for each the chord across
+the object that the descending jaws must straddle, measured at three depths below the point (a ball's widest
+circle, the shoulders of a box, the rim of a cup) over each jaw's own width (the d2 pair's 8.3 cm takes in a
+banana's curve), plus a wider opening. Every candidate is ranked by how far it grasps from the centre of mass,
+how wide it opens, how much room both jaws have to come down (the wider d2 jaw is put on the side with more
+room), whether it closes along a long object's axis and how high its object lies in the pile; ties are broken
+with the step's generator, so a grasp that was blocked is not repeated unchanged. Of the candidates the
+harness's image-to-world conversion (paper A, eq. 11, and the jaw footprints) would execute, the first
+``rerank`` in that order are then re-ordered by a success score fitted to rehearsals in piles
+(:mod:`policies.oracle_score`), which weighs what the rules cannot (a small light object is pushed where a
+heavy one is held; a hand stopped short of the grasp point pinches only the object's top);
+``score="geometric"``, and every step with a target named, keep the cost's order alone. A candidate like one
+that was just blocked here (the truth's ``blocked``: nothing has moved since) goes to the back; an object on
+which a grasp failed (the truth's ``failed``), lying as it did then, comes after the others, and that grasp
+after its other grasps. Of the candidates the score does not re-order, one whose TCP the conversion would
+leave above its grasp point's surface (the truth's ``descent``) is tried after the others: its pads would
+pinch only the object's top.
 """
 
 from __future__ import annotations
@@ -75,6 +74,8 @@ class CandidateSpace:
     """Added beside the chord on each side, so that each jaw lands clear of the object."""
     wider_m: float = 0.012
     """The wider opening tried for each chord."""
+    along_weight: float = 3.0
+    """Cost of closing the jaws along a long object's axis (:func:`_along_long_axis`)."""
     centre_weight: float = 1.0
     """Cost of a centimetre between the grasp and the centre of mass, against a centimetre of missing
     room for a jaw (2), a centimetre of width (0.3) or a shallower chord (1)."""
@@ -148,6 +149,7 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
                                support_m=np.full(n, _lowest(truth, k) - truth.floor_z),
                                area_m2=np.full(n, len(rows) * metres_per_px ** 2),
                                **_shape_terms(found, rows, cols, heights, tops[k]))
+            found.cost += space.along_weight * _along_long_axis(found.terms)
             parts.append(found)
     return Candidates.concatenate(parts)
 
@@ -164,6 +166,20 @@ def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights:
     n = len(found)
     return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
             "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
+
+
+ELONGATED = (1.0, 1.5)
+"""Elongation (long over short extent in the image) at which closing along the object's axis starts to
+cost, and at which it costs in full."""
+
+
+def _along_long_axis(terms: dict[str, np.ndarray]) -> np.ndarray:
+    """How far a candidate closes along its object's long axis (0 to 1), in proportion to how elongated the
+    object is (:data:`ELONGATED`). In the oracle's rehearsals in piles, grasps on objects 1.3 times longer than
+    wide or more succeeded in 97-99 % of 3,480 tries closing across the long axis and in 67-84 % of 1,739
+    closing along it with the parallel jaw (98-99.5 % and 62-92 % with three fingers, of 2,493 and 1,036)."""
+    low, full = ELONGATED
+    return terms["closing_along_major"] * np.clip((terms["elongation"] - low) / (full - low), 0.0, 1.0)
 
 
 def _lowest(truth: GroundTruth, k: int) -> float:
@@ -393,8 +409,9 @@ class OraclePolicy(Policy):
     costs a full conversion."""
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0,
-                 score: str = "learned", rerank: int = 8, score_jitter: float = 0.5) -> None:
-        self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight))
+                 score: str = "learned", rerank: int = 8, score_jitter: float = 0.5, along_weight: float = 3.0) -> None:
+        self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight),
+                                    along_weight=float(along_weight))
         self.jitter = float(jitter)
         """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
         self.score = _load_score(str(score))

@@ -9,7 +9,7 @@ import pytest
 
 from harness.contract import CameraIntrinsics, GroundTruth, JawGeometry, Observation, PolicyError, Rehearsal
 from policies.ceiling import CeilingPolicy
-from policies.oracle import OraclePolicy, _chord, deep_first, ground_truth_candidates
+from policies.oracle import CandidateSpace, OraclePolicy, _chord, deep_first, ground_truth_candidates
 
 FLOOR = 0.02
 CAMERA_HEIGHT = 0.85
@@ -52,6 +52,21 @@ def test_the_best_grasp_straddles_a_box_across_its_narrow_side_through_its_centr
     chord_px = 0.04 / metres_per_px
     assert chord_px + 2 < found.width_px[best] < chord_px + 2 * 0.004 / metres_per_px + 3
     assert math.hypot(found.u[best] - INTRINSICS.cx, found.v[best] - INTRINSICS.cy) < 3
+
+
+def test_closing_along_a_long_objects_axis_costs_more_the_longer_the_object():
+    # A box three times longer (y) than wide (x) and a square one, far apart.
+    boxes = [(-0.1, 0.0, 0.015, 0.045, 0.05), (0.1, 0.0, 0.03, 0.03, 0.05)]
+    observation, truth = _view(boxes)
+    plain = ground_truth_candidates(observation, JAWS, truth, CandidateSpace(along_weight=0.0))
+    weighted = ground_truth_candidates(observation, JAWS, truth, CandidateSpace(along_weight=3.0))
+    assert np.array_equal(plain.theta, weighted.theta)
+    extra = weighted.cost - plain.cost
+    along_y = np.abs(np.sin(plain.theta)) > 0.99
+    across = np.abs(np.cos(plain.theta)) > 0.99
+    assert np.allclose(extra[(plain.obj == 0) & along_y], 3.0, atol=0.05)
+    assert np.allclose(extra[(plain.obj == 0) & across], 0.0, atol=0.05)
+    assert np.allclose(extra[plain.obj == 1], 0.0)
 
 
 def test_the_higher_object_comes_first_unless_a_target_is_named():
@@ -299,7 +314,7 @@ def test_the_score_reads_how_far_each_first_candidate_comes_down_and_the_rest_ke
                          for g, ok in zip(grasps, physics.screen(grasps), strict=True)])
 
     told = replace(truth, screen=physics.screen, descent=descent)
-    oracle = OraclePolicy(rerank=6, score_jitter=0.0)
+    oracle = OraclePolicy(rerank=6, score_jitter=0.0, along_weight=0.0)  # the first six hold both descents
     oracle.reset(np.random.default_rng(2))
     found, order = oracle.candidates(observation, JAWS, told)
     assert oracle.score is not None and "descent_m" in oracle.score.features
