@@ -48,7 +48,7 @@ class _RehearseThenExecute(OraclePolicy):
     name = "rehearse-then-execute"
 
     def __init__(self) -> None:
-        super().__init__()
+        super().__init__(along_weight=0.0)  # the ranking this draw of successes and failures was sized on
         self.rehearsals: list = []
 
     def plan(self, observation, jaws, ground_truth=None):
