@@ -271,11 +271,20 @@ def offsets(out: Path, write: Path | None):
     import pandas as pd
 
     frame = pd.DataFrame(read_lines(out))
-    edges = np.array(OFFSET_BINS_M)
-    frame["offset_from_mm"] = np.rint(1000 * edges[np.digitize(frame["offset_m"], edges) - 1]).astype(int)
-    table = frame.groupby(["gripper", "offset_from_mm"]).agg(
+    frame["offset_from_mm"] = np.rint(1000 * _lower_edge(frame["offset_m"], OFFSET_BINS_M)).astype(int)
+    return _show(frame.groupby(["gripper", "offset_from_mm"]).agg(
         rehearsals=("success", "size"), success=("success", "mean"),
-        dropped=("outcome", lambda outcome: (outcome == "dropped").mean())).round(4).reset_index()
+        dropped=("outcome", lambda outcome: (outcome == "dropped").mean())), write)
+
+
+def _lower_edge(values, edges: tuple[float, ...]) -> np.ndarray:
+    """The lower edge of the bin each value falls in (the last bin runs on)."""
+    return np.array(edges)[np.digitize(values, edges) - 1]
+
+
+def _show(table, write: Path | None):
+    """A grouped table, rounded, printed and written to ``write`` if given."""
+    table = table.round(4).reset_index()
     if write is not None:
         table.to_csv(write, index=False)
     print(table.to_string(index=False))
@@ -293,14 +302,10 @@ def axes(outs: list[Path], write: Path | None):
     import pandas as pd
 
     frame = pd.DataFrame([line for out in outs for line in read_lines(out)])
-    frame["elongation_from"] = np.array(ELONGATION_BINS)[np.digitize(frame["elongation"], ELONGATION_BINS) - 1]
-    frame["closing_along_from"] = np.array(CLOSING_BINS)[np.digitize(frame["closing_along_major"], CLOSING_BINS) - 1]
-    table = frame.groupby(["gripper", "elongation_from", "closing_along_from"]).agg(
-        rehearsals=("success", "size"), success=("success", "mean")).round(4).reset_index()
-    if write is not None:
-        table.to_csv(write, index=False)
-    print(table.to_string(index=False))
-    return table
+    frame["elongation_from"] = _lower_edge(frame["elongation"], ELONGATION_BINS)
+    frame["closing_along_from"] = _lower_edge(frame["closing_along_major"], CLOSING_BINS)
+    return _show(frame.groupby(["gripper", "elongation_from", "closing_along_from"]).agg(
+        rehearsals=("success", "size"), success=("success", "mean")), write)
 
 
 def main() -> None:

@@ -54,7 +54,7 @@ def test_the_best_grasp_straddles_a_box_across_its_narrow_side_through_its_centr
     assert math.hypot(found.u[best] - INTRINSICS.cx, found.v[best] - INTRINSICS.cy) < 3
 
 
-def test_closing_along_a_long_objects_axis_costs_more_the_longer_the_object():
+def test_closing_along_a_long_objects_axis_costs_more_and_along_a_square_one_nothing():
     # A box three times longer (y) than wide (x) and a square one, far apart.
     boxes = [(-0.1, 0.0, 0.015, 0.045, 0.05), (0.1, 0.0, 0.03, 0.03, 0.05)]
     observation, truth = _view(boxes)
