@@ -410,6 +410,11 @@ class OraclePolicy(Policy):
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0,
                  score: str = "learned", rerank: int = 8, score_jitter: float = 0.5, along_weight: float = 3.0) -> None:
+        numbers = {"angle_step_deg": angle_step_deg, "jitter": jitter, "centre_weight": centre_weight,
+                   "score_jitter": score_jitter, "along_weight": along_weight}
+        for option, value in numbers.items():
+            if not math.isfinite(float(value)):
+                raise PolicyError(f"{option} must be a finite number, got {value}")
         self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight),
                                     along_weight=float(along_weight))
         self.jitter = float(jitter)

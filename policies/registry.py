@@ -35,3 +35,5 @@ def make_policy(name: str, **options) -> Policy:
         return policies[name](**options)
     except TypeError as exc:
         raise HarnessError(f"policy {name!r} does not take {sorted(options)}: {exc}") from exc
+    except ValueError as exc:  # an option's text that the constructor cannot read as its type
+        raise HarnessError(f"policy {name!r} cannot take the options {options}: {exc}") from exc
