@@ -415,6 +415,8 @@ class OraclePolicy(Policy):
         for option, value in numbers.items():
             if not math.isfinite(float(value)):
                 raise PolicyError(f"{option} must be a finite number, got {value}")
+        if not 0 < float(angle_step_deg) <= 180:
+            raise PolicyError(f"angle_step_deg must be more than 0 and at most 180 degrees, got {angle_step_deg}")
         self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight),
                                     along_weight=float(along_weight))
         self.jitter = float(jitter)

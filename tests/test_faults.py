@@ -195,6 +195,8 @@ def test_an_output_folder_that_cannot_be_made_is_refused_at_start(tmp_path):
      "policy 'oracle' cannot take the options {'along_weight': 'heavy'}"),
     (["run", "--protocol", "smoke", "--policy", "ceiling", "--policy-option", "along_weight=nan"],
      "along_weight must be a finite number, got nan"),
+    (["run", "--protocol", "smoke", "--policy", "oracle", "--policy-option", "angle_step_deg=0"],
+     "angle_step_deg must be more than 0 and at most 180 degrees, got 0"),
     (["dataset", "show", "/nowhere"], "not a dataset folder"),
     (["train", "--policy", "affga", "--data", "/nowhere"], "not a dataset folder"),
     (["calibrate", "--policy", "rectangle", "--gripper", "claw"], "unknown gripper 'claw'"),
