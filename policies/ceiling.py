@@ -21,10 +21,9 @@ class CeilingPolicy(OraclePolicy):
     name = "ceiling"
     inputs = "ground truth and rehearsals in physics"
 
-    def __init__(self, rehearsals: int = 12, angle_step_deg: float = 15.0, jitter: float = 1.0,
-                 score: str = "learned", rerank: int = 8, score_jitter: float = 0.5, along_weight: float = 3.0) -> None:
-        super().__init__(angle_step_deg=angle_step_deg, jitter=jitter, score=score, rerank=rerank,
-                         score_jitter=score_jitter, along_weight=along_weight)
+    def __init__(self, rehearsals: int = 12, **oracle_options) -> None:
+        """``oracle_options``: any of :class:`OraclePolicy`'s, which ranks the candidates it rehearses."""
+        super().__init__(**oracle_options)
         self.rehearsals = int(rehearsals)
         if self.rehearsals < 1:
             raise PolicyError(f"rehearsals must be at least 1, got {rehearsals}")

@@ -410,23 +410,24 @@ class OraclePolicy(Policy):
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0,
                  score: str = "learned", rerank: int = 8, score_jitter: float = 0.5, along_weight: float = 3.0) -> None:
-        numbers = {"angle_step_deg": angle_step_deg, "jitter": jitter, "centre_weight": centre_weight,
-                   "score_jitter": score_jitter, "along_weight": along_weight}
+        numbers = {option: float(value) for option, value in (
+            ("angle_step_deg", angle_step_deg), ("jitter", jitter), ("centre_weight", centre_weight),
+            ("score_jitter", score_jitter), ("along_weight", along_weight))}
         for option, value in numbers.items():
-            if not math.isfinite(float(value)):
+            if not math.isfinite(value):
                 raise PolicyError(f"{option} must be a finite number, got {value}")
-        if not 0 < float(angle_step_deg) <= 180:
+        if not 0 < numbers["angle_step_deg"] <= 180:
             raise PolicyError(f"angle_step_deg must be more than 0 and at most 180 degrees, got {angle_step_deg}")
-        self.space = CandidateSpace(angle_step_deg=float(angle_step_deg), centre_weight=float(centre_weight),
-                                    along_weight=float(along_weight))
-        self.jitter = float(jitter)
+        self.space = CandidateSpace(angle_step_deg=numbers["angle_step_deg"], centre_weight=numbers["centre_weight"],
+                                    along_weight=numbers["along_weight"])
+        self.jitter = numbers["jitter"]
         """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
         self.score = _load_score(str(score))
         """The success score that re-orders the first executable candidates (None: the cost's order alone)."""
         self.rerank = int(rerank)
         if self.rerank < 1:
             raise PolicyError(f"rerank must be at least 1, got {rerank}")
-        self.score_jitter = float(score_jitter)
+        self.score_jitter = numbers["score_jitter"]
         """Random log-odds added to each score, so that a grasp that failed is not repeated unchanged."""
 
     def provenance(self) -> Provenance:
