@@ -148,7 +148,9 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
             found.terms.update(below_top_m=np.full(n, highest - tops[k]), top_m=np.full(n, tops[k] - truth.floor_z),
                                support_m=np.full(n, _lowest(truth, k) - truth.floor_z),
                                area_m2=np.full(n, len(rows) * metres_per_px ** 2),
-                               **_shape_terms(found, rows, cols, heights, tops[k]))
+                               **_shape_terms(found, rows, cols, heights, tops[k]),
+                               **_centre_terms(found, com_pixels[k], float(truth.centres_of_mass[k][2]),
+                                               heights, metres_per_px))
             found.cost += space.along_weight * _along_long_axis(found.terms)
             parts.append(found)
     return Candidates.concatenate(parts)
@@ -166,6 +168,20 @@ def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights:
     n = len(found)
     return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
             "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
+
+
+def _centre_terms(found: Candidates, com_px: np.ndarray, com_z: float, heights: np.ndarray,
+                  mpp: float) -> dict[str, np.ndarray]:
+    """Where the centre of mass lies from each grasp: how far from the closing line (a lift turns the object
+    about the jaws' line, and an off-centre chord across a round object meets it at a slant), how far along
+    it, and how far below the grasp point's surface (with ``descent_m``: whether the pads close above it)."""
+    closing = np.stack([np.cos(found.theta), -np.sin(found.theta)], 1)
+    to_com = np.stack([com_px[0] - found.u, com_px[1] - found.v], 1)
+    iu = np.clip(np.rint(found.u).astype(int), 0, heights.shape[1] - 1)
+    iv = np.clip(np.rint(found.v).astype(int), 0, heights.shape[0] - 1)
+    return {"offset_across_m": np.abs(to_com[:, 0] * closing[:, 1] - to_com[:, 1] * closing[:, 0]) * mpp,
+            "offset_along_m": np.abs(np.sum(to_com * closing, 1)) * mpp,
+            "com_below_point_m": heights[iv, iu] - com_z}
 
 
 ELONGATED = (1.0, 1.5)
