@@ -232,16 +232,22 @@ def _rehearsed(manifests: list[dict]) -> dict:
     return {"top": top, "sampled": sampled, "deep": deep}
 
 
+CENTRE_TERMS = ("offset_across_m", "offset_along_m", "com_below_point_m")
+
+
 def compare(out: Path, variant: str) -> dict:
     """Whether more than the oracle's terms would choose better: the held-out check of :func:`fit` (each
     group and seed held out in turn; the best scored of a step's first ``rerank`` rehearsed candidates)
     for the shipped terms (``shipped``), with the hand as a term (``hand``), one score per hand
-    (``per-hand``) or the object's name as terms (``objects``, one indicator per object)."""
+    (``per-hand``), where the centre of mass lies from the grasp (``centre``: :data:`CENTRE_TERMS`, which
+    studies log since c6ef210) or the object's name as terms (``objects``, one indicator per object)."""
     lines = study_lines(out)
     names = sorted({line["object"] for line in lines})
     extra: dict[str, np.ndarray] = {}
     if variant == "hand":
         extra["parallel"] = np.array([line["gripper"] == "parallel" for line in lines], float)
+    if variant == "centre":
+        extra.update({name: np.array([line[name] for line in lines], float) for name in CENTRE_TERMS})
     if variant == "objects":
         extra.update({f"object={name}": np.array([line["object"] == name for line in lines], float)
                       for name in names})
@@ -320,7 +326,7 @@ def main() -> None:
     parser.add_argument("--axes", nargs="*", type=Path, default=None, metavar="MORE",
                         help="success by hand, elongation and closing along the long axis, from what the study "
                              "(and the MORE studies) logged")
-    parser.add_argument("--compare", choices=["shipped", "hand", "per-hand", "objects"],
+    parser.add_argument("--compare", choices=["shipped", "hand", "per-hand", "centre", "objects"],
                         help="the held-out check of a score with other terms than the oracle's (see compare())")
     parser.add_argument("--groups", nargs="+", default=["train"])
     parser.add_argument("--top", type=int, default=StudyPolicy.top, help="the first candidates rehearsed at every step")

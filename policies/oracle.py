@@ -150,7 +150,9 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
                                area_m2=np.full(n, len(rows) * metres_per_px ** 2),
                                **_shape_terms(found, rows, cols, heights, tops[k]),
                                **_centre_terms(found, com_pixels[k], float(truth.centres_of_mass[k][2]),
-                                               heights, metres_per_px))
+                                               heights, metres_per_px),
+                               **{name: np.full(n, value) for name, value in
+                                  _neighbours(segmentation, heights, k, boxes[k], truth.floor_z).items()})
             found.cost += space.along_weight * _along_long_axis(found.terms)
             parts.append(found)
     return Candidates.concatenate(parts)
@@ -182,6 +184,28 @@ def _centre_terms(found: Candidates, com_px: np.ndarray, com_z: float, heights: 
     return {"offset_across_m": np.abs(to_com[:, 0] * closing[:, 1] - to_com[:, 1] * closing[:, 0]) * mpp,
             "offset_along_m": np.abs(np.sum(to_com * closing, 1)) * mpp,
             "com_below_point_m": heights[iv, iu] - com_z}
+
+
+OUTLINE_PX = 2
+"""How far outside an object its outline is looked at for neighbours (pixels)."""
+
+
+def _neighbours(segmentation: np.ndarray, heights: np.ndarray, k: int, box: tuple[slice, slice],
+                floor_z: float) -> dict[str, float]:
+    """What lies around object ``k`` in the image: the fraction of its outline where another object touches
+    it, and where that object stands higher than this one's edge beside it (lies on it, or leans on it:
+    a lift drags it along or is held down by it)."""
+    rows, cols = segmentation.shape
+    r0, r1 = max(0, box[0].start - OUTLINE_PX), min(rows, box[0].stop + OUTLINE_PX)
+    c0, c1 = max(0, box[1].start - OUTLINE_PX), min(cols, box[1].stop + OUTLINE_PX)
+    labels, surface = segmentation[r0:r1, c0:c1], heights[r0:r1, c0:c1]
+    mine = labels == k
+    outline = ndimage.binary_dilation(mine, iterations=OUTLINE_PX) & ~mine
+    edge = ndimage.grey_dilation(np.where(mine, surface, -np.inf), size=2 * OUTLINE_PX + 1)
+    other = outline & (labels >= 0) & (labels != k) & (surface > floor_z + 0.005)
+    total = max(int(outline.sum()), 1)
+    return {"touching_fraction": float(other.sum()) / total,
+            "covered_fraction": float((other & (surface > edge + 0.005)).sum()) / total}
 
 
 ELONGATED = (1.0, 1.5)
