@@ -186,6 +186,44 @@ def _centre_terms(found: Candidates, com_px: np.ndarray, com_z: float, heights: 
             "com_below_point_m": heights[iv, iu] - com_z}
 
 
+PATCH_ALONG_M = tuple(np.linspace(-0.08, 0.08, 9).round(3))
+PATCH_ACROSS_M = tuple(np.linspace(-0.045, 0.045, 7).round(3))
+"""Where :func:`grasp_patches` samples the scene around a grasp: along its closing line (towards the d1
+jaw), out to where the opened jaws land, and across it, over the wide d2 jaw's width."""
+PATCH_HEIGHT_M = (-0.08, 0.04)
+"""The heights a patch reads, about the grasp point's surface (deeper and higher are clipped)."""
+
+
+def patch_names() -> tuple[str, ...]:
+    """The terms :func:`grasp_patches` gives, one per sample and channel."""
+    cells = [f"{a}_{b}" for a in range(len(PATCH_ALONG_M)) for b in range(len(PATCH_ACROSS_M))]
+    return (*(f"patch_height_{c}" for c in cells), *(f"patch_object_{c}" for c in cells))
+
+
+def grasp_patches(found: Candidates, indices: np.ndarray, truth: GroundTruth) -> dict[str, np.ndarray]:
+    """The scene around each grasp in the grasp's own frame: the surface height about the grasp point's
+    (clipped to :data:`PATCH_HEIGHT_M`) and whether the grasped object is there, on a grid of
+    :data:`PATCH_ALONG_M` by :data:`PATCH_ACROSS_M`. What the jaws will meet on their way down and where
+    they close, which the cost's terms only summarise."""
+    assert truth.segmentation is not None and truth.heights is not None
+    indices = np.asarray(indices, int)
+    heights = np.nan_to_num(truth.heights, nan=truth.floor_z)
+    rows, cols = heights.shape
+    mpp = found.terms["width_m"][indices] / found.width_px[indices]
+    theta, u, v = found.theta[indices], found.u[indices], found.v[indices]
+    along, across = np.meshgrid(PATCH_ALONG_M, PATCH_ACROSS_M, indexing="ij")
+    along, across = along.ravel()[None, :] / mpp[:, None], across.ravel()[None, :] / mpp[:, None]
+    cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    su = np.clip(np.rint(u[:, None] + along * cos + across * sin).astype(int), 0, cols - 1)
+    sv = np.clip(np.rint(v[:, None] - along * sin + across * cos).astype(int), 0, rows - 1)
+    point = heights[np.clip(np.rint(v).astype(int), 0, rows - 1), np.clip(np.rint(u).astype(int), 0, cols - 1)]
+    height = np.clip(heights[sv, su] - point[:, None], *PATCH_HEIGHT_M)
+    mine = (truth.segmentation[sv, su] == found.obj[indices][:, None]).astype(float)
+    names = patch_names()
+    values = np.concatenate([height, mine], 1)
+    return {name: values[:, i] for i, name in enumerate(names)}
+
+
 OUTLINE_PX = 2
 """How far outside an object its outline is looked at for neighbours (pixels)."""
 

@@ -9,7 +9,17 @@ import pytest
 
 from harness.contract import CameraIntrinsics, GroundTruth, JawGeometry, Observation, PolicyError, Rehearsal
 from policies.ceiling import CeilingPolicy
-from policies.oracle import CandidateSpace, OraclePolicy, _chord, deep_first, ground_truth_candidates
+from policies.oracle import (
+    PATCH_ACROSS_M,
+    PATCH_ALONG_M,
+    CandidateSpace,
+    OraclePolicy,
+    _chord,
+    deep_first,
+    grasp_patches,
+    ground_truth_candidates,
+    patch_names,
+)
 
 FLOOR = 0.02
 CAMERA_HEIGHT = 0.85
@@ -93,6 +103,23 @@ def test_an_object_lying_on_the_edge_of_another_covers_it_and_not_the_other_way(
     assert 0.05 < covered[0] == touching[0] < 0.5
     assert covered[1] == 0.0 < touching[1]
     assert covered[2] == touching[2] == 0.0
+
+
+def test_a_grasp_patch_sees_its_object_between_the_jaws_and_a_neighbour_beyond_the_d1_jaw():
+    # A box 4 cm wide in x, and a taller one from 5 to 7 cm to its right (+x, +u).
+    observation, truth = _view([(0.0, 0.0, 0.02, 0.03, 0.05), (0.06, 0.0, 0.01, 0.03, 0.09)], target=0)
+    found = ground_truth_candidates(observation, JAWS, truth)
+    towards_u = np.flatnonzero((np.cos(found.theta) > 0.99) & (np.hypot(found.u - INTRINSICS.cx,
+                                                                         found.v - INTRINSICS.cy) < 2))
+    patch = grasp_patches(found, towards_u[:1], truth)
+    middle = len(PATCH_ACROSS_M) // 2
+    centre, d1_side = len(PATCH_ALONG_M) // 2, PATCH_ALONG_M.index(0.06)
+    assert patch[f"patch_object_{centre}_{middle}"][0] == 1.0
+    assert patch[f"patch_height_{centre}_{middle}"][0] == 0.0
+    assert patch[f"patch_object_{d1_side}_{middle}"][0] == 0.0
+    assert patch[f"patch_height_{d1_side}_{middle}"][0] == pytest.approx(0.04)  # 9 cm against 5 cm
+    assert patch[f"patch_height_{0}_{middle}"][0] == pytest.approx(FLOOR - 0.05)  # the floor on the other side
+    assert set(patch) == set(patch_names())
 
 
 def test_the_higher_object_comes_first_unless_a_target_is_named():
