@@ -37,7 +37,7 @@ from harness.trials.protocols import load
 from harness.trials.results import git_commit
 from harness.trials.runner import SetSpec, run_set
 from policies import registry
-from policies.oracle import OraclePolicy, deep_first, grasp_patches, patch_names
+from policies.oracle import OraclePolicy, deep_first
 from policies.oracle_score import FEATURES, SuccessScore
 
 STUDY_SEEDS = (201, 202, 203)
@@ -73,15 +73,13 @@ class StudyPolicy(OraclePolicy):
         drawn = pick_rng.choice(rest, min(self.sampled, len(rest)), replace=False).tolist() if rest else []
         chosen = list(range(min(self.top, len(executable)))) + sorted(drawn)
         lines = []
-        patches = grasp_patches(found, np.array([executable[rank] for rank in chosen]), ground_truth)
-        for row, rank in enumerate(chosen):
+        for rank in chosen:
             index = executable[rank]
             result = ground_truth.rehearse(found.grasp(index))
             line = {**self.context, "rank": rank, "object": ground_truth.names[int(found.obj[index])],
                     "cost": float(found.cost[index]), "outcome": result.outcome, "success": result.success,
                     "descent_m": descent[rank] if math.isfinite(descent[rank]) else None,
-                    **{name: float(values[index]) for name, values in found.terms.items()},
-                    **{name: round(float(values[row]), 4) for name, values in patches.items()}}
+                    **{name: float(values[index]) for name, values in found.terms.items()}}
             lines.append(json.dumps(line))
         if self.log is not None:
             with self.log.open("a") as handle:
@@ -234,27 +232,16 @@ def _rehearsed(manifests: list[dict]) -> dict:
     return {"top": top, "sampled": sampled, "deep": deep}
 
 
-MORE_TERMS = {"centre": ("offset_across_m", "offset_along_m", "com_below_point_m"),
-              "neighbours": ("touching_fraction", "covered_fraction")}
-"""Terms the oracle computes and studies log (since c152ce5) that the shipped score does not read."""
-VARIANTS = ("shipped", "hand", "per-hand", "objects", *MORE_TERMS, "+".join(MORE_TERMS), "patch")
-
-
 def compare(out: Path, variant: str) -> dict:
     """Whether more than the oracle's terms would choose better: the held-out check of :func:`fit` (each
     group and seed held out in turn; the best scored of a step's first ``rerank`` rehearsed candidates)
     for the shipped terms (``shipped``), with the hand as a term (``hand``), one score per hand
-    (``per-hand``), the object's name as terms (``objects``, one indicator per object) or the terms of
-    :data:`MORE_TERMS` (``centre``: where the centre of mass lies from the grasp; ``neighbours``: what touches
-    the object and lies on it; ``centre+neighbours``: both)."""
+    (``per-hand``) or the object's name as terms (``objects``, one indicator per object)."""
     lines = study_lines(out)
     names = sorted({line["object"] for line in lines})
     extra: dict[str, np.ndarray] = {}
     if variant == "hand":
         extra["parallel"] = np.array([line["gripper"] == "parallel" for line in lines], float)
-    more = {**MORE_TERMS, "patch": patch_names()}
-    for name in (name for part, names in more.items() if part in variant.split("+") for name in names):
-        extra[name] = np.array([line[name] for line in lines], float)
     if variant == "objects":
         extra.update({f"object={name}": np.array([line["object"] == name for line in lines], float)
                       for name in names})
@@ -333,7 +320,7 @@ def main() -> None:
     parser.add_argument("--axes", nargs="*", type=Path, default=None, metavar="MORE",
                         help="success by hand, elongation and closing along the long axis, from what the study "
                              "(and the MORE studies) logged")
-    parser.add_argument("--compare", choices=VARIANTS,
+    parser.add_argument("--compare", choices=["shipped", "hand", "per-hand", "objects"],
                         help="the held-out check of a score with other terms than the oracle's (see compare())")
     parser.add_argument("--groups", nargs="+", default=["train"])
     parser.add_argument("--top", type=int, default=StudyPolicy.top, help="the first candidates rehearsed at every step")

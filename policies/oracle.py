@@ -148,11 +148,7 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
             found.terms.update(below_top_m=np.full(n, highest - tops[k]), top_m=np.full(n, tops[k] - truth.floor_z),
                                support_m=np.full(n, _lowest(truth, k) - truth.floor_z),
                                area_m2=np.full(n, len(rows) * metres_per_px ** 2),
-                               **_shape_terms(found, rows, cols, heights, tops[k]),
-                               **_centre_terms(found, com_pixels[k], float(truth.centres_of_mass[k][2]),
-                                               heights, metres_per_px),
-                               **{name: np.full(n, value) for name, value in
-                                  _neighbours(segmentation, heights, k, boxes[k], truth.floor_z).items()})
+                               **_shape_terms(found, rows, cols, heights, tops[k]))
             found.cost += space.along_weight * _along_long_axis(found.terms)
             parts.append(found)
     return Candidates.concatenate(parts)
@@ -170,80 +166,6 @@ def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights:
     n = len(found)
     return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
             "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
-
-
-def _centre_terms(found: Candidates, com_px: np.ndarray, com_z: float, heights: np.ndarray,
-                  mpp: float) -> dict[str, np.ndarray]:
-    """Where the centre of mass lies from each grasp: how far from the closing line (a lift turns the object
-    about the jaws' line, and an off-centre chord across a round object meets it at a slant), how far along
-    it, and how far below the grasp point's surface (with ``descent_m``: whether the pads close above it)."""
-    closing = np.stack([np.cos(found.theta), -np.sin(found.theta)], 1)
-    to_com = np.stack([com_px[0] - found.u, com_px[1] - found.v], 1)
-    iu = np.clip(np.rint(found.u).astype(int), 0, heights.shape[1] - 1)
-    iv = np.clip(np.rint(found.v).astype(int), 0, heights.shape[0] - 1)
-    return {"offset_across_m": np.abs(to_com[:, 0] * closing[:, 1] - to_com[:, 1] * closing[:, 0]) * mpp,
-            "offset_along_m": np.abs(np.sum(to_com * closing, 1)) * mpp,
-            "com_below_point_m": heights[iv, iu] - com_z}
-
-
-PATCH_ALONG_M = tuple(np.linspace(-0.08, 0.08, 9).round(3))
-PATCH_ACROSS_M = tuple(np.linspace(-0.045, 0.045, 7).round(3))
-"""Where :func:`grasp_patches` samples the scene around a grasp: along its closing line (towards the d1
-jaw), out to where the opened jaws land, and across it, over the wide d2 jaw's width."""
-PATCH_HEIGHT_M = (-0.08, 0.04)
-"""The heights a patch reads, about the grasp point's surface (deeper and higher are clipped)."""
-
-
-def patch_names() -> tuple[str, ...]:
-    """The terms :func:`grasp_patches` gives, one per sample and channel."""
-    cells = [f"{a}_{b}" for a in range(len(PATCH_ALONG_M)) for b in range(len(PATCH_ACROSS_M))]
-    return (*(f"patch_height_{c}" for c in cells), *(f"patch_object_{c}" for c in cells))
-
-
-def grasp_patches(found: Candidates, indices: np.ndarray, truth: GroundTruth) -> dict[str, np.ndarray]:
-    """The scene around each grasp in the grasp's own frame: the surface height about the grasp point's
-    (clipped to :data:`PATCH_HEIGHT_M`) and whether the grasped object is there, on a grid of
-    :data:`PATCH_ALONG_M` by :data:`PATCH_ACROSS_M`. What the jaws will meet on their way down and where
-    they close, which the cost's terms only summarise."""
-    assert truth.segmentation is not None and truth.heights is not None
-    indices = np.asarray(indices, int)
-    heights = np.nan_to_num(truth.heights, nan=truth.floor_z)
-    rows, cols = heights.shape
-    mpp = found.terms["width_m"][indices] / found.width_px[indices]
-    theta, u, v = found.theta[indices], found.u[indices], found.v[indices]
-    along, across = np.meshgrid(PATCH_ALONG_M, PATCH_ACROSS_M, indexing="ij")
-    along, across = along.ravel()[None, :] / mpp[:, None], across.ravel()[None, :] / mpp[:, None]
-    cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    su = np.clip(np.rint(u[:, None] + along * cos + across * sin).astype(int), 0, cols - 1)
-    sv = np.clip(np.rint(v[:, None] - along * sin + across * cos).astype(int), 0, rows - 1)
-    point = heights[np.clip(np.rint(v).astype(int), 0, rows - 1), np.clip(np.rint(u).astype(int), 0, cols - 1)]
-    height = np.clip(heights[sv, su] - point[:, None], *PATCH_HEIGHT_M)
-    mine = (truth.segmentation[sv, su] == found.obj[indices][:, None]).astype(float)
-    names = patch_names()
-    values = np.concatenate([height, mine], 1)
-    return {name: values[:, i] for i, name in enumerate(names)}
-
-
-OUTLINE_PX = 2
-"""How far outside an object its outline is looked at for neighbours (pixels)."""
-
-
-def _neighbours(segmentation: np.ndarray, heights: np.ndarray, k: int, box: tuple[slice, slice],
-                floor_z: float) -> dict[str, float]:
-    """What lies around object ``k`` in the image: the fraction of its outline where another object touches
-    it, and where that object stands higher than this one's edge beside it (lies on it, or leans on it:
-    a lift drags it along or is held down by it)."""
-    rows, cols = segmentation.shape
-    r0, r1 = max(0, box[0].start - OUTLINE_PX), min(rows, box[0].stop + OUTLINE_PX)
-    c0, c1 = max(0, box[1].start - OUTLINE_PX), min(cols, box[1].stop + OUTLINE_PX)
-    labels, surface = segmentation[r0:r1, c0:c1], heights[r0:r1, c0:c1]
-    mine = labels == k
-    outline = ndimage.binary_dilation(mine, iterations=OUTLINE_PX) & ~mine
-    edge = ndimage.grey_dilation(np.where(mine, surface, -np.inf), size=2 * OUTLINE_PX + 1)
-    other = outline & (labels >= 0) & (labels != k) & (surface > floor_z + 0.005)
-    total = max(int(outline.sum()), 1)
-    return {"touching_fraction": float(other.sum()) / total,
-            "covered_fraction": float((other & (surface > edge + 0.005)).sum()) / total}
 
 
 ELONGATED = (1.0, 1.5)

@@ -9,17 +9,7 @@ import pytest
 
 from harness.contract import CameraIntrinsics, GroundTruth, JawGeometry, Observation, PolicyError, Rehearsal
 from policies.ceiling import CeilingPolicy
-from policies.oracle import (
-    PATCH_ACROSS_M,
-    PATCH_ALONG_M,
-    CandidateSpace,
-    OraclePolicy,
-    _chord,
-    deep_first,
-    grasp_patches,
-    ground_truth_candidates,
-    patch_names,
-)
+from policies.oracle import CandidateSpace, OraclePolicy, _chord, deep_first, ground_truth_candidates
 
 FLOOR = 0.02
 CAMERA_HEIGHT = 0.85
@@ -77,49 +67,6 @@ def test_closing_along_a_long_objects_axis_costs_more_and_along_a_square_one_not
     assert np.allclose(extra[(plain.obj == 0) & along_y], 3.0, atol=0.05)
     assert np.allclose(extra[(plain.obj == 0) & across], 0.0, atol=0.05)
     assert np.allclose(extra[plain.obj == 1], 0.0)
-
-
-def test_the_centre_terms_split_the_offset_across_and_along_the_closing_line():
-    # A box 3 cm wide (x) and 9 cm long (y): its points lie up to 5 cm from its centre of mass along y.
-    observation, truth = _view([(0.0, 0.0, 0.015, 0.045, 0.05)])
-    found = ground_truth_candidates(observation, JAWS, truth)
-    terms = found.terms
-    assert np.allclose(np.hypot(terms["offset_across_m"], terms["offset_along_m"]), terms["offset_m"], atol=1e-9)
-    across_x = np.abs(np.cos(found.theta)) > 0.99  # closing along x: a point off the centre along y is across
-    metres_per_px = (CAMERA_HEIGHT - 0.05) / INTRINSICS.fx
-    off_y = np.abs(found.v - INTRINSICS.cy) * metres_per_px
-    assert np.allclose(terms["offset_across_m"][across_x], off_y[across_x], atol=metres_per_px)
-    assert terms["offset_across_m"][across_x].max() > 0.03
-    assert np.allclose(terms["com_below_point_m"], 0.05 - (FLOOR + 0.05) / 2)
-
-
-def test_an_object_lying_on_the_edge_of_another_covers_it_and_not_the_other_way():
-    # A low wide box, a taller one overlapping its right edge (drawn last, so it lies on it), and one apart.
-    observation, truth = _view([(0.0, 0.0, 0.04, 0.04, 0.04), (0.05, 0.0, 0.02, 0.02, 0.07),
-                                (-0.2, 0.0, 0.02, 0.02, 0.05)])
-    found = ground_truth_candidates(observation, JAWS, truth)
-    covered = {k: found.terms["covered_fraction"][found.obj == k][0] for k in range(3)}
-    touching = {k: found.terms["touching_fraction"][found.obj == k][0] for k in range(3)}
-    assert 0.05 < covered[0] == touching[0] < 0.5
-    assert covered[1] == 0.0 < touching[1]
-    assert covered[2] == touching[2] == 0.0
-
-
-def test_a_grasp_patch_sees_its_object_between_the_jaws_and_a_neighbour_beyond_the_d1_jaw():
-    # A box 4 cm wide in x, and a taller one from 5 to 7 cm to its right (+x, +u).
-    observation, truth = _view([(0.0, 0.0, 0.02, 0.03, 0.05), (0.06, 0.0, 0.01, 0.03, 0.09)], target=0)
-    found = ground_truth_candidates(observation, JAWS, truth)
-    towards_u = np.flatnonzero((np.cos(found.theta) > 0.99) & (np.hypot(found.u - INTRINSICS.cx,
-                                                                         found.v - INTRINSICS.cy) < 2))
-    patch = grasp_patches(found, towards_u[:1], truth)
-    middle = len(PATCH_ACROSS_M) // 2
-    centre, d1_side = len(PATCH_ALONG_M) // 2, PATCH_ALONG_M.index(0.06)
-    assert patch[f"patch_object_{centre}_{middle}"][0] == 1.0
-    assert patch[f"patch_height_{centre}_{middle}"][0] == 0.0
-    assert patch[f"patch_object_{d1_side}_{middle}"][0] == 0.0
-    assert patch[f"patch_height_{d1_side}_{middle}"][0] == pytest.approx(0.04)  # 9 cm against 5 cm
-    assert patch[f"patch_height_{0}_{middle}"][0] == pytest.approx(FLOOR - 0.05)  # the floor on the other side
-    assert set(patch) == set(patch_names())
 
 
 def test_the_higher_object_comes_first_unless_a_target_is_named():
