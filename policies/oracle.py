@@ -6,9 +6,8 @@ the object that the descending jaws must straddle, measured at three depths belo
 circle, the shoulders of a box, the rim of a cup) over each jaw's own width (the d2 pair's 8.3 cm takes in a
 banana's curve), plus a wider opening. Every candidate is ranked by how far it grasps from the centre of mass,
 how wide it opens, how much room both jaws have to come down (the wider d2 jaw is put on the side with more
-room), whether it closes along a long object's axis, whether another object touches its object and how high
-its object lies in the pile; ties are broken with the step's generator, so a grasp that was blocked is not
-repeated unchanged. Of the candidates the
+room), whether it closes along a long object's axis and how high its object lies in the pile; ties are broken
+with the step's generator, so a grasp that was blocked is not repeated unchanged. Of the candidates the
 harness's image-to-world conversion (paper A, eq. 11, and the jaw footprints) would execute, the first
 ``rerank`` in that order are then re-ordered by a success score fitted to rehearsals in piles
 (:mod:`policies.oracle_score`), which weighs what the rules cannot (a small light object is pushed where a
@@ -77,9 +76,6 @@ class CandidateSpace:
     """The wider opening tried for each chord."""
     along_weight: float = 3.0
     """Cost of closing the jaws along a long object's axis (:func:`_along_long_axis`)."""
-    touching_weight: float = 3.0
-    """Cost of grasping an object that another touches in the image (:data:`TOUCHING_FULL`): in a pile,
-    the objects lying free first."""
     centre_weight: float = 1.0
     """Cost of a centimetre between the grasp and the centre of mass, against a centimetre of missing
     room for a jaw (2), a centimetre of width (0.3) or a shallower chord (1)."""
@@ -152,11 +148,8 @@ def ground_truth_candidates(observation: Observation, jaws: JawGeometry, truth: 
             found.terms.update(below_top_m=np.full(n, highest - tops[k]), top_m=np.full(n, tops[k] - truth.floor_z),
                                support_m=np.full(n, _lowest(truth, k) - truth.floor_z),
                                area_m2=np.full(n, len(rows) * metres_per_px ** 2),
-                               touching_fraction=np.full(n, _touching(segmentation, heights, k, boxes[k],
-                                                                      truth.floor_z)),
                                **_shape_terms(found, rows, cols, heights, tops[k]))
             found.cost += space.along_weight * _along_long_axis(found.terms)
-            found.cost += space.touching_weight * np.clip(found.terms["touching_fraction"] / TOUCHING_FULL, 0.0, 1.0)
             parts.append(found)
     return Candidates.concatenate(parts)
 
@@ -173,30 +166,6 @@ def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights:
     n = len(found)
     return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
             "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
-
-
-OUTLINE_PX = 2
-"""How far outside an object its outline is looked at for what touches it (pixels)."""
-TOUCHING_FULL = 0.1
-"""The fraction of its outline another object touches at which an object's touching cost is in full. In the
-oracle's rehearsals in piles at seeds 207-209, grasps on an object nothing touched succeeded in 95.7 % of
-5,619 with the parallel jaw and 98.2 % of 3,778 with three fingers; on one touched along up to a tenth of its
-outline in 88.9 and 95.5 %, along more in 81-89 and 89-99 %."""
-
-
-def _touching(segmentation: np.ndarray, heights: np.ndarray, k: int, box: tuple[slice, slice],
-              floor_z: float) -> float:
-    """The fraction of object ``k``'s outline in the image (:data:`OUTLINE_PX` outside it) where another
-    object stands clear of the floor: one that lies on it, leans on it or is leaned on, which a lift drags
-    along, or which holds it down."""
-    rows, cols = segmentation.shape
-    r0, r1 = max(0, box[0].start - OUTLINE_PX), min(rows, box[0].stop + OUTLINE_PX)
-    c0, c1 = max(0, box[1].start - OUTLINE_PX), min(cols, box[1].stop + OUTLINE_PX)
-    labels = segmentation[r0:r1, c0:c1]
-    mine = labels == k
-    outline = ndimage.binary_dilation(mine, iterations=OUTLINE_PX) & ~mine
-    other = outline & (labels >= 0) & ~mine & (heights[r0:r1, c0:c1] > floor_z + 0.005)
-    return float(other.sum()) / max(int(outline.sum()), 1)
 
 
 ELONGATED = (1.0, 1.5)
@@ -440,18 +409,17 @@ class OraclePolicy(Policy):
     costs a full conversion."""
 
     def __init__(self, angle_step_deg: float = 15.0, jitter: float = 1.0, centre_weight: float = 1.0,
-                 score: str = "learned", rerank: int = 8, score_jitter: float = 0.5, along_weight: float = 3.0,
-                 touching_weight: float = 3.0) -> None:
+                 score: str = "learned", rerank: int = 8, score_jitter: float = 0.5, along_weight: float = 3.0) -> None:
         numbers = {option: float(value) for option, value in (
             ("angle_step_deg", angle_step_deg), ("jitter", jitter), ("centre_weight", centre_weight),
-            ("score_jitter", score_jitter), ("along_weight", along_weight), ("touching_weight", touching_weight))}
+            ("score_jitter", score_jitter), ("along_weight", along_weight))}
         for option, value in numbers.items():
             if not math.isfinite(value):
                 raise PolicyError(f"{option} must be a finite number, got {value}")
         if not 0 < numbers["angle_step_deg"] <= 180:
             raise PolicyError(f"angle_step_deg must be more than 0 and at most 180 degrees, got {angle_step_deg}")
         self.space = CandidateSpace(angle_step_deg=numbers["angle_step_deg"], centre_weight=numbers["centre_weight"],
-                                    along_weight=numbers["along_weight"], touching_weight=numbers["touching_weight"])
+                                    along_weight=numbers["along_weight"])
         self.jitter = numbers["jitter"]
         """Random cost added to each candidate (1.0: as much as a centimetre further from the centre of mass)."""
         self.score = _load_score(str(score))

@@ -69,20 +69,6 @@ def test_closing_along_a_long_objects_axis_costs_more_and_along_a_square_one_not
     assert np.allclose(extra[plain.obj == 1], 0.0)
 
 
-def test_in_a_pile_an_object_nothing_touches_comes_before_two_that_touch():
-    # Three like boxes: two side by side (touching in the image), one apart.
-    boxes = [(-0.1, 0.0, 0.02, 0.03, 0.05), (-0.06, 0.0, 0.02, 0.03, 0.05), (0.1, 0.0, 0.02, 0.03, 0.05)]
-    observation, truth = _view(boxes)
-    plain = ground_truth_candidates(observation, JAWS, truth, CandidateSpace(touching_weight=0.0))
-    weighted = ground_truth_candidates(observation, JAWS, truth, CandidateSpace(touching_weight=3.0))
-    touching = {k: plain.terms["touching_fraction"][plain.obj == k][0] for k in range(3)}
-    assert touching[2] == 0.0 < min(touching[0], touching[1])
-    extra, touched = weighted.cost - plain.cost, plain.obj != 2
-    assert np.allclose(extra[~touched], 0.0)
-    assert np.allclose(extra[touched], 3.0 * np.minimum(plain.terms["touching_fraction"][touched] / 0.1, 1))
-    assert weighted.obj[weighted.ranked()[0]] == 2
-
-
 def test_the_higher_object_comes_first_unless_a_target_is_named():
     boxes = [(-0.1, 0.0, 0.02, 0.03, 0.05), (0.1, 0.0, 0.02, 0.03, 0.08)]
     found, order = _best(boxes)
