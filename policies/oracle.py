@@ -32,6 +32,7 @@ import numpy as np
 from scipy import ndimage
 
 from harness.contract import (
+    FailedGrasp,
     GroundTruth,
     ImageGrasp,
     JawGeometry,
@@ -369,20 +370,50 @@ def near(found: Candidates, grasps: tuple[ImageGrasp, ...], radius_px: float = 1
     return close
 
 
-def failure_cost(found: Candidates, truth: GroundTruth) -> np.ndarray:
+LEVEL_TILT_DEG = 30.0
+"""A failed grasp's arrow, carried with its object, that tilts more than this is no top-down grasp any more."""
+SURFACE_M = 0.015
+"""A failed grasp's point, carried with its object, is on the surface seen if within this of it."""
+
+
+def moved_grasp(failure: FailedGrasp, truth: GroundTruth, observation: Observation, k: int) -> ImageGrasp | None:
+    """The failed grasp as the same grasp on object ``k`` where it lies now (its frame, the failure's
+    ``in_object``), in the image; None where that is not known or is no top-down grasp any more (the
+    object turned over: its point hidden, or its arrow no longer level)."""
+    if len(failure.in_object) != 6 or truth.rotations is None or truth.heights is None or truth.segmentation is None:
+        return None
+    rotation, centre = truth.rotations[k], truth.centres_of_mass[k]
+    point = rotation @ np.asarray(failure.in_object[:3]) + centre
+    arrow = rotation @ np.asarray(failure.in_object[3:])
+    level = math.hypot(arrow[0], arrow[1])
+    if level < math.cos(math.radians(LEVEL_TILT_DEG)) * np.linalg.norm(arrow):
+        return None
+    ahead = point + 0.03 * np.array([arrow[0], arrow[1], 0.0]) / level
+    (u, v), (u2, v2) = world_to_pixel(np.stack([point, ahead]), observation.intrinsics, observation.camera_pose)
+    row, col = round(float(v)), round(float(u))
+    height, width = truth.segmentation.shape
+    if not (0 <= row < height and 0 <= col < width) or truth.segmentation[row, col] != k \
+            or not abs(truth.heights[row, col] - point[2]) <= SURFACE_M:
+        return None
+    return ImageGrasp(float(u), float(v), math.atan2(-(v2 - v), u2 - u) % (2 * math.pi), failure.grasp.width_px)
+
+
+def failure_cost(found: Candidates, truth: GroundTruth, observation: Observation) -> np.ndarray:
     """What the set's failed grasps (the truth's ``failed``) add to each candidate: physics alone saw
-    why they failed, and an object that lies as it did then (:data:`STILL_M`) likely fails again the
-    same way (a pear that slips from the jaws, dropped back where it lay)."""
+    why they failed. An object that lies as it did then (:data:`STILL_M`) likely fails again the same
+    way (a pear that slips from the jaws, dropped back where it lay); one that has moved since (fallen
+    back elsewhere, pushed) likely fails again from the same grasp on it (:func:`moved_grasp`)."""
     cost = np.zeros(len(found))
     for failure in truth.failed:
         if failure.object not in truth.names:
             continue
         k = truth.names.index(failure.object)
-        if np.linalg.norm(truth.centres_of_mass[k] - np.asarray(failure.centre_of_mass)) > STILL_M:
-            continue
         on = found.obj == k
-        cost[on] += FAILED_OBJECT_COST
-        cost[on & near(found, (failure.grasp,))] += FAILED_GRASP_COST
+        if np.linalg.norm(truth.centres_of_mass[k] - np.asarray(failure.centre_of_mass)) <= STILL_M:
+            cost[on] += FAILED_OBJECT_COST
+            cost[on & near(found, (failure.grasp,))] += FAILED_GRASP_COST
+        elif (same := moved_grasp(failure, truth, observation, k)) is not None:
+            cost[on & near(found, (same,))] += FAILED_GRASP_COST
     return cost
 
 
@@ -445,7 +476,7 @@ class OraclePolicy(Policy):
                               "needs_ground_truth")
         found = ground_truth_candidates(observation, jaws, ground_truth, space or self.space)
         found.cost[near(found, ground_truth.blocked)] += BLOCKED_COST
-        found.cost += failure_cost(found, ground_truth)
+        found.cost += failure_cost(found, ground_truth, observation)
         return found, found.ranked(self.rng.uniform(0.0, self.jitter, len(found)))
 
     def converted(self, found: Candidates, order: np.ndarray,

@@ -153,6 +153,47 @@ def test_after_a_failure_the_other_objects_come_first_and_then_another_grasp_on_
         assert oracle.plan(observation, JAWS, replace(truth, failed=memory))[0] == first
 
 
+def test_a_failed_grasp_is_not_repeated_on_its_object_where_it_fell_back_turned():
+    from dataclasses import replace
+
+    from harness.contract import FailedGrasp, WorldGrasp, pixel_to_camera_point, transform_points
+    from harness.trials.runner import in_object
+    from policies.oracle import moved_grasp
+
+    observation, truth = _view([(-0.1, 0.0, 0.02, 0.03, 0.05)], target=0)
+    oracle = OraclePolicy(score="geometric")
+    oracle.reset(np.random.default_rng(0))
+    first = oracle.plan(observation, JAWS, truth)[0]
+    depth = float(observation.depth[round(first.v), round(first.u)])
+    point = transform_points(POSE, pixel_to_camera_point(first.u, first.v, depth, INTRINSICS))
+    tried = WorldGrasp(point, first.theta, 0.06, point[2] - 0.01)  # this camera's image angles are world yaws
+    failed = FailedGrasp(first, "box0", "dropped", tuple(truth.centres_of_mass[0]),
+                         in_object(tried, truth.centres_of_mass[0], np.eye(3)))
+    # The box fell back 8 cm away, turned a quarter about the vertical: the same grasp on it turns too.
+    observation, truth = _view([(-0.1, 0.08, 0.03, 0.02, 0.05)], target=0)
+    quarter = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    truth = replace(truth, rotations=quarter[None])
+    same = moved_grasp(failed, truth, observation, 0)
+    assert same is not None
+    turned = (first.theta + math.pi / 2) % (2 * math.pi)
+    assert abs((same.theta - turned + math.pi) % (2 * math.pi) - math.pi) < 1e-6
+    oracle.reset(np.random.default_rng(0))
+    again = oracle.plan(observation, JAWS, truth)[0]  # without the memory: the same grasp again
+
+    def alike(grasp) -> bool:
+        step = abs((grasp.theta - same.theta + math.pi) % (2 * math.pi) - math.pi)
+        return math.hypot(grasp.u - same.u, grasp.v - same.v) <= 10 and step <= math.radians(25)
+
+    assert alike(again)
+    oracle.reset(np.random.default_rng(0))
+    assert not alike(oracle.plan(observation, JAWS, replace(truth, failed=(failed,)))[0])
+    # Turned over (the grasp's point now underneath), the failure says nothing of the grasps on top.
+    over = np.diag([1.0, -1.0, -1.0])
+    assert moved_grasp(failed, replace(truth, rotations=over[None]), observation, 0) is None
+    oracle.reset(np.random.default_rng(0))
+    assert oracle.plan(observation, JAWS, replace(truth, rotations=over[None], failed=(failed,)))[0] == again
+
+
 class _Physics:
     """A fake harness: which candidates convert and how their rehearsals go."""
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -144,7 +145,8 @@ def test_the_grasps_blocked_since_anything_moved_reach_the_next_step_and_survive
 
 @pytest.mark.slow
 def test_the_sets_failures_reach_the_next_steps_until_their_objects_are_placed_again(tmp_path, monkeypatch):
-    from harness.contract import ImageGrasp
+    from harness.contract import ImageGrasp, WorldGrasp
+    from harness.trials.conversion import Conversion
 
     seen: list[tuple] = []
     on = [0, 1, 0, 2, 3, 4]  # five failures in a row, and the objects are placed again
@@ -152,8 +154,11 @@ def test_the_sets_failures_reach_the_next_steps_until_their_objects_are_placed_a
     def scripted(executor, camera, policy, **kwargs):
         seen.append(tuple((failure.object, failure.outcome) for failure in kwargs["failed"]))
         name = executor.scene.objects[on[len(seen) - 1]].name
+        centre = executor.scene.centre_of_mass(on[len(seen) - 1])
+        tried = WorldGrasp(centre + np.array([0.01, 0.0, 0.02]), math.pi / 2, 0.06, centre[2])
         return TrialResult("dropped", candidate=ImageGrasp(float(len(seen)), 2.0, 0.5, 30.0, confidence=0.9),
-                           attempt=AttemptRecord(Outcome.DROPPED, target=name), target=name)
+                           conversion=Conversion(tried), attempt=AttemptRecord(Outcome.DROPPED, target=name),
+                           target=name)
 
     monkeypatch.setattr(runner, "run_trial", scripted)
     spec = _specs("clutter5", overrides={"objects_used": "5", "max_attempts": "6"})[0]
@@ -164,6 +169,9 @@ def test_the_sets_failures_reach_the_next_steps_until_their_objects_are_placed_a
     (kept,) = first.failed
     assert kept.object == names[4] and kept.grasp == ImageGrasp(6.0, 2.0, 0.5, 30.0)
     assert np.allclose(kept.centre_of_mass, first.scene.centre_of_mass(4))  # nothing moved it since
+    # The grasp in the object's frame: 1 cm along world x and 2 cm up from its centre, arrow along world y.
+    rotation = first.scene.object_rotation(4)
+    assert np.allclose(kept.in_object, [*rotation.T @ [0.01, 0.0, 0.02], *rotation.T @ [0.0, 1.0, 0.0]])
     resumed = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
     assert resumed._load() and resumed.failed == first.failed
 

@@ -82,6 +82,11 @@ class FailedGrasp:
     object: str
     outcome: str
     centre_of_mass: tuple[float, float, float]
+    in_object: tuple[float, ...] = ()
+    """The grasp in the object's own frame as it was tried: the grasp point from the centre of mass, then
+    the arrow's direction (six numbers; empty where the grasp was not converted). With the object's pose
+    now it says where the same grasp lies after the object has moved: a mug that slipped from the jaws
+    and fell back lying the other way round slips from the same grasp on it again."""
 
 
 @dataclass(frozen=True)
@@ -120,6 +125,8 @@ class GroundTruth:
     """The set's latest failed attempts on objects not placed again since, oldest first. Physics alone
     saw why they failed (a drop, a push), and an object that has barely moved since is likely to fail
     the same way again."""
+    rotations: np.ndarray | None = None
+    """(N, 3, 3) each object's orientation, world from its own frame (with :attr:`centres_of_mass`, its pose)."""
 
 
 @dataclass(frozen=True)

@@ -290,6 +290,10 @@ class Scene:
     def object_quaternion(self, index: int) -> np.ndarray:
         return self.data.xquat[self.body_ids[index]].copy()
 
+    def object_rotation(self, index: int) -> np.ndarray:
+        """World from the object's own frame, 3 x 3."""
+        return self.data.xmat[self.body_ids[index]].reshape(3, 3).copy()
+
     def object_speeds(self) -> tuple[np.ndarray, np.ndarray]:
         """Linear (m/s) and angular (rad/s) speed of every object."""
         velocity = self.data.qvel[self.dof_adr[:, None] + np.arange(6)]
@@ -361,7 +365,8 @@ class Scene:
             hulls.append(np.concatenate(self.objects[index].hulls) @ rotation.T + position)
         return GroundTruth(tuple(self.objects[i].name for i in indices), tuple(vertices), tuple(hulls),
                            self.data.xipos[self.body_ids[indices]].copy(), self.arena.floor_z,
-                           indices.index(target) if target in indices else None)
+                           indices.index(target) if target in indices else None,
+                           rotations=self.data.xmat[self.body_ids[indices]].reshape(-1, 3, 3).copy())
 
     # ------------------------------------------------------------ dropping
 

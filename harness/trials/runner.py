@@ -13,6 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from harness.contract import FailedGrasp, HarnessError, ImageGrasp, Policy, SceneError
+from harness.contract import FailedGrasp, HarnessError, ImageGrasp, Policy, SceneError, WorldGrasp
 from harness.files import atomic_write
 from harness.seeding import DEPTH_NOISE, POLICY, stream
 from harness.sim import assets
@@ -51,6 +52,14 @@ def _fields(grasp: ImageGrasp) -> list[float]:
 def _point(values) -> tuple[float, float, float]:
     x, y, z = (float(value) for value in values)
     return x, y, z
+
+
+def in_object(grasp: WorldGrasp, centre: np.ndarray, rotation: np.ndarray) -> tuple[float, ...]:
+    """``grasp``'s point (from the centre of mass) and arrow in the frame of an object at (``centre``,
+    ``rotation``): :attr:`FailedGrasp.in_object`."""
+    point = rotation.T @ (np.asarray(grasp.point, float) - centre)
+    arrow = rotation.T @ np.array([math.cos(grasp.yaw), math.sin(grasp.yaw), 0.0])
+    return tuple(float(value) for value in (*point, *arrow))
 
 COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
@@ -197,7 +206,8 @@ class SetRunner:
         meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
                 "active": sorted(self.scene.active), "pending_row": pending_row,
                 "blocked": [_fields(grasp) for grasp in self.blocked],
-                "failed": [[_fields(f.grasp), f.object, f.outcome, list(f.centre_of_mass)] for f in self.failed]}
+                "failed": [[_fields(f.grasp), f.object, f.outcome, list(f.centre_of_mass), list(f.in_object)]
+                           for f in self.failed]}
         buffer = io.BytesIO()
         np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
         _atomic_write(self.state_path, buffer.getvalue())
@@ -212,8 +222,8 @@ class SetRunner:
         self.rng.bit_generator.state = meta["rng"]
         self.scene.active = set(meta["active"])
         self.blocked = [ImageGrasp(*fields) for fields in meta.get("blocked", [])]  # older checkpoints: none
-        self.failed = [FailedGrasp(ImageGrasp(*grasp), name, outcome, _point(centre))
-                       for grasp, name, outcome, centre in meta.get("failed", [])]
+        self.failed = [FailedGrasp(ImageGrasp(*grasp), name, outcome, _point(centre), tuple(*frame))  # older: no frame
+                       for grasp, name, outcome, centre, *frame in meta.get("failed", [])]
         written = self._rows_written()
         if meta["pending_row"] is not None and written < self.counters.attempt:
             self._append(meta["pending_row"])
@@ -266,8 +276,8 @@ class SetRunner:
         target = self.rules.begin(self.workspace)
         self.policy.reset(stream(POLICY, self.spec.seed, self.counters.attempt))
         # Where each object lies before the attempt, for the memory of failures (privileged policies only).
-        centres = ({self.names[i]: self.scene.centre_of_mass(i) for i in self.scene.active}
-                   if self.policy.needs_ground_truth else {})
+        poses = ({self.names[i]: (self.scene.centre_of_mass(i), self.scene.object_rotation(i))
+                  for i in self.scene.active} if self.policy.needs_ground_truth else {})
         result = run_trial(self.executor, self.camera, self.policy, target=target,
                            confidence_threshold=protocol.confidence_threshold, settings=self.settings,
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
@@ -284,8 +294,11 @@ class SetRunner:
         placed = set(verdict.replaced) | set(verdict.retired)
         self.failed = [f for f in self.failed if f.object not in placed]
         if (grasp is not None and result.attempt is not None and verdict.credited is None and verdict.counted
-                and result.target in centres and result.target not in placed):
-            self.failed.append(FailedGrasp(_bare(grasp), result.target, result.outcome, _point(centres[result.target])))
+                and result.target in poses and result.target not in placed):
+            centre, rotation = poses[result.target]
+            world = result.conversion.grasp if result.conversion is not None else None
+            self.failed.append(FailedGrasp(_bare(grasp), result.target, result.outcome, _point(centre),
+                                           in_object(world, centre, rotation) if world is not None else ()))
         self.failed = self.failed[-FAILURES_KEPT:]
         self._snapshot(result, verdict.credited is not None)
         return self._row(result, verdict)
