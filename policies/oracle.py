@@ -15,7 +15,8 @@ heavy one is held; a hand stopped short of the grasp point pinches only the obje
 ``score="geometric"``, and every step with a target named, keep the cost's order alone. A candidate like one
 that was just blocked here (the truth's ``blocked``: nothing has moved since) goes to the back; an object on
 which a grasp failed (the truth's ``failed``), lying as it did then, comes after the others, and that grasp
-after its other grasps. Of the candidates the score does not re-order, one whose TCP the conversion would
+after its other grasps; once the object has moved, the same grasp on it (carried in its own frame) still
+comes after its others. Of the candidates the score does not re-order, one whose TCP the conversion would
 leave above its grasp point's surface (the truth's ``descent``) is tried after the others: its pads would
 pinch only the object's top.
 """
