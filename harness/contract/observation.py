@@ -85,8 +85,8 @@ class FailedGrasp:
     in_object: tuple[float, ...] = ()
     """The grasp in the object's own frame as it was tried: the grasp point from the centre of mass, then
     the arrow's direction (six numbers; empty where the grasp was not converted). With the object's pose
-    now it says where the same grasp lies after the object has moved: a mug that slipped from the jaws
-    and fell back lying the other way round slips from the same grasp on it again."""
+    now it says where the same grasp lies after the object has moved: a clamp pushed away by a grasp on
+    its handle's tip is pushed again by the same grasp where it now lies."""
 
 
 @dataclass(frozen=True)

@@ -61,6 +61,7 @@ def in_object(grasp: WorldGrasp, centre: np.ndarray, rotation: np.ndarray) -> tu
     arrow = rotation.T @ np.array([math.cos(grasp.yaw), math.sin(grasp.yaw), 0.0])
     return tuple(float(value) for value in (*point, *arrow))
 
+
 COLUMNS = [
     "run_id", "set_id", "protocol", "policy", "gripper", "seed", "objects_per_scene", "group", "attempt", "round",
     "object", "target", "consecutive_failures", "grasp_u", "grasp_v", "grasp_theta", "grasp_width_px", "confidence",
