@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -174,6 +176,13 @@ def test_the_sets_failures_reach_the_next_steps_until_their_objects_are_placed_a
     assert np.allclose(kept.in_object, [*rotation.T @ [0.01, 0.0, 0.02], *rotation.T @ [0.0, 1.0, 0.0]])
     resumed = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
     assert resumed._load() and resumed.failed == first.failed
+    # A checkpoint written before the grasps were kept in their objects' frames still resumes, without them.
+    with np.load(first.state_path) as data:
+        physics, meta = data["physics"], json.loads(str(data["meta"]))
+    meta["failed"] = [entry[:4] for entry in meta["failed"]]
+    np.savez(first.state_path, physics=physics, meta=np.array(json.dumps(meta)))
+    older = runner.SetRunner(spec, tmp_path, lambda: registry.make_policy("oracle"))
+    assert older._load() and older.failed == [replace(kept, in_object=()) for kept in first.failed]
 
 
 @pytest.mark.slow
