@@ -7,7 +7,7 @@ its long axis (0 across, 1 along), as the oracle's cost reads them. The rows' ch
 there. The policy runs as shipped: the ground truth is read beside it, never passed to it, and the sets run
 in this process (one worker), so that the wrapped policy needs no registration.
 
-    python bench/choice_axes.py [--policy affga] [--gripper parallel] [--out FOLDER] [--write by_axis.csv]
+    python bench/choice_axes.py [--policy affga] [--gripper parallel] [--quota N] [--out FOLDER] [--write F.csv]
 
 It also writes, for the steps where nothing was executed, how many came in a row (the protocol re-places
 the objects after five failures in a row; a step with no usable grasp leaves the scene as it was).
@@ -64,6 +64,7 @@ def main() -> None:
     parser.add_argument("--policy", default="affga")
     parser.add_argument("--gripper", default="parallel")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--quota", type=int, default=0, help="successes per object (default: the papers')")
     parser.add_argument("--out", type=Path, default=None, help="the run's folder (default: a temporary one)")
     parser.add_argument("--write", type=Path, default=None, help="the table by elongation and closing, as CSV")
     args = parser.parse_args()
@@ -76,9 +77,10 @@ def main() -> None:
     registry.BUILTIN[args.policy] = logged(registry.available()[args.policy], seen)
     with tempfile.TemporaryDirectory() as scratch:
         out = args.out or Path(scratch) / "run"
-        result = run_campaign(table_specs("table5", [args.policy], args.seed, {}, [args.gripper]), out)
-        trials = result.trials
-    trials = trials[trials.counted.astype(str).str.lower() == "true"]
+        overrides = {"successes_per_object": str(args.quota)} if args.quota else {}
+        run_campaign(table_specs("table5", [args.policy], args.seed, overrides, [args.gripper]), out)
+        trials = pd.read_csv(out / "trials.csv")
+    trials = trials[trials.counted]
     executed = trials[trials.grasp_u.notna()]
     found = [seen.get(_key(u, v, t), (math.nan, math.nan))
              for u, v, t in zip(executed.grasp_u, executed.grasp_v, executed.grasp_theta, strict=True)]
