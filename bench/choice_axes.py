@@ -2,8 +2,9 @@
 hand, with the policy's chosen grasps read against the ground truth's segmentation.
 
 For every step the policy planned, the script keeps each candidate's object (under its grasp pixel), how
-elongated that object is in the image (its pixels' long over short extent) and how far the jaws close along
-its long axis (0 across, 1 along), as the oracle's cost reads them. The rows' chosen grasps are then looked up
+elongated that object is in the image (its pixels' long over short extent), how far the jaws close along
+its long axis (0 across, 1 along), as the oracle's cost reads them, and how far the grasp point lies from
+the object's centre of mass in plan view. The rows' chosen grasps are then looked up
 there. The policy runs as shipped: the ground truth is read beside it, never passed to it, and the sets run
 in this process (one worker), so that the wrapped policy needs no registration.
 
@@ -23,12 +24,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from harness.contract import pixel_to_camera_point, transform_points
+
 ELONGATION_BINS = [0.0, 1.3, 1.8, math.inf]
 CLOSING_BINS = [-0.01, 0.3, 0.7, 1.01]
+OFFSET_BINS_MM = [0.0, 5.0, 10.0, 15.0, 20.0, 30.0, math.inf]
 
 
 def _key(u: float, v: float, theta: float) -> tuple[float, float, float]:
     return round(float(u), 1), round(float(v), 1), round(float(theta), 2)
+
+
+def ground_truth_depth(observation, iu: int, iv: int) -> float:
+    """The observation's depth at a pixel, the median of its 5 x 5 window (the sensor's noise off)."""
+    window = observation.depth[max(0, iv - 2):iv + 3, max(0, iu - 2):iu + 3]
+    return float(np.median(window[window > 0])) if (window > 0).any() else math.nan
 
 
 def logged(policy_class: type, seen: dict) -> type:
@@ -53,7 +63,12 @@ def logged(policy_class: type, seen: dict) -> type:
                 major, elongation = axes.get(k, (None, math.nan))
                 closing = (abs(math.cos(grasp.theta) * major[0] - math.sin(grasp.theta) * major[1])
                            if major is not None else math.nan)
-                seen[_key(grasp.u, grasp.v, grasp.theta)] = (elongation, closing)
+                offset = math.nan
+                if k >= 0:
+                    point = transform_points(observation.camera_pose, pixel_to_camera_point(
+                        grasp.u, grasp.v, float(ground_truth_depth(observation, iu, iv)), observation.intrinsics))
+                    offset = float(np.hypot(*(point[:2] - ground_truth.centres_of_mass[k][:2])))
+                seen[_key(grasp.u, grasp.v, grasp.theta)] = (elongation, closing, offset)
             return grasps
 
     return Logged
@@ -82,10 +97,10 @@ def main() -> None:
         trials = pd.read_csv(out / "trials.csv")
     trials = trials[trials.counted]
     executed = trials[trials.grasp_u.notna()]
-    found = [seen.get(_key(u, v, t), (math.nan, math.nan))
+    found = [seen.get(_key(u, v, t), (math.nan,) * 3)
              for u, v, t in zip(executed.grasp_u, executed.grasp_v, executed.grasp_theta, strict=True)]
     executed = executed.assign(elongation=[f[0] for f in found], closing=[f[1] for f in found],
-                               success=executed.outcome == "success")
+                               offset_mm=[1e3 * f[2] for f in found], success=executed.outcome == "success")
     print(f"{len(executed)} executed steps, {executed.elongation.notna().mean():.1%} looked up")
     executed["elongation_bin"] = pd.cut(executed.elongation, ELONGATION_BINS,
                                         labels=["under 1.3", "1.3-1.8", "over 1.8"])
@@ -94,11 +109,18 @@ def main() -> None:
         steps=("success", "size"), success_rate=("success", "mean"),
         dropped=("outcome", lambda o: int((o == "dropped").sum())))
     print(table.round(3).to_string())
+    executed["offset_bin"] = pd.cut(executed.offset_mm, OFFSET_BINS_MM)
+    by_offset = executed.groupby("offset_bin", observed=True).agg(
+        steps=("success", "size"), success_rate=("success", "mean"),
+        dropped=("outcome", lambda o: int((o == "dropped").sum())))
+    print("by the grasp point's distance from its object's centre of mass in plan view (mm):")
+    print(by_offset.round(3).to_string())
     runs = [len(run) for _, rows in trials.groupby("set_id", sort=False)
             for run in "".join("x" if n else "." for n in rows.grasp_u.isna()).split(".") if run]
     print(f"steps with nothing executed: {sum(runs)}, in runs of {runs}")
     if args.write:
         table.round(4).to_csv(args.write)
+        by_offset.round(4).to_csv(args.write.with_name(args.write.stem + "_by_offset.csv"))
 
 
 if __name__ == "__main__":
