@@ -4,9 +4,9 @@ hand, with the policy's chosen grasps read against the ground truth's segmentati
 For every step the policy planned, the script keeps each candidate's object (under its grasp pixel), how
 elongated that object is in the image (its pixels' long over short extent), how far the jaws close along
 its long axis (0 across, 1 along), as the oracle's cost reads them, and how far the grasp point lies from
-the object's centre of mass in plan view. The rows' chosen grasps are then looked up
-there. The policy runs as shipped: the ground truth is read beside it, never passed to it, and the sets run
-in this process (one worker), so that the wrapped policy needs no registration.
+the object's centre of mass in plan view. The rows' chosen grasps are then looked up there. The policy runs
+as shipped: the ground truth is read beside it, never passed to it, and the sets run in this process (one
+worker), so that the wrapped policy needs no registration.
 
     python bench/choice_axes.py [--policy affga] [--gripper parallel] [--quota N] [--out FOLDER] [--write F.csv]
 
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from harness.contract import pixel_to_camera_point, transform_points
+from harness.trials.conversion import _median_depth, _world_point
 
 ELONGATION_BINS = [0.0, 1.3, 1.8, math.inf]
 CLOSING_BINS = [-0.01, 0.3, 0.7, 1.01]
@@ -35,14 +35,9 @@ def _key(u: float, v: float, theta: float) -> tuple[float, float, float]:
     return round(float(u), 1), round(float(v), 1), round(float(theta), 2)
 
 
-def ground_truth_depth(observation, iu: int, iv: int) -> float:
-    """The observation's depth at a pixel, the median of its 5 x 5 window (the sensor's noise off)."""
-    window = observation.depth[max(0, iv - 2):iv + 3, max(0, iu - 2):iu + 3]
-    return float(np.median(window[window > 0])) if (window > 0).any() else math.nan
-
-
 def logged(policy_class: type, seen: dict) -> type:
-    """``policy_class`` that also keeps, in ``seen``, each candidate's object, elongation and closing."""
+    """``policy_class`` that also keeps, in ``seen``, each candidate's elongation, closing and distance from
+    its object's centre of mass (where the conversion reads the grasp point: the depth's 5 x 5 median)."""
 
     class Logged(policy_class):  # type: ignore[misc,valid-type]
         needs_ground_truth = True
@@ -65,8 +60,8 @@ def logged(policy_class: type, seen: dict) -> type:
                            if major is not None else math.nan)
                 offset = math.nan
                 if k >= 0:
-                    point = transform_points(observation.camera_pose, pixel_to_camera_point(
-                        grasp.u, grasp.v, float(ground_truth_depth(observation, iu, iv)), observation.intrinsics))
+                    point = _world_point(observation, grasp.u, grasp.v,
+                                         _median_depth(observation.depth, grasp.u, grasp.v))
                     offset = float(np.hypot(*(point[:2] - ground_truth.centres_of_mass[k][:2])))
                 seen[_key(grasp.u, grasp.v, grasp.theta)] = (elongation, closing, offset)
             return grasps
