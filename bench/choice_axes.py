@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from harness.trials.conversion import _median_depth, _world_point
+from policies.oracle import closing_along, long_axis
 
 ELONGATION_BINS = [0.0, 1.3, 1.8, math.inf]
 CLOSING_BINS = [-0.01, 0.3, 0.7, 1.01]
@@ -45,19 +46,15 @@ def logged(policy_class: type, seen: dict) -> type:
         def plan(self, observation, jaws, ground_truth=None):
             grasps = super().plan(observation, jaws, None)
             segmentation = ground_truth.segmentation
-            axes = {}
-            for k in np.unique(segmentation[segmentation >= 0]).tolist():
-                rows, cols = np.nonzero(segmentation == k)
-                if len(rows) > 2:
-                    values, vectors = np.linalg.eigh(np.cov(np.stack([cols, rows]).astype(float)))
-                    axes[k] = (vectors[:, 1], math.sqrt(values[1] / max(values[0], 1e-9)))
+            axes = {k: long_axis(*np.nonzero(segmentation == k))
+                    for k in np.unique(segmentation[segmentation >= 0]).tolist()
+                    if np.count_nonzero(segmentation == k) > 2}
             height, width = segmentation.shape
             for grasp in grasps:
                 iu, iv = round(grasp.u), round(grasp.v)
                 k = int(segmentation[iv, iu]) if 0 <= iv < height and 0 <= iu < width else -1
                 major, elongation = axes.get(k, (None, math.nan))
-                closing = (abs(math.cos(grasp.theta) * major[0] - math.sin(grasp.theta) * major[1])
-                           if major is not None else math.nan)
+                closing = float(closing_along(grasp.theta, major)) if major is not None else math.nan
                 offset = math.nan
                 if k >= 0:
                     point = _world_point(observation, grasp.u, grasp.v,

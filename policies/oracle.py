@@ -162,12 +162,22 @@ def _shape_terms(found: Candidates, rows: np.ndarray, cols: np.ndarray, heights:
     jaws close along the object's long axis in the image (0: across it), and how long the object is."""
     iu = np.clip(np.rint(found.u).astype(int), 0, heights.shape[1] - 1)
     iv = np.clip(np.rint(found.v).astype(int), 0, heights.shape[0] - 1)
+    major, elongation = long_axis(rows, cols)
+    return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": closing_along(found.theta, major),
+            "elongation": np.full(len(found), elongation)}
+
+
+def long_axis(rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, float]:
+    """An object's long axis in the image (a unit vector in u, v) and its elongation (long over short
+    extent), from its pixels."""
     spread = np.cov(np.stack([cols, rows]).astype(float)) if len(rows) > 2 else np.eye(2)
     values, vectors = np.linalg.eigh(spread)
-    closing = np.stack([np.cos(found.theta), -np.sin(found.theta)], 1)
-    n = len(found)
-    return {"point_below_top_m": top - heights[iv, iu], "closing_along_major": np.abs(closing @ vectors[:, 1]),
-            "elongation": np.full(n, math.sqrt(values[1] / max(values[0], 1e-9)))}
+    return vectors[:, 1], math.sqrt(values[1] / max(values[0], 1e-9))
+
+
+def closing_along(theta, major: np.ndarray):
+    """How far jaws whose arrow points at image angle ``theta`` close along ``major``: 0 across, 1 along."""
+    return np.abs(np.stack([np.cos(theta), -np.sin(theta)], -1) @ major)
 
 
 ELONGATED = (1.0, 1.5)
