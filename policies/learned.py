@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar, TypedDict
 
@@ -140,9 +141,11 @@ def load_checkpoint(path: Path, kind: str):
 
 SETTING_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
                   "wider": (1.0, True, "a factor of 1 or more"), "angles": (1.0, True, "a whole number, 1 or more"),
-                  "centre": (0.0, True, "0 (off) or 1 (on)")}
+                  "centre": (0.0, True, "0 (off) or 1 (on)"), "fallback": (0.0, True, "0 (off) or 1 (on)")}
 """Each read-out setting's least value, whether that value is allowed, and how an error says so."""
-WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0}
+READ_OUT = ("widen", "blur", "wider", "angles", "centre")
+"""The read-out settings a card calibrates (``fallback`` is a rule on top of them, never calibrated)."""
+WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0, "fallback": 1.0}
 """Settings that count or switch something, so take whole numbers only, and the most each takes."""
 
 
@@ -169,6 +172,19 @@ def _with_wider(grasps: list[ImageGrasp], factor: float) -> list[ImageGrasp]:
             (g, ImageGrasp(g.u, g.v, g.theta, g.width_px * factor, g.jaw_sizes_px, math.nextafter(g.confidence, 0)))]
 
 
+def with_fallback(primary: list[ImageGrasp], fallback: list[ImageGrasp]) -> list[ImageGrasp]:
+    """``primary``, then the grasps of ``fallback`` it lacks, in their own order, each at most a hair less
+    confident than the least confident of ``primary``: the harness ranks by confidence (a stable sort), so
+    a fallback grasp is tried only once every primary one has been refused, and a step abstains only when
+    neither read-out offers a grasp that converts."""
+    if not primary:
+        return list(fallback)
+    below = math.nextafter(min(g.confidence for g in primary), 0)
+    have = {(g.u, g.v, g.theta, g.width_px) for g in primary}
+    return primary + [replace(g, confidence=min(g.confidence, below)) for g in fallback
+                      if (g.u, g.v, g.theta, g.width_px) not in have]
+
+
 class _NetworkPolicy(Policy):
     kind: ClassVar[str]
     input_size: ClassVar[int]
@@ -185,7 +201,7 @@ class _NetworkPolicy(Policy):
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
                  candidates: str = "all", widen: float | None = None, blur: float | None = None,
                  wider: float | None = None, angles: int | None = None, centre: int | None = None,
-                 network=None) -> None:
+                 fallback: int = 1, network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
@@ -197,12 +213,17 @@ class _NetworkPolicy(Policy):
         ``angles``: how many distinct angles are read at each pixel, the best first (by default the
         card's ``angles``, else 1; :func:`policies.postprocess.oar_candidates`). ``centre``: 1 ranks each
         confident region's pixels from its centre outwards, the regions by their peaks (by default the
-        card's ``centre``, else 0: every pixel by its own confidence). ``network``: a network in memory
+        card's ``centre``, else 0: every pixel by its own confidence). ``fallback``: 1 (the default) follows
+        the candidates of a hand's calibrated read-out, where it differs from the released one, by the
+        released read-out's (:func:`with_fallback`), so that a pile state in which a calibrated setting
+        (a wider blur, wider widths) leaves no grasp that converts is not a certain failure; training's
+        check and the calibration measure each read-out alone (0). ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
 
         self.candidates = candidates
+        self.fallback = check_setting("fallback", fallback, self.name) == 1
         given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles, "centre": centre}
         for name, value in given.items():
             setattr(self, name, self.released(name) if value is None else check_setting(name, value, self.name))
@@ -248,9 +269,28 @@ class _NetworkPolicy(Policy):
         """``widen``, ``blur``, ``wider``, ``angles`` or ``centre`` for the hand ``jaws`` belongs to."""
         return self.by_hand[name].get(jaws.hand, getattr(self, name))
 
+    def plan(self, observation: Observation, jaws: JawGeometry,
+             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+        """The hand's read-out of the network's maps, and the released read-out's after it (``fallback``)."""
+        maps = self._maps(observation)
+        chosen = {name: self.setting(name, jaws) for name in READ_OUT}
+        grasps = self._read(maps, jaws, chosen)
+        released = {name: self.released(name) for name in READ_OUT}
+        if not self.fallback or chosen == released:
+            return grasps
+        return with_fallback(grasps, self._read(maps, jaws, released))
+
+    def _maps(self, observation: Observation) -> tuple:
+        """The network's output maps for ``observation``, and what reading them needs (crop, scale)."""
+        raise NotImplementedError
+
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
+        """Image grasps from :meth:`_maps`'s output with the read-out ``settings`` (:data:`READ_OUT`)."""
+        raise NotImplementedError
+
     def provenance(self) -> Provenance:
         settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider,
-                          "angles": self.angles, "centre": self.centre}
+                          "angles": self.angles, "centre": self.centre, "fallback": int(self.fallback)}
         settings.update({f"{name}_by_hand": values for name, values in self.by_hand.items() if values})
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on, settings)
 
@@ -287,12 +327,13 @@ class _NetworkPolicy(Policy):
         return torch.from_numpy(np.ascontiguousarray(crop)).unsqueeze(0), top, left, metres_per_px
 
     def _shift(self, grasps: list[ImageGrasp], top: int, left: int,
-               jaws: JawGeometry | None = None) -> list[ImageGrasp]:
-        """From the crop to the image, each width widened by the hand's ``widen``, with ``wider`` copies."""
-        factor = self.widen if jaws is None else self.setting("widen", jaws)
+               settings: dict[str, float] | None = None) -> list[ImageGrasp]:
+        """From the crop to the image, each width widened by ``widen``, with ``wider`` copies (``settings``;
+        None: the policy's own)."""
+        factor = self.widen if settings is None else settings["widen"]
         shifted = [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * factor, g.jaw_sizes_px, g.confidence)
                    for g in grasps]
-        return _with_wider(shifted, self.wider if jaws is None else self.setting("wider", jaws))
+        return _with_wider(shifted, self.wider if settings is None else settings["wider"])
 
 
 class _Gathered:
@@ -315,9 +356,10 @@ def released_setting(policy: Policy, name: str) -> float:
 
 
 def policy_for_network(kind: str, network, device) -> _NetworkPolicy:
-    """A policy around a network in memory (training validates through the same plan code)."""
+    """A policy around a network in memory (training validates through the same plan code), its read-out
+    measured alone (no ``fallback``)."""
     cls = {c.kind: c for c in (AFFGAPolicy, TrianglePolicy, RectanglePolicy)}[kind]
-    return cls(device=str(device), network=network)
+    return cls(device=str(device), network=network, fallback=0)
 
 
 class AFFGAPolicy(_NetworkPolicy):
@@ -331,17 +373,19 @@ class AFFGAPolicy(_NetworkPolicy):
     width_scale = 200.0
     """Predicted width = sigmoid x 200 px (the released code's normalisation; the paper says 400)."""
 
-    def plan(self, observation: Observation, jaws: JawGeometry,
-             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
-        from policies.postprocess import oar_candidates
-
+    def _maps(self, observation: Observation) -> tuple:
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor, gathered=(1,))
-        oars = oar_candidates(_sigmoid(confidence[0]), angles, _sigmoid(width[0]), self.width_scale,
-                              jaws.d1 / metres_per_px, jaws.d2 / metres_per_px, mode=self.candidates,
-                              sigma=self.setting("blur", jaws), angle_modes=int(self.setting("angles", jaws)),
-                              centred=self.setting("centre", jaws) == 1)
-        return self._shift([o.to_image_grasp() for o in oars], top, left, jaws)
+        return _sigmoid(confidence[0]), angles, _sigmoid(width[0]), top, left, metres_per_px
+
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
+        from policies.postprocess import oar_candidates
+
+        confidence, angles, width, top, left, metres_per_px = maps
+        oars = oar_candidates(confidence, angles, width, self.width_scale, jaws.d1 / metres_per_px,
+                              jaws.d2 / metres_per_px, mode=self.candidates, sigma=settings["blur"],
+                              angle_modes=int(settings["angles"]), centred=settings["centre"] == 1)
+        return self._shift([o.to_image_grasp() for o in oars], top, left, settings)
 
 
 class TrianglePolicy(_NetworkPolicy):
@@ -354,20 +398,21 @@ class TrianglePolicy(_NetworkPolicy):
     input_size = 320
     width_scale = 200.0
 
-    def plan(self, observation: Observation, jaws: JawGeometry,
-             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
-        from policies.postprocess import triangle_candidates
-
+    def _maps(self, observation: Observation) -> tuple:
         tensor, top, left, metres_per_px = self._rgb_input(observation)
         confidence, angles, width = self._run(tensor, gathered=(1,))
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
-        triangles = triangle_candidates(grasp_probability, angles, width[0], self.width_scale,
-                                        jaws.d2 / metres_per_px, mode=self.candidates,
-                                        sigma=self.setting("blur", jaws),
-                                        angle_modes=int(self.setting("angles", jaws)),
-                                        centred=self.setting("centre", jaws) == 1)
+        return grasp_probability, angles, width[0], top, left, metres_per_px
+
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
+        from policies.postprocess import triangle_candidates
+
+        grasp_probability, angles, width, top, left, metres_per_px = maps
+        triangles = triangle_candidates(grasp_probability, angles, width, self.width_scale, jaws.d2 / metres_per_px,
+                                        mode=self.candidates, sigma=settings["blur"],
+                                        angle_modes=int(settings["angles"]), centred=settings["centre"] == 1)
         return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left,
-                           jaws)
+                           settings)
 
 
 class RectanglePolicy(_NetworkPolicy):
@@ -389,16 +434,18 @@ class RectanglePolicy(_NetworkPolicy):
     plans_for = "parallel"
     """GG-CNN plans parallel-jaw grasps only; with the three-finger hand they are executed as such."""
 
-    def plan(self, observation: Observation, jaws: JawGeometry,
-             ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
+    def _maps(self, observation: Observation) -> tuple:
         import torch
-
-        from policies.postprocess import rectangle_candidates
 
         top, left = self._crop(observation)
         depth = depth_input(observation.depth[top:top + self.input_size, left:left + self.input_size])
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
-        rectangles = rectangle_candidates(quality[0], cos2[0], sin2[0], width[0], self.width_scale,
-                                          mode=self.candidates, sigma=self.setting("blur", jaws),
-                                          centred=self.setting("centre", jaws) == 1)
-        return self._shift([r.to_image_grasp() for r in rectangles], top, left, jaws)
+        return quality[0], cos2[0], sin2[0], width[0], top, left
+
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
+        from policies.postprocess import rectangle_candidates
+
+        quality, cos2, sin2, width, top, left = maps
+        rectangles = rectangle_candidates(quality, cos2, sin2, width, self.width_scale, mode=self.candidates,
+                                          sigma=settings["blur"], centred=settings["centre"] == 1)
+        return self._shift([r.to_image_grasp() for r in rectangles], top, left, settings)

@@ -69,9 +69,9 @@ def test_every_factor_runs_the_same_trials_on_training_objects_only(tmp_path):
                    for f in (1.0, 1.3))
     assert [s.set_id for s in plain] == [s.set_id for s in wide] and len(plain) == 4
     assert {s.group for s in plain} == {"train"} and {s.seed for s in plain} == {101}
-    assert dict(wide[0].policy_options) == {"weights": str(weights), "widen": "1.3"}
+    assert dict(wide[0].policy_options) == {"weights": str(weights), "widen": "1.3", "fallback": "0"}
     blurred = calibration_specs("rectangle", ("parallel",), weights, 4.0, Calibration("blur"))
-    assert dict(blurred[0].policy_options) == {"weights": str(weights), "blur": "4"}
+    assert dict(blurred[0].policy_options) == {"weights": str(weights), "blur": "4", "fallback": "0"}
     assert blurred[0].run_id == "blur-rectangle-4" and blurred[0].set_id == plain[0].set_id
 
 
@@ -114,4 +114,5 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
     assert again["with"] == {"blur": card["blur"], "blur_by_hand": card["blur_by_hand"]}  # the card beside the option
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0,
-                                                         "wider": 1.0, "angles": 1.0, "centre": 0.0}
+                                                         "wider": 1.0, "angles": 1.0, "centre": 0.0,
+                                                         "fallback": 0}

@@ -195,7 +195,7 @@ def test_the_confidence_blur_is_the_released_codes_the_cards_or_the_options_and_
     observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
                               CameraIntrinsics(), np.eye(4), 0.0)
     jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166)
-    assert policy.plan(observation, jaws) == [] and read_with == [4.0]
+    assert policy.plan(observation, jaws) == [] and read_with == [4.0, released]  # then the released read-out
     with pytest.raises(HarnessError, match="blur must be zero or more pixels"):
         make_policy(kind, weights=str(weights), blur=-1)
     weights.with_suffix(".card.json").write_text(json.dumps({"blur": "nan"}))
@@ -225,7 +225,8 @@ def test_a_card_calibrated_per_hand_reads_out_for_the_hand_it_plans_for(tmp_path
         jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166,
                            hand=hand)
         widths[hand] = policy.plan(observation, jaws)[0].width_px
-    assert read_with == [4.0, 2.0, 2.0]  # a hand the card has no value for gets the pooled one
+    assert read_with[::2] == [4.0, 2.0, 2.0]  # a hand the card has no value for gets the pooled one
+    assert read_with[1::2] == [1.0, 1.0, 1.0]  # each followed by the released read-out (the fallback)
     assert widths == pytest.approx({"parallel": 12.0, "three-finger": 9.0, "": 12.0})
     assert make_policy("affga", weights=str(weights), blur=1).by_hand["blur"] == {}  # an option wins for every hand
     weights.with_suffix(".card.json").write_text(json.dumps({"blur_by_hand": {"parallel": -2}}))
@@ -262,3 +263,59 @@ def test_each_read_out_setting_defaults_to_the_released_read_out(tmp_path):
     assert (tri.widen, tri.blur, tri.wider, tri.angles, tri.centre) == (1.0, 1.0, 1.0, 1.0, 0.0)  # no card
     with pytest.raises(HarnessError, match="heuristic is not a network policy"):
         released_setting(make_policy("heuristic"), "blur")
+
+
+def test_the_fallback_follows_every_primary_candidate_and_is_tried_only_once_all_are_refused():
+    from harness.contract import ImageGrasp
+    from harness.trials.conversion import Conversion
+    from harness.trials.trial import select_grasp
+    from policies.learned import with_fallback
+
+    primary = [ImageGrasp(1.0, 1.0, 0.0, 10.0, confidence=0.9), ImageGrasp(2.0, 1.0, 0.0, 10.0, confidence=0.6)]
+    fallback = [ImageGrasp(3.0, 1.0, 0.0, 10.0, confidence=0.95), ImageGrasp(1.0, 1.0, 0.0, 10.0, confidence=0.8),
+                ImageGrasp(4.0, 1.0, 0.0, 10.0, confidence=0.7), ImageGrasp(5.0, 1.0, 0.0, 10.0, confidence=0.55)]
+    merged = with_fallback(primary, fallback)
+    assert [g.u for g in merged] == [1.0, 2.0, 3.0, 4.0, 5.0]  # a grasp the primary has is not repeated
+    assert merged[:2] == primary and all(0.5 < g.confidence < 0.6 for g in merged[2:])
+    assert merged[4].confidence == 0.55  # never more confident than it was
+    tried: list[float] = []
+    assert select_grasp(merged, lambda g: tried.append(g.u) or Conversion(None, "refused"), 0.5, reasons=10)[0] is None
+    assert tried == [1.0, 2.0, 3.0, 4.0, 5.0]  # the primary first, then the fallback in its own order
+    assert with_fallback([], fallback) == fallback  # nothing primary: the fallback as it reads
+
+
+def test_a_hand_whose_read_out_is_calibrated_away_from_the_released_one_falls_back_to_it(tmp_path, monkeypatch):
+    import json
+
+    from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation
+    from policies import postprocess
+
+    weights = _checkpoint(tmp_path / "affga.pt", "affga")
+    weights.with_suffix(".card.json").write_text(json.dumps({"blur_by_hand": {"parallel": 4.0}}))
+    monkeypatch.setattr(postprocess, "oar_candidates", lambda *args, sigma, **kwargs: [
+        _AsGrasp(ImageGrasp(sigma, 1.0, 0.0, 10.0, confidence=0.9))])
+    observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
+                              CameraIntrinsics(), np.eye(4), 0.0)
+
+    def read(hand, **options):
+        jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166,
+                           hand=hand)
+        policy = make_policy("affga", weights=str(weights), **options)
+        return [(g.u - 160, g.confidence) for g in policy.plan(observation, jaws)]  # the crop's corner undone
+
+    parallel = read("parallel")
+    assert [u for u, _ in parallel] == [4.0, 1.0] and parallel[1][1] < parallel[0][1]  # blur 4, then the released 1
+    assert read("three-finger") == [(1.0, 0.9)]  # its read-out is the released one: nothing to fall back to
+    assert [u for u, _ in read("parallel", fallback="0")] == [4.0]
+    with pytest.raises(HarnessError, match=re.escape("affga: fallback must be 0 (off) or 1 (on)")):
+        make_policy("affga", weights=str(weights), fallback=2)
+
+
+def test_training_and_calibration_measure_each_read_out_without_the_fallback(tmp_path):
+    from harness.learning.calibration import Calibration, calibration_specs
+    from policies.learned import policy_for_network
+
+    assert not policy_for_network("rectangle", build_network("rectangle"), "cpu").fallback
+    specs = calibration_specs("affga", ("parallel",), tmp_path / "w.pt", 4.0, Calibration(option="blur"))
+    assert specs and all(dict(spec.policy_options)["fallback"] == "0" for spec in specs)
+    assert make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle"))).fallback

@@ -17,7 +17,8 @@ Five options of the network policies are calibrated this way:
   confidence): a parallel jaw holds a part best through its centre of mass.
 
 Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
-seed no reported table uses, with a reduced quota), with the card's other settings, and the value
+seed no reported table uses, with a reduced quota), with the card's other settings and without the
+policy's fallback to the released read-out (so that each value is measured alone), and the value
 with the highest headline rate (every step counts) goes on the card, with every value's figures
 beside it, unless it beats the neutral value (no change to the network's read-out) by no more than
 its standard error. ``per_hand`` also chooses a value for each hand from its own trials (``OPTION_by_hand``
@@ -79,7 +80,7 @@ class Calibration:
 def calibration_specs(policy: str, grippers: tuple[str, ...], weights: Path, value: float,
                       calibration: Calibration) -> list[SetSpec]:
     """One value's sets: every protocol with every gripper the policy is reported with."""
-    options = (("weights", str(weights)), (calibration.option, f"{value:g}"))
+    options = (("weights", str(weights)), (calibration.option, f"{value:g}"), ("fallback", "0"))  # the read-out alone
     return [SetSpec(load(name, calibration.overrides), policy, gripper, calibration.group, calibration.seed,
                     run_id=f"{calibration.option}-{policy}-{value:g}", policy_options=options)
             for gripper in grippers for name in calibration.protocols]
