@@ -223,3 +223,27 @@ def test_a_privileged_policy_is_told_how_far_below_its_point_each_grasp_comes_do
             assert conversion.grasp is not None and below[0] == conversion.grasp.point[2] - conversion.grasp.depth > 0
         else:
             assert math.isnan(below[0])
+
+
+def test_a_shallow_grasp_is_executed_only_where_no_later_candidate_comes_down_deeper():
+    """A grasp whose hand something stops within a depth step of the surface pinches only the object's
+    top: with ``shallow_m`` the selection looks on for a deeper one, and takes the first shallow one only
+    where none converts (the rest as paper A's eq. 11 alone would choose)."""
+    from harness.trials.conversion import Conversion
+    from harness.trials.trial import select_grasp
+
+    surface = 0.10
+    depths = {0: surface - 0.003, 1: None, 2: surface, 3: surface - 0.012, 4: surface - 0.030}
+    candidates = [ImageGrasp(float(i), 0.0, 0.0, 10.0, confidence=0.9 - 0.1 * i) for i in depths]
+
+    def convert(grasp):
+        depth = depths[int(grasp.u)]
+        return Conversion(None if depth is None else WorldGrasp(np.array([0.0, 0.0, surface]), 0.0, 0.05, depth),
+                          "refused" if depth is None else "")
+
+    assert select_grasp(candidates, convert, 0.5)[0] == 0  # eq. 11 alone: the first that converts
+    index, _, rejections = select_grasp(candidates, convert, 0.5, shallow_m=0.0035)
+    assert index == 3 and rejections == ["#1: refused"]  # 3 mm and 0 mm down are shallow; 12 mm is not
+    assert select_grasp(candidates[:3], convert, 0.5, shallow_m=0.0035)[0] == 0  # none deeper: the first shallow
+    assert select_grasp(candidates[:3], convert, 0.5, shallow_m=0.0035, screen=lambda batch: np.ones(len(batch),
+                                                                                                     bool))[0] == 0

@@ -189,6 +189,26 @@ def test_a_policy_that_does_not_declare_ground_truth_receives_none():
 
 
 @pytest.mark.slow
+def test_shallow_grasps_go_last_for_unprivileged_policies_only_and_the_protocol_can_turn_it_off(monkeypatch):
+    from harness.trials import trial
+
+    scene = _placed([("013_apple", 0.0, 0.0)])
+    camera = OverheadCamera(scene)
+    asked = []
+    select = trial.select_grasp
+    monkeypatch.setattr(trial, "select_grasp", lambda *args, **kwargs: asked.append(kwargs["shallow_m"]) or select(
+        *args, **kwargs))
+    try:
+        for policy, shallow_last in ((Spy(), True), (Spy(), False), (OraclePolicy(), True)):
+            run_trial(Executor(scene), camera, policy, target=0, shallow_last=shallow_last)
+    finally:
+        camera.close()
+    assert asked == [pytest.approx(0.0035), None, None]  # one 3 mm step, give or take; the oracle orders its own
+    assert protocols.load("clutter10").shallow_grasps_last
+    assert not protocols.load("clutter10", {"shallow_grasps_last": "false"}).shallow_grasps_last
+
+
+@pytest.mark.slow
 def test_privileged_policies_are_marked_in_the_manifest_and_the_summary(tmp_path):
     protocol = protocols.load("smoke", {"successes_per_object": "1"})
     result = run_campaign([SetSpec(protocol, "oracle", "three-finger", "known", 0)], tmp_path / "run",

@@ -284,7 +284,8 @@ class SetRunner:
                            timeout_s=protocol.policy_timeout_s, rgb=True if self.snapshots != "none" else None,
                            require_target=protocol.require_target, depth_rng=self._depth_rng(),
                            blocked=self.blocked, failed=self.failed,
-                           multiple_counts=protocol.multiple_counts_as_success)
+                           multiple_counts=protocol.multiple_counts_as_success,
+                           shallow_last=protocol.shallow_grasps_last)
         verdict = self.rules.settle(result, self.workspace)
         grasp = result.candidate
         # Both kept as a checkpoint keeps them, so that a resumed run sees the same.

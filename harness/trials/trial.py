@@ -50,13 +50,18 @@ class TrialResult:
 
 
 def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_threshold: float,
-                 screen=None, reasons: int = 10) -> tuple[int | None, Conversion | None, list[str]]:
+                 screen=None, reasons: int = 10,
+                 shallow_m: float | None = None) -> tuple[int | None, Conversion | None, list[str]]:
     """The first candidate above the threshold (by confidence) that converts.
 
     ``screen`` (candidates -> bool array, e.g. :func:`harness.trials.conversion.eq11_screen`) skips the
     candidates that cannot convert without converting them one by one; the first ``reasons``
     refusals are still explained exactly. It is asked in rank order, in batches that grow
     (:data:`SCREEN_BATCHES`): a dense network's ten thousand candidates are seldom all needed.
+
+    ``shallow_m``: a grasp whose hand comes down no more than this below the grasp point's surface
+    (something in the way stopped its descent, so the pads would pinch only the object's top) is
+    executed only where no candidate ranked after it converts deeper; the first of those is then.
     """
     rejections: list[str] = []
     confidence = np.fromiter((c.confidence for c in candidates), dtype=float, count=len(candidates))
@@ -64,6 +69,7 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
     above = int(np.count_nonzero(confidence[ranked] > confidence_threshold))
     possible = np.ones(above, bool)
     screened = 0
+    shallow: tuple[int, Conversion] | None = None
     for position in range(above):
         if screen is not None and position == screened and len(rejections) >= reasons:
             batch = ranked[screened:min(above, screened + _screen_batch(screened))].tolist()
@@ -73,17 +79,23 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
             continue
         index = int(ranked[position])
         conversion = conversion_for(candidates[index])
-        if conversion.ok:
-            return index, conversion, rejections
-        if len(rejections) < reasons:
+        if conversion.grasp is not None:
+            if shallow_m is None or conversion.grasp.depth < conversion.grasp.point[2] - shallow_m:
+                return index, conversion, rejections
+            shallow = shallow or (index, conversion)
+        elif len(rejections) < reasons:
             rejections.append(f"#{index}: {conversion.reason}")
         if screened <= position:
             screened = position + 1  # explained exactly: the screen need not see it
+    if shallow is not None:
+        return shallow[0], shallow[1], rejections
     for index in ranked[above:above + max(0, reasons - len(rejections))].tolist():
         rejections.append(f"#{index}: confidence {candidates[index].confidence:.2f} <= {confidence_threshold}")
     return None, None, rejections
 
 
+SHALLOW_SLACK_M = 5e-4
+"""A shallow grasp comes down at most one depth step (:class:`ConversionSettings`), give or take this."""
 SCREEN_BATCHES = (64, 4)
 """The first screened batch, and the factor each next one grows by."""
 
@@ -123,14 +135,17 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
               hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
               require_target: bool = True, depth_rng: np.random.Generator | None = None,
               blocked: Sequence[ImageGrasp] = (), failed: Sequence[FailedGrasp] = (),
-              multiple_counts: bool = False) -> TrialResult:
+              multiple_counts: bool = False, shallow_last: bool = True) -> TrialResult:
     """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
     see a black image and the attempt skips a render). ``depth_rng`` draws the depth noise of this
     step, if the camera has a noise model. ``target`` (an object index) is what an oracle is told to
     grasp; the attempt is judged against the object under the chosen grasp pixel. ``blocked``: the
     grasps blocked here since anything last moved, ``failed`` the set's latest failures (privileged
     policies see both in the truth). ``multiple_counts``: the protocol credits several objects in one grasp
-    (what a rehearsal reports as counted)."""
+    (what a rehearsal reports as counted). ``shallow_last``: an unprivileged policy's candidate whose hand
+    would come down at most one depth step below the grasp point's surface is executed only where no
+    later candidate goes deeper (:func:`select_grasp`); a privileged policy is told each candidate's
+    descent and orders by it itself."""
     scene = executor.scene
     colour = "rgb" in policy.inputs if rgb is None else rgb
     observation, clean_depth = camera.observe_with_clean_depth(colour, depth_rng)
@@ -168,7 +183,9 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
                            planning_seconds=time.perf_counter() - start, observation=observation,
                            rehearsals=_count(rehearsals))
     planning = time.perf_counter() - start
-    index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11)
+    shallow_m = settings.depth_step_m + SHALLOW_SLACK_M if shallow_last and not policy.needs_ground_truth else None
+    index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11,
+                                                 shallow_m=shallow_m)
     if index is None or conversion is None or conversion.grasp is None:
         detail = "the policy proposed nothing" if not candidates else f"none of {len(candidates)} candidates was usable"
         return TrialResult(NO_GRASP, candidates=len(candidates), rejections=rejections, planning_seconds=planning,
