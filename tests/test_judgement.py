@@ -189,7 +189,7 @@ def test_a_policy_that_does_not_declare_ground_truth_receives_none():
 
 
 @pytest.mark.slow
-def test_shallow_grasps_go_last_for_unprivileged_policies_only_and_the_protocol_can_turn_it_off(monkeypatch):
+def test_shallow_grasps_go_last_for_unprivileged_policies_only_where_the_protocol_asks(monkeypatch):
     from harness.trials import trial
 
     scene = _placed([("013_apple", 0.0, 0.0)])
@@ -204,8 +204,8 @@ def test_shallow_grasps_go_last_for_unprivileged_policies_only_and_the_protocol_
     finally:
         camera.close()
     assert asked == [pytest.approx(0.0035), None, None]  # one 3 mm step, give or take; the oracle orders its own
-    assert protocols.load("clutter10").shallow_grasps_last
-    assert not protocols.load("clutter10", {"shallow_grasps_last": "false"}).shallow_grasps_last
+    assert not protocols.load("clutter10").shallow_grasps_last  # paper A's rule by default
+    assert protocols.load("clutter10", {"shallow_grasps_last": "true"}).shallow_grasps_last
 
 
 @pytest.mark.slow

@@ -53,12 +53,13 @@ class Protocol:
     """Paper A: success is the grasp transporting *the target* (the object under the grasp point) to
     the receptacle; another object transported is a ``wrong_object`` failure. Clear-the-bin counts
     any object removed, so its protocols turn this off."""
-    shallow_grasps_last: bool = True
-    """Where the papers are silent: the harness steps the hand down to 3 cm below the grasp point while
-    nothing is in the way, and a grasp whose descent something stops within one step of the surface
-    pinches only the object's top. Such a candidate of an unprivileged policy is executed only where no
-    candidate ranked after it goes deeper (:func:`harness.trials.trial.select_grasp`); false executes the
-    first candidate that converts, as paper A's eq. 11 alone would."""
+    shallow_grasps_last: bool = False
+    """Paper A executes the first candidate that converts (eq. 11). The harness steps the hand down to 3 cm
+    below the grasp point while nothing is in the way, and a grasp whose descent something stops within
+    one step of the surface pinches only the object's top; true executes such a candidate of an
+    unprivileged policy only where no candidate ranked after it goes deeper
+    (:func:`harness.trials.trial.select_grasp`). It helped AFFGA-Net's parallel jaw and cost the triangle
+    network on Table V, so it is not the default."""
     depth_noise: bool = True
     """The policy and the grasp conversion see depth with a D435i's stereo error
     (:class:`harness.sim.camera.DepthNoise`); false gives them perfect depth."""

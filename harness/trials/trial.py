@@ -135,7 +135,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
               hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
               require_target: bool = True, depth_rng: np.random.Generator | None = None,
               blocked: Sequence[ImageGrasp] = (), failed: Sequence[FailedGrasp] = (),
-              multiple_counts: bool = False, shallow_last: bool = True) -> TrialResult:
+              multiple_counts: bool = False, shallow_last: bool = False) -> TrialResult:
     """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
     see a black image and the attempt skips a render). ``depth_rng`` draws the depth noise of this
     step, if the camera has a noise model. ``target`` (an object index) is what an oracle is told to
