@@ -705,14 +705,16 @@ def build_parser() -> argparse.ArgumentParser:
     calibration.add_argument("--weights", help="weights with a card beside them (default: the shipped ones)")
     calibration.add_argument("--gripper", default="three-finger",
                              help="three-finger, parallel or all: the hands the policy is reported with")
-    calibration.add_argument("--option", choices=["widen", "blur", "wider", "angles", "centre"], default="widen",
+    calibration.add_argument("--option", choices=["widen", "blur", "wider", "angles", "centre", "deeper"],
+                             default="widen",
                              help="widen: the factor on every predicted width (default); blur: the confidence "
                                   "map's Gaussian blur, px; wider: each candidate followed by one this much wider; "
                                   "angles: how many distinct angles are read at each pixel; centre: 1 reads each "
-                                  "confident region from its centre outwards")
+                                  "confident region from its centre outwards; deeper: 1 executes a grasp whose "
+                                  "descent stops within a depth step of the surface only where none later goes deeper")
     calibration.add_argument("--values", "--factors", type=float, nargs="+",
                              help="values to try (default: widen 0.7 0.85 1 1.15 1.3 1.45; blur 1 2 4 6 8; "
-                                  "wider 1 1.25 1.5 1.75; angles 1 2 3; centre 0 1)")
+                                  "wider 1 1.25 1.5 1.75; angles 1 2 3; centre 0 1; deeper 0 1)")
     calibration.add_argument("--per-hand", action="store_true",
                              help="also choose a value for each hand from its own trials (the policy reads its hand's)")
     calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")

@@ -141,11 +141,12 @@ def load_checkpoint(path: Path, kind: str):
 
 SETTING_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
                   "wider": (1.0, True, "a factor of 1 or more"), "angles": (1.0, True, "a whole number, 1 or more"),
-                  "centre": (0.0, True, "0 (off) or 1 (on)"), "fallback": (0.0, True, "0 (off) or 1 (on)")}
+                  "centre": (0.0, True, "0 (off) or 1 (on)"), "fallback": (0.0, True, "0 (off) or 1 (on)"),
+                  "deeper": (0.0, True, "0 (off) or 1 (on)")}
 """Each read-out setting's least value, whether that value is allowed, and how an error says so."""
 READ_OUT = ("widen", "blur", "wider", "angles", "centre")
 """The read-out settings a card calibrates (``fallback`` is a rule on top of them, never calibrated)."""
-WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0, "fallback": 1.0}
+WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0, "fallback": 1.0, "deeper": 1.0}
 """Settings that count or switch something, so take whole numbers only, and the most each takes."""
 
 
@@ -197,11 +198,12 @@ class _NetworkPolicy(Policy):
     wider: float
     angles: float
     centre: float
+    deeper: float
 
     def __init__(self, weights: str | Path | None = None, device: str | None = None, precision: str = "auto",
                  candidates: str = "all", widen: float | None = None, blur: float | None = None,
                  wider: float | None = None, angles: int | None = None, centre: int | None = None,
-                 fallback: int = 1, network=None) -> None:
+                 deeper: int | None = None, fallback: int = 1, network=None) -> None:
         """``candidates``: how grasps are read from the confidence map: every pixel above 0.5, best first
         (paper A's eq. 11 maximises over all of them), its local maxima (``peaks``) or its maximum
         (``max``). ``widen``: a factor on every predicted width (a network that predicts too narrow
@@ -213,7 +215,9 @@ class _NetworkPolicy(Policy):
         ``angles``: how many distinct angles are read at each pixel, the best first (by default the
         card's ``angles``, else 1; :func:`policies.postprocess.oar_candidates`). ``centre``: 1 ranks each
         confident region's pixels from its centre outwards, the regions by their peaks (by default the
-        card's ``centre``, else 0: every pixel by its own confidence). ``fallback``: 1 (the default) follows
+        card's ``centre``, else 0: every pixel by its own confidence). ``deeper``: 1 asks the harness to
+        execute a shallow grasp only where no later candidate comes down deeper
+        (:meth:`defers_shallow_grasps`; by default the card's ``deeper``, else 0). ``fallback``: 1 (the default) follows
         the candidates of a hand's calibrated read-out, where it differs from the released one, by the
         released read-out's (:func:`with_fallback`), so that a pile state in which a calibrated setting
         (a wider blur, wider widths) leaves no grasp that converts is not a certain failure; training's
@@ -224,7 +228,7 @@ class _NetworkPolicy(Policy):
 
         self.candidates = candidates
         self.fallback = check_setting("fallback", fallback, self.name) == 1
-        given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles, "centre": centre}
+        given = {"widen": widen, "blur": blur, "wider": wider, "angles": angles, "centre": centre, "deeper": deeper}
         for name, value in given.items():
             setattr(self, name, self.released(name) if value is None else check_setting(name, value, self.name))
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
@@ -257,8 +261,10 @@ class _NetworkPolicy(Policy):
     @classmethod
     def released(cls, name: str) -> float:
         """A read-out setting as the released code reads out (no option, no card): the network's own
-        widths, its blur, no wider copies, the best angle bin, pixel by pixel. A calibration's neutral value."""
-        return {"widen": 1.0, "blur": cls.released_blur, "wider": 1.0, "angles": 1.0, "centre": 0.0}[name]
+        widths, its blur, no wider copies, the best angle bin, pixel by pixel, the first grasp that converts.
+        A calibration's neutral value."""
+        return {"widen": 1.0, "blur": cls.released_blur, "wider": 1.0, "angles": 1.0, "centre": 0.0,
+                "deeper": 0.0}[name]
 
     def _check_angle_bins(self, where: str) -> None:
         """A network without angle bins has one angle per pixel to read."""
@@ -266,8 +272,11 @@ class _NetworkPolicy(Policy):
             raise HarnessError(f"{where}: angles must be 1, since {self.name}'s network predicts no angle bins")
 
     def setting(self, name: str, jaws: JawGeometry) -> float:
-        """``widen``, ``blur``, ``wider``, ``angles`` or ``centre`` for the hand ``jaws`` belongs to."""
+        """``widen``, ``blur``, ``wider``, ``angles``, ``centre`` or ``deeper`` for the hand ``jaws`` belongs to."""
         return self.by_hand[name].get(jaws.hand, getattr(self, name))
+
+    def defers_shallow_grasps(self, jaws: JawGeometry) -> bool:
+        return self.setting("deeper", jaws) == 1
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
@@ -290,7 +299,8 @@ class _NetworkPolicy(Policy):
 
     def provenance(self) -> Provenance:
         settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider,
-                          "angles": self.angles, "centre": self.centre, "fallback": int(self.fallback)}
+                          "angles": self.angles, "centre": self.centre, "deeper": self.deeper,
+                          "fallback": int(self.fallback)}
         settings.update({f"{name}_by_hand": values for name, values in self.by_hand.items() if values})
         return Provenance(self.weights, self.weights_sha256, self.precision, self.trained_on, settings)
 

@@ -60,6 +60,7 @@ def test_each_option_tries_its_own_values_unless_told():
     assert Calibration("blur").values == (1.0, 2.0, 4.0, 6.0, 8.0) and Calibration("blur", (0.0, 3.0)).values == (0, 3)
     assert Calibration("wider").values == (1.0, 1.25, 1.5, 1.75)
     assert Calibration("angles").values == (1.0, 2.0, 3.0) and Calibration("centre").values == (0.0, 1.0)
+    assert Calibration("deeper").values == (0.0, 1.0)
 
 
 def test_every_factor_runs_the_same_trials_on_training_objects_only(tmp_path):
@@ -115,4 +116,4 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0,
                                                          "wider": 1.0, "angles": 1.0, "centre": 0.0,
-                                                         "fallback": 0}
+                                                         "deeper": 0.0, "fallback": 0}

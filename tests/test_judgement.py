@@ -177,6 +177,11 @@ class Spy(Policy):
         return []
 
 
+class DeepSpy(Spy):
+    def defers_shallow_grasps(self, jaws):
+        return True
+
+
 @pytest.mark.slow
 def test_a_policy_that_does_not_declare_ground_truth_receives_none():
     scene = _placed([("013_apple", 0.0, 0.0)])
@@ -199,11 +204,12 @@ def test_shallow_grasps_go_last_for_unprivileged_policies_only_where_the_protoco
     monkeypatch.setattr(trial, "select_grasp", lambda *args, **kwargs: asked.append(kwargs["shallow_m"]) or select(
         *args, **kwargs))
     try:
-        for policy, shallow_last in ((Spy(), True), (Spy(), False), (OraclePolicy(), True)):
+        for policy, shallow_last in ((Spy(), True), (Spy(), False), (OraclePolicy(), True), (DeepSpy(), False)):
             run_trial(Executor(scene), camera, policy, target=0, shallow_last=shallow_last)
     finally:
         camera.close()
-    assert asked == [pytest.approx(0.0035), None, None]  # one 3 mm step, give or take; the oracle orders its own
+    # One 3 mm step, give or take; the oracle orders its own; a policy may ask for it itself.
+    assert asked == [pytest.approx(0.0035), None, None, pytest.approx(0.0035)]
     assert not protocols.load("clutter10").shallow_grasps_last  # paper A's rule by default
     assert protocols.load("clutter10", {"shallow_grasps_last": "true"}).shallow_grasps_last
 

@@ -258,7 +258,8 @@ def test_each_read_out_setting_defaults_to_the_released_read_out(tmp_path):
 
     gg = make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle")))
     tri = make_policy("triangle", weights=str(_checkpoint(tmp_path / "tri.pt", "triangle")))
-    assert [released_setting(gg, name) for name in ("widen", "blur", "wider", "angles", "centre")] == [1, 2, 1, 1, 0]
+    assert [released_setting(gg, name) for name in ("widen", "blur", "wider", "angles", "centre", "deeper")] == [
+        1, 2, 1, 1, 0, 0]
     assert released_setting(tri, "blur") == 1.0
     assert (tri.widen, tri.blur, tri.wider, tri.angles, tri.centre) == (1.0, 1.0, 1.0, 1.0, 0.0)  # no card
     with pytest.raises(HarnessError, match="heuristic is not a network policy"):
@@ -319,3 +320,22 @@ def test_training_and_calibration_measure_each_read_out_without_the_fallback(tmp
     specs = calibration_specs("affga", ("parallel",), tmp_path / "w.pt", 4.0, Calibration(option="blur"))
     assert specs and all(dict(spec.policy_options)["fallback"] == "0" for spec in specs)
     assert make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle"))).fallback
+
+
+def test_a_card_can_ask_the_harness_to_take_shallow_grasps_last_for_one_hand(tmp_path):
+    import json
+
+    from harness.contract import JawGeometry
+
+    weights = _checkpoint(tmp_path / "affga.pt", "affga")
+    weights.with_suffix(".card.json").write_text(json.dumps({"deeper_by_hand": {"parallel": 1}}))
+
+    def jaws(hand):
+        return JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166, hand=hand)
+
+    policy = make_policy("affga", weights=str(weights))
+    assert policy.defers_shallow_grasps(jaws("parallel")) and not policy.defers_shallow_grasps(jaws("three-finger"))
+    assert not make_policy("affga", weights=str(weights), deeper="0").defers_shallow_grasps(jaws("parallel"))
+    assert policy.provenance().settings["deeper_by_hand"] == {"parallel": 1.0}
+    with pytest.raises(HarnessError, match=re.escape("affga: deeper must be 0 (off) or 1 (on)")):
+        make_policy("affga", weights=str(weights), deeper=3)

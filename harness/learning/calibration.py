@@ -1,6 +1,6 @@
 """A learned policy's read-out settings, chosen in physics on the training objects and written on its card.
 
-Five options of the network policies are calibrated this way:
+Six options of the network policies are calibrated this way:
 
 - ``widen``, a factor on every predicted width. A network can predict widths that are systematically
   too narrow: a jaw then lands on the object and eq. 11 of paper A refuses the grasp, or the descent
@@ -15,6 +15,10 @@ Five options of the network policies are calibrated this way:
   whose best angle sets a jaw on a neighbour may be free turned the other way.
 - ``centre``, 1 to rank each confident region's pixels from its centre outwards (0: by their own
   confidence): a parallel jaw holds a part best through its centre of mass.
+- ``deeper``, 1 to have the harness execute a grasp whose descent something stops within one depth step
+  of the surface only where no later candidate comes down deeper (0: the first that converts). The
+  parallel jaw's pads pinching an object's top let it go; a hand opened wide and taken deeper meets more
+  on the way down.
 
 Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
 seed no reported table uses, with a reduced quota), with the card's other settings and without the
@@ -45,7 +49,7 @@ CALIBRATION_SEED = 101
 
 TRIED: dict[str, tuple[float, ...]] = {"widen": (0.7, 0.85, 1.0, 1.15, 1.3, 1.45), "blur": (1.0, 2.0, 4.0, 6.0, 8.0),
                                        "wider": (1.0, 1.25, 1.5, 1.75), "angles": (1.0, 2.0, 3.0),
-                                       "centre": (0.0, 1.0)}
+                                       "centre": (0.0, 1.0), "deeper": (0.0, 1.0)}
 """The options a calibration chooses, with the values it tries unless told others."""
 
 

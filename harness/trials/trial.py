@@ -142,7 +142,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     grasp; the attempt is judged against the object under the chosen grasp pixel. ``blocked``: the
     grasps blocked here since anything last moved, ``failed`` the set's latest failures (privileged
     policies see both in the truth). ``multiple_counts``: the protocol credits several objects in one grasp
-    (what a rehearsal reports as counted). ``shallow_last``: an unprivileged policy's candidate whose hand
+    (what a rehearsal reports as counted). ``shallow_last`` (or the policy's own
+    :meth:`~harness.contract.Policy.defers_shallow_grasps`): an unprivileged policy's candidate whose hand
     would come down at most one depth step below the grasp point's surface is executed only where no
     later candidate goes deeper (:func:`select_grasp`); a privileged policy is told each candidate's
     descent and orders by it itself."""
@@ -183,7 +184,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
                            planning_seconds=time.perf_counter() - start, observation=observation,
                            rehearsals=_count(rehearsals))
     planning = time.perf_counter() - start
-    shallow_m = settings.depth_step_m + SHALLOW_SLACK_M if shallow_last and not policy.needs_ground_truth else None
+    defer = (shallow_last or policy.defers_shallow_grasps(jaws)) and not policy.needs_ground_truth
+    shallow_m = settings.depth_step_m + SHALLOW_SLACK_M if defer else None
     index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11,
                                                  shallow_m=shallow_m)
     if index is None or conversion is None or conversion.grasp is None:
