@@ -72,3 +72,12 @@ $PY -m harness calibrate --policy rectangle --gripper parallel --option centre -
   --out results/calibrate-rectangle
 $PY -m harness calibrate --policy triangle --gripper three-finger --option centre --values 0 1 --workers 2 \
   --out results/calibrate-triangle
+# And whether the harness executes a grasp whose descent something stops within one depth step of the surface
+# only where no later candidate comes down deeper (1) or the first that converts (0), written on the card as
+# "deeper" with its figures in "deeper_calibration" (2026-12-21, at 96e3c41, with the physics of that day:
+# its "0" rows are not the earlier calibrations' figures).
+$PY -m harness calibrate --policy affga --gripper all --option deeper --per-hand --workers 2 --out results/calibrate-affga
+$PY -m harness calibrate --policy triangle --gripper three-finger --option deeper --workers 2 \
+  --out results/calibrate-triangle
+$PY -m harness calibrate --policy rectangle --gripper parallel --option deeper --workers 2 \
+  --out results/calibrate-rectangle
