@@ -145,7 +145,8 @@ SETTING_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True
                   "deeper": (0.0, True, "0 (off) or 1 (on)")}
 """Each read-out setting's least value, whether that value is allowed, and how an error says so."""
 READ_OUT = ("widen", "blur", "wider", "angles", "centre")
-"""The read-out settings a card calibrates (``fallback`` is a rule on top of them, never calibrated)."""
+"""The settings that shape the candidates read from the maps (``deeper`` is how the harness chooses among
+them; ``fallback`` a rule on top of both, never calibrated)."""
 WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0, "fallback": 1.0, "deeper": 1.0}
 """Settings that count or switch something, so take whole numbers only, and the most each takes."""
 
