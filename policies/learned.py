@@ -8,6 +8,7 @@ per worker), then runs batched under ``no_grad`` on CUDA when there is one, else
 
 from __future__ import annotations
 
+import abc
 import hashlib
 import json
 import math
@@ -290,13 +291,13 @@ class _NetworkPolicy(Policy):
             return grasps
         return with_fallback(grasps, self._read(maps, jaws, released))
 
+    @abc.abstractmethod
     def _maps(self, observation: Observation) -> tuple:
         """The network's output maps for ``observation``, and what reading them needs (crop, scale)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
         """Image grasps from :meth:`_maps`'s output with the read-out ``settings`` (:data:`READ_OUT`)."""
-        raise NotImplementedError
 
     def provenance(self) -> Provenance:
         settings: dict = {"candidates": self.candidates, "widen": self.widen, "blur": self.blur, "wider": self.wider,
