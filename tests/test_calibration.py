@@ -76,6 +76,18 @@ def test_every_factor_runs_the_same_trials_on_training_objects_only(tmp_path):
     assert blurred[0].run_id == "blur-rectangle-4" and blurred[0].set_id == plain[0].set_id
 
 
+def test_the_calibration_runs_the_protocols_it_is_told(tmp_path):
+    weights = _weights(tmp_path / "gg.pt")
+    wide = Calibration("deeper", protocols=("single", "clutter5", "clutter10"))
+    specs = calibration_specs("rectangle", ("parallel",), weights, 1.0, wide)
+    assert [s.protocol.name for s in specs] == ["single", "clutter5", "clutter10"]
+    for protocols in ((), ("single", "single")):
+        with pytest.raises(HarnessError, match="calibration protocols must be named"):
+            Calibration("deeper", protocols=protocols)
+    with pytest.raises(HarnessError, match="no protocol 'clutter7'"):
+        calibration_specs("rectangle", ("parallel",), weights, 1.0, Calibration(protocols=("clutter7",)))
+
+
 def test_weights_without_a_card_are_refused(tmp_path):
     weights = _weights(tmp_path / "gg.pt")
     weights.with_suffix(".card.json").unlink()

@@ -59,6 +59,7 @@ class Calibration:
     values: tuple[float, ...] = ()
     """The values to try; empty: the option's :data:`TRIED`."""
     protocols: tuple[str, ...] = ("single", "clutter5")
+    """The trials each value runs: ``clutter10`` beside them shows a value more pile states."""
     group: str = "train"
     seed: int = CALIBRATION_SEED
     successes_per_object: int = 3
@@ -74,6 +75,8 @@ class Calibration:
             check_setting(self.option, value, "calibration values")
         if len(set(self.values)) != len(self.values):
             raise HarnessError(f"{self.option} values must differ, got {list(self.values)}")
+        if not self.protocols or len(set(self.protocols)) != len(self.protocols):
+            raise HarnessError(f"calibration protocols must be named, each once, got {list(self.protocols)}")
 
     @property
     def overrides(self) -> dict[str, str]:
