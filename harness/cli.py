@@ -462,8 +462,10 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
     weights = Path(policy.provenance().weights or "")
-    calibration = Calibration(args.option, tuple(args.values or ()),
-                              **({"protocols": tuple(args.protocols)} if args.protocols else {}))
+    calibration = Calibration(args.option, tuple(args.values or ()))
+    if args.protocols:
+        calibration = replace(calibration, protocols=tuple(args.protocols))
+    calibration = replace(calibration, seeds=args.seeds)
     neutral = released_setting(policy, args.option)
     out = Path(args.out or f"results/calibrate-{args.policy}")
     record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,
@@ -718,6 +720,8 @@ def build_parser() -> argparse.ArgumentParser:
                                   "wider 1 1.25 1.5 1.75; angles 1 2 3; centre 0 1; deeper 0 1)")
     calibration.add_argument("--protocols", nargs="+", metavar="PROTOCOL",
                              help="the protocols each value runs (default: single clutter5)")
+    calibration.add_argument("--seeds", type=_positive, default=1,
+                             help="how many consecutive seeds from 101 each protocol runs at (default 1)")
     calibration.add_argument("--per-hand", action="store_true",
                              help="also choose a value for each hand from its own trials (the policy reads its hand's)")
     calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")

@@ -14,11 +14,14 @@ import json
 import math
 from dataclasses import replace
 from pathlib import Path
-from typing import ClassVar, TypedDict
+from typing import TYPE_CHECKING, ClassVar, TypedDict
 
 import numpy as np
 
 from harness.contract import GroundTruth, HarnessError, ImageGrasp, JawGeometry, Observation, Policy, Provenance
+
+if TYPE_CHECKING:
+    from policies.postprocess import Candidates
 
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
@@ -165,27 +168,33 @@ def check_setting(name: str, value, where: str) -> float:
     return number
 
 
-def _with_wider(grasps: list[ImageGrasp], factor: float) -> list[ImageGrasp]:
+def _with_wider(grasps: Candidates, factor: float) -> Candidates:
     """Each candidate followed by itself ``factor`` times wider, a hair less confident, so that a grasp
     eq. 11 refuses because a jaw would land on the object is tried wider at the same pixel before the
     next pixel is tried (1: the candidates as they are)."""
     if factor == 1.0:
         return grasps
-    return [variant for g in grasps for variant in
-            (g, ImageGrasp(g.u, g.v, g.theta, g.width_px * factor, g.jaw_sizes_px, math.nextafter(g.confidence, 0)))]
+
+    def pairs(column: np.ndarray, copy: np.ndarray) -> np.ndarray:
+        return np.stack([column, copy], axis=1).reshape(-1)
+
+    return replace(grasps, u=pairs(grasps.u, grasps.u), v=pairs(grasps.v, grasps.v),
+                   theta=pairs(grasps.theta, grasps.theta), width_px=pairs(grasps.width_px, grasps.width_px * factor),
+                   confidence=pairs(grasps.confidence, np.nextafter(grasps.confidence, 0)))
 
 
-def with_fallback(primary: list[ImageGrasp], fallback: list[ImageGrasp]) -> list[ImageGrasp]:
+def with_fallback(primary: Candidates, fallback: Candidates) -> Candidates:
     """``primary``, then the grasps of ``fallback`` it lacks, in their own order, each at most a hair less
     confident than the least confident of ``primary``: the harness ranks by confidence (a stable sort), so
     a fallback grasp is tried only once every primary one has been refused, and a step abstains only when
     neither read-out offers a grasp that converts."""
-    if not primary:
-        return list(fallback)
-    below = math.nextafter(min(g.confidence for g in primary), 0)
-    have = {(g.u, g.v, g.theta, g.width_px) for g in primary}
-    return primary + [replace(g, confidence=min(g.confidence, below)) for g in fallback
-                      if (g.u, g.v, g.theta, g.width_px) not in have]
+    if not len(primary):
+        return fallback
+    below = np.nextafter(primary.confidence.min(), 0)
+    have = set(primary.identities())
+    new = np.array([key not in have for key in fallback.identities()], bool)
+    added = fallback.take(np.flatnonzero(new))
+    return primary.then(replace(added, confidence=np.minimum(added.confidence, below)))
 
 
 class _NetworkPolicy(Policy):
@@ -287,16 +296,16 @@ class _NetworkPolicy(Policy):
         chosen = {name: self.setting(name, jaws) for name in READ_OUT}
         grasps = self._read(maps, jaws, chosen)
         released = {name: self.released(name) for name in READ_OUT}
-        if not self.fallback or chosen == released:
-            return grasps
-        return with_fallback(grasps, self._read(maps, jaws, released))
+        if self.fallback and chosen != released:
+            grasps = with_fallback(grasps, self._read(maps, jaws, released))
+        return grasps.grasps()
 
     @abc.abstractmethod
     def _maps(self, observation: Observation) -> tuple:
         """The network's output maps for ``observation``, and what reading them needs (crop, scale)."""
 
     @abc.abstractmethod
-    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> Candidates:
         """Image grasps from :meth:`_maps`'s output with the read-out ``settings`` (:data:`READ_OUT`)."""
 
     def provenance(self) -> Provenance:
@@ -338,26 +347,36 @@ class _NetworkPolicy(Policy):
         metres_per_px = float(np.median(observation.depth)) / observation.intrinsics.fx
         return torch.from_numpy(np.ascontiguousarray(crop)).unsqueeze(0), top, left, metres_per_px
 
-    def _shift(self, grasps: list[ImageGrasp], top: int, left: int,
-               settings: dict[str, float] | None = None) -> list[ImageGrasp]:
-        """From the crop to the image, each width widened by ``widen``, with ``wider`` copies (``settings``;
-        None: the policy's own)."""
-        factor = self.widen if settings is None else settings["widen"]
-        shifted = [ImageGrasp(g.u + left, g.v + top, g.theta, g.width_px * factor, g.jaw_sizes_px, g.confidence)
-                   for g in grasps]
-        return _with_wider(shifted, self.wider if settings is None else settings["wider"])
+    def _shift(self, grasps: Candidates, top: int, left: int, settings: dict[str, float]) -> Candidates:
+        """From the crop to the image, each width widened by ``widen``, with ``wider`` copies (``settings``)."""
+        shifted = replace(grasps, u=grasps.u + left, v=grasps.v + top, width_px=grasps.width_px * settings["widen"])
+        return _with_wider(shifted, settings["wider"])
 
 
 class _Gathered:
     """A network's output map converted to float32 numpy only where it is indexed: the candidates read
-    the 120-bin angle map at a few thousand pixels, and converting all of it cost 18 ms a step."""
+    the 120-bin angle map at a few thousand pixels, and converting all of it cost 18 ms a step. The
+    columns ``[:, rows, cols]`` once read are kept, so that a second read-out (the fallback) converts
+    only the pixels the first did not read."""
 
     def __init__(self, tensor) -> None:
         self.tensor = tensor
         self.shape = tuple(tensor.shape)
+        self._slot = np.full(self.shape[1:], -1, np.int64)
+        self._columns = np.zeros((self.shape[0], 0), np.float32)
 
     def __getitem__(self, key) -> np.ndarray:
-        return self.tensor[key].float().cpu().numpy()
+        if not (isinstance(key, tuple) and len(key) == 3 and key[0] == slice(None)):
+            return self.tensor[key].float().cpu().numpy()
+        rows, cols = np.asarray(key[1]), np.asarray(key[2])
+        fresh = self._slot[rows, cols] < 0
+        if fresh.any():
+            pixels = np.unique(np.ravel_multi_index((rows[fresh], cols[fresh]), self.shape[1:]))
+            new_rows, new_cols = np.unravel_index(pixels, self.shape[1:])
+            self._slot[new_rows, new_cols] = self._columns.shape[1] + np.arange(len(pixels))
+            read = self.tensor[:, new_rows, new_cols].float().cpu().numpy()
+            self._columns = np.concatenate([self._columns, read], axis=1)
+        return self._columns[:, self._slot[rows, cols]]
 
 
 def released_setting(policy: Policy, name: str) -> float:
@@ -390,14 +409,14 @@ class AFFGAPolicy(_NetworkPolicy):
         confidence, angles, width = self._run(tensor, gathered=(1,))
         return _sigmoid(confidence[0]), angles, _sigmoid(width[0]), top, left, metres_per_px
 
-    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
-        from policies.postprocess import oar_candidates
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> Candidates:
+        from policies.postprocess import oar_read
 
         confidence, angles, width, top, left, metres_per_px = maps
-        oars = oar_candidates(confidence, angles, width, self.width_scale, jaws.d1 / metres_per_px,
-                              jaws.d2 / metres_per_px, mode=self.candidates, sigma=settings["blur"],
-                              angle_modes=int(settings["angles"]), centred=settings["centre"] == 1)
-        return self._shift([o.to_image_grasp() for o in oars], top, left, settings)
+        oars = oar_read(confidence, angles, width, self.width_scale, jaws.d1 / metres_per_px,
+                        jaws.d2 / metres_per_px, mode=self.candidates, sigma=settings["blur"],
+                        angle_modes=int(settings["angles"]), centred=settings["centre"] == 1)
+        return self._shift(oars, top, left, settings)
 
 
 class TrianglePolicy(_NetworkPolicy):
@@ -416,15 +435,14 @@ class TrianglePolicy(_NetworkPolicy):
         grasp_probability = np.exp(confidence[1]) / np.exp(confidence).sum(axis=0)
         return grasp_probability, angles, width[0], top, left, metres_per_px
 
-    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
-        from policies.postprocess import triangle_candidates
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> Candidates:
+        from policies.postprocess import triangle_read
 
         grasp_probability, angles, width, top, left, metres_per_px = maps
-        triangles = triangle_candidates(grasp_probability, angles, width, self.width_scale, jaws.d2 / metres_per_px,
-                                        mode=self.candidates, sigma=settings["blur"],
-                                        angle_modes=int(settings["angles"]), centred=settings["centre"] == 1)
-        return self._shift([t.to_image_grasp(d1=jaws.d1 / metres_per_px) for t in triangles], top, left,
-                           settings)
+        triangles = triangle_read(grasp_probability, angles, width, self.width_scale, jaws.d2 / metres_per_px,
+                                  jaws.d1 / metres_per_px, mode=self.candidates, sigma=settings["blur"],
+                                  angle_modes=int(settings["angles"]), centred=settings["centre"] == 1)
+        return self._shift(triangles, top, left, settings)
 
 
 class RectanglePolicy(_NetworkPolicy):
@@ -454,10 +472,10 @@ class RectanglePolicy(_NetworkPolicy):
         quality, cos2, sin2, width = self._run(torch.from_numpy(depth)[None])
         return quality[0], cos2[0], sin2[0], width[0], top, left
 
-    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> list[ImageGrasp]:
-        from policies.postprocess import rectangle_candidates
+    def _read(self, maps: tuple, jaws: JawGeometry, settings: dict[str, float]) -> Candidates:
+        from policies.postprocess import rectangle_read
 
         quality, cos2, sin2, width, top, left = maps
-        rectangles = rectangle_candidates(quality, cos2, sin2, width, self.width_scale, mode=self.candidates,
-                                          sigma=settings["blur"], centred=settings["centre"] == 1)
-        return self._shift([r.to_image_grasp() for r in rectangles], top, left, settings)
+        rectangles = rectangle_read(quality, cos2, sin2, width, self.width_scale, mode=self.candidates,
+                                    sigma=settings["blur"], centred=settings["centre"] == 1)
+        return self._shift(rectangles, top, left, settings)

@@ -3,17 +3,79 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
 
-from harness.contract import PolicyError
-from policies.representations import OAR, Rectangle, Triangle
+from harness.contract import ImageGrasp, PolicyError
+from policies.representations import OAR, TWO_PI, Rectangle, Triangle
 
 CENTRED_STEP = 1e-9
 """How much less confident each next pixel of a centred read-out reads (10,000 pixels: 1e-5)."""
 MODE_SEPARATION_DEG = 30.0
 """How far apart (degrees) the angles that ``angle_modes`` reads at one pixel lie at least."""
+
+
+@dataclass(frozen=True, eq=False)  # arrays
+class Candidates:
+    """Image grasps as arrays, in rank order: a dense read-out has thousands, and building each one's
+    objects (a representation, its image grasp, that shifted into the image) cost AFFGA-Net's plan more
+    than its network. One :class:`~harness.contract.ImageGrasp` is made per candidate, at the end."""
+
+    u: np.ndarray
+    v: np.ndarray
+    theta: np.ndarray
+    width_px: np.ndarray
+    confidence: np.ndarray
+    jaw_sizes_px: tuple[float, float] | None = None
+    """Every candidate's (d1, d2) footprints; None: the gripper's own, mapped by depth."""
+
+    @classmethod
+    def empty(cls, jaw_sizes_px: tuple[float, float] | None = None) -> Candidates:
+        nothing = np.zeros(0)
+        return cls(nothing, nothing, nothing, nothing, nothing, jaw_sizes_px)
+
+    @classmethod
+    def of(cls, grasps: list[ImageGrasp]) -> Candidates:
+        """Grasps that share one ``jaw_sizes_px``, as arrays."""
+        sizes = {g.jaw_sizes_px for g in grasps}
+        if len(sizes) > 1:
+            raise PolicyError(f"candidates of one read-out share their jaw sizes, got {sorted(map(str, sizes))}")
+        u, v, theta, width, confidence = np.array([(g.u, g.v, g.theta, g.width_px, g.confidence) for g in grasps],
+                                                  float).reshape(-1, 5).T
+        return cls(u, v, theta, width, confidence, sizes.pop() if sizes else None)
+
+    def __len__(self) -> int:
+        return len(self.u)
+
+    def take(self, index: np.ndarray) -> Candidates:
+        return replace(self, u=self.u[index], v=self.v[index], theta=self.theta[index],
+                       width_px=self.width_px[index], confidence=self.confidence[index])
+
+    def then(self, other: Candidates) -> Candidates:
+        """These candidates, then ``other``'s (with the same jaw sizes)."""
+        if other.jaw_sizes_px != self.jaw_sizes_px:
+            raise PolicyError(f"candidates with jaw sizes {other.jaw_sizes_px} cannot follow ones with "
+                              f"{self.jaw_sizes_px}")
+        def joined(name: str) -> np.ndarray:
+            return np.concatenate([getattr(self, name), getattr(other, name)])
+
+        return replace(self, u=joined("u"), v=joined("v"), theta=joined("theta"), width_px=joined("width_px"),
+                       confidence=joined("confidence"))
+
+    def rows(self):
+        """(u, v, theta, width_px, confidence) of each, as Python floats."""
+        return zip(self.u.tolist(), self.v.tolist(), self.theta.tolist(), self.width_px.tolist(),
+                   self.confidence.tolist(), strict=True)
+
+    def identities(self):
+        """(u, v, theta, width_px) of each: what makes two candidates the same grasp."""
+        return zip(self.u.tolist(), self.v.tolist(), self.theta.tolist(), self.width_px.tolist(), strict=True)
+
+    def grasps(self) -> list[ImageGrasp]:
+        sizes = self.jaw_sizes_px
+        return [ImageGrasp(u, v, theta, w, sizes, q) for u, v, theta, w, q in self.rows()]
 
 
 def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int,
@@ -41,14 +103,15 @@ def bin_to_angle(index: int, bins: int) -> float:
     return (index % bins) * 2 * math.pi / bins
 
 
-def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
-                   d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                   min_distance: int = 2, limit: int | None = None, width_sigma: float = 1.0,
-                   angle_modes: int = 1, angle_logits: bool = True,
-                   mode_separation_deg: float = MODE_SEPARATION_DEG, centred: bool = False) -> list[OAR]:
+def oar_read(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
+             d1_px: float, d2_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
+             min_distance: int = 2, limit: int | None = None, width_sigma: float = 1.0,
+             angle_modes: int = 1, angle_logits: bool = True,
+             mode_separation_deg: float = MODE_SEPARATION_DEG, centred: bool = False) -> Candidates:
     """AFFGA-Net maps (sigmoid outputs: confidence HxW and width HxW in [0, 1]; angles KxHxW, the bins'
     logits or their sigmoids, read only as ``angles[:, rows, cols]`` for the best bin at each candidate
-    pixel, so a map that converts only what is indexed serves) -> OARs.
+    pixel, so a map that converts only what is indexed serves) -> OAR-models as
+    :class:`Candidates` (the grasp centre at each pixel).
 
     ``mode="all"``: every pixel above the threshold is an OAR-model, best first, as paper A's eq. 11
     maximises Q over all of them subject to the jaw-height test (a local maximum alone fails
@@ -87,7 +150,7 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
         rows, cols, scores = centred_order(confidence, rows, cols, threshold)
     widths = width[rows, cols] * width_scale
     if not rows.size:
-        return []
+        return Candidates.empty((d1_px, d2_px))
     values = angles[:, rows, cols]
     modes = angle_mode_bins(values, angle_modes, round(mode_separation_deg / 360.0 * bins))
     if angle_modes > 1:
@@ -100,9 +163,16 @@ def oar_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray
         scored = joint[keep]
     else:
         mode_of, pixel_of, scored = np.zeros(rows.size, int), np.arange(rows.size), scores
-    return [OAR(float(cols[i]), float(rows[i]), float(widths[i]), d1_px, d2_px,
-                bin_to_angle(int(modes[m, i]), bins), float(q))
-            for m, i, q in zip(mode_of.tolist(), pixel_of.tolist(), scored.tolist(), strict=True)]
+    theta = np.mod((modes[mode_of, pixel_of] % bins) * 2 * math.pi / bins, TWO_PI)
+    return Candidates(cols[pixel_of].astype(float), rows[pixel_of].astype(float), theta,
+                      widths[pixel_of].astype(float), scored.astype(float), (d1_px, d2_px))
+
+
+def oar_candidates(*args, **kwargs) -> list[OAR]:
+    """:func:`oar_read`'s grasps as :class:`~policies.representations.OAR` objects."""
+    read = oar_read(*args, **kwargs)
+    d1, d2 = read.jaw_sizes_px or (0.0, 0.0)
+    return [OAR(x, y, w, d1, d2, theta, q) for x, y, theta, w, q in read.rows()]
 
 
 def centred_order(confidence: np.ndarray, rows: np.ndarray, cols: np.ndarray,
@@ -139,39 +209,75 @@ def angle_mode_bins(values: np.ndarray, count: int, separation: int) -> np.ndarr
     return np.stack(picked)
 
 
-def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
-                        base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
-                        min_distance: int = 2, limit: int | None = None, angle_modes: int = 1,
-                        centred: bool = False) -> list[Triangle]:
-    """Triangle-network maps (grasp-class probability, angle logits or sigmoids, width) -> triangles.
+def _triangle_bases(read: Candidates) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle's base midpoint: half its width behind the grasp centre, away from the apex."""
+    cos, sin = _unit(read.theta)
+    half = read.width_px / 2
+    return read.u - half * cos, read.v - half * -sin
+
+
+def _unit(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of each angle by :mod:`math`, as the representations' geometry computes them (a read
+    has few distinct angles: the bins)."""
+    distinct, index = np.unique(theta, return_inverse=True)
+    cos = np.array([math.cos(t) for t in distinct.tolist()])
+    sin = np.array([math.sin(t) for t in distinct.tolist()])
+    return cos[index], sin[index]
+
+
+def triangle_read(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
+                  base_px: float, d1_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
+                  min_distance: int = 2, limit: int | None = None, angle_modes: int = 1,
+                  centred: bool = False) -> Candidates:
+    """Triangle-network maps (grasp-class probability, angle logits or sigmoids, width) -> triangles as
+    :class:`Candidates`, each at its grasp centre, halfway between base and apex, with jaw sizes
+    (``d1_px``, ``base_px``) (:meth:`~policies.representations.Triangle.to_image_grasp`).
 
     The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
     half the width behind it, away from the apex.
     """
-    result = []
-    for oar in oar_candidates(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma,
-                              min_distance, limit, angle_modes=angle_modes, centred=centred):
-        base = np.array([oar.x, oar.y]) - oar.w / 2 * np.array([math.cos(oar.theta), -math.sin(oar.theta)])
-        result.append(Triangle(float(base[0]), float(base[1]), oar.w, oar.theta, base_px, oar.confidence))
-    return result
+    read = oar_read(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma, min_distance,
+                    limit, angle_modes=angle_modes, centred=centred)
+    bases = _triangle_bases(read)
+    cos, sin = _unit(read.theta)
+    half = read.width_px / 2
+    return replace(read, u=bases[0] + half * cos, v=bases[1] + half * -sin, jaw_sizes_px=(d1_px, base_px))
 
 
-def rectangle_candidates(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
-                         width_scale: float = 150.0, jaw_px: float = 20.0, mode: str = "peaks", sigma: float = 2.0,
-                         min_distance: int = 20, centred: bool = False) -> list[Rectangle]:
-    """GG-CNN maps -> rectangles: theta = atan2(sin, cos) / 2, width x 150 px, read at the blurred
-    quality map's peaks as the released code does (above 0.2, at most 20), or with ``mode="all"`` at
-    every pixel above 0.5, best first, as AFFGA-Net's maps are read (``centred``: see :func:`oar_candidates`)."""
+def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
+                        base_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
+                        min_distance: int = 2, limit: int | None = None, angle_modes: int = 1,
+                        centred: bool = False) -> list[Triangle]:
+    """:func:`triangle_read`'s grasps as :class:`~policies.representations.Triangle` objects (base and apex)."""
+    read = oar_read(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma, min_distance,
+                    limit, angle_modes=angle_modes, centred=centred)
+    x, y = _triangle_bases(read)
+    return [Triangle(bx, by, w, theta, base_px, q) for bx, by, (_, _, theta, w, q)
+            in zip(x.tolist(), y.tolist(), read.rows(), strict=True)]
+
+
+def rectangle_read(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
+                   width_scale: float = 150.0, jaw_px: float = 20.0, mode: str = "peaks", sigma: float = 2.0,
+                   min_distance: int = 20, centred: bool = False) -> Candidates:
+    """GG-CNN maps -> rectangles as :class:`Candidates`: theta = atan2(sin, cos) / 2, width x 150 px, read at
+    the blurred quality map's peaks as the released code does (above 0.2, at most 20), or with ``mode="all"``
+    at every pixel above 0.5, best first, as AFFGA-Net's maps are read (``centred``: see :func:`oar_read`)."""
     if sigma > 0:
         quality = ndimage.gaussian_filter(quality, sigma)
-    result = []
     threshold, limit = (0.5, None) if mode == "all" else (0.2, 20)
     rows, cols = _peaks(quality, threshold, mode, min_distance, limit)
-    scores = quality[rows, cols]
+    scores = quality[rows, cols].astype(float)
     if centred and rows.size:
         rows, cols, scores = centred_order(quality, rows, cols, threshold)
-    for row, col, score in zip(rows.tolist(), cols.tolist(), scores.tolist(), strict=True):
-        theta = math.atan2(float(sin2[row, col]), float(cos2[row, col])) / 2
-        result.append(Rectangle(float(col), float(row), float(width[row, col] * width_scale), jaw_px, theta,
-                                float(min(1.0, score))))
-    return result
+    theta = np.array([math.atan2(s, c) / 2 for s, c in zip(sin2[rows, cols].tolist(), cos2[rows, cols].tolist(),
+                                                          strict=True)])
+    return Candidates(cols.astype(float), rows.astype(float), np.mod(theta, math.pi).reshape(-1),
+                      (width[rows, cols] * width_scale).astype(float), np.where(scores < 1.0, scores, 1.0),
+                      (jaw_px, jaw_px))
+
+
+def rectangle_candidates(*args, **kwargs) -> list[Rectangle]:
+    """:func:`rectangle_read`'s grasps as :class:`~policies.representations.Rectangle` objects."""
+    read = rectangle_read(*args, **kwargs)
+    h = read.jaw_sizes_px[0] if read.jaw_sizes_px else 0.0
+    return [Rectangle(x, y, w, h, theta, q) for x, y, theta, w, q in read.rows()]

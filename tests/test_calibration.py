@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import pytest
 import torch
@@ -81,6 +82,11 @@ def test_the_calibration_runs_the_protocols_it_is_told(tmp_path):
     wide = Calibration("deeper", protocols=("single", "clutter5", "clutter10"))
     specs = calibration_specs("rectangle", ("parallel",), weights, 1.0, wide)
     assert [s.protocol.name for s in specs] == ["single", "clutter5", "clutter10"]
+    seeded = calibration_specs("rectangle", ("parallel",), weights, 1.0, replace(wide, seeds=2))
+    assert [(s.protocol.name, s.seed) for s in seeded] == [("single", 101), ("single", 102), ("clutter5", 101),
+                                                           ("clutter5", 102), ("clutter10", 101), ("clutter10", 102)]
+    with pytest.raises(HarnessError, match="calibration seeds must be at least 1"):
+        Calibration(seeds=0)
     for protocols in ((), ("single", "single")):
         with pytest.raises(HarnessError, match="calibration protocols must be named"):
             Calibration("deeper", protocols=protocols)

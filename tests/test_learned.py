@@ -7,12 +7,13 @@ executed grasps, not any success rate.
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
-from harness.contract import HarnessError
+from harness.contract import HarnessError, PolicyError
 from harness.trials import protocols
 from harness.trials.campaign import run_campaign
 from harness.trials.results import FAILURE_TYPES
@@ -107,13 +108,20 @@ def test_shipped_weights_load_by_default_and_say_how_they_were_made(kind):
     assert calibration["calibration"]["group"] == "train"
 
 
+def _shifted(policy, grasps, top, left):
+    """A policy's candidates in the crop, shifted into the image with its own widen and wider."""
+    from policies.postprocess import Candidates
+
+    return policy._shift(Candidates.of(grasps), top, left, {"widen": policy.widen, "wider": policy.wider}).grasps()
+
+
 def test_widen_scales_every_proposed_width_and_nothing_else(tmp_path):
     from harness.contract import ImageGrasp
 
     weights = str(_checkpoint(tmp_path / "gg.pt", "rectangle"))
     crop_grasps = [ImageGrasp(10.0, 20.0, 0.5, 40.0, confidence=0.9), ImageGrasp(30.0, 5.0, 2.0, 12.0, confidence=0.7)]
-    plain = make_policy("rectangle", weights=weights)._shift(crop_grasps, 90, 170)
-    wide = make_policy("rectangle", weights=weights, widen=1.3)._shift(crop_grasps, 90, 170)
+    plain = _shifted(make_policy("rectangle", weights=weights), crop_grasps, 90, 170)
+    wide = _shifted(make_policy("rectangle", weights=weights, widen=1.3), crop_grasps, 90, 170)
     assert [g.width_px for g in wide] == pytest.approx([1.3 * g.width_px for g in plain])
     assert [(g.u, g.v, g.theta, g.confidence) for g in wide] == [(g.u, g.v, g.theta, g.confidence) for g in plain]
     assert (plain[0].u, plain[0].v, plain[0].width_px) == (180.0, 110.0, 40.0)  # to the image, width as predicted
@@ -128,7 +136,7 @@ def test_wider_tries_each_candidate_wider_at_the_same_pixel_before_the_next_one(
 
     weights = str(_checkpoint(tmp_path / "gg.pt", "rectangle"))
     crop = [ImageGrasp(10.0, 20.0, 0.5, 40.0, confidence=0.9), ImageGrasp(30.0, 5.0, 2.0, 12.0, confidence=0.8)]
-    grasps = make_policy("rectangle", weights=weights, wider=1.5)._shift(crop, 0, 0)
+    grasps = _shifted(make_policy("rectangle", weights=weights, wider=1.5), crop, 0, 0)
     assert [(g.u, g.width_px) for g in grasps] == [(10, 40), (10, 60), (30, 12), (30, 18)]
     tried = []
 
@@ -137,7 +145,7 @@ def test_wider_tries_each_candidate_wider_at_the_same_pixel_before_the_next_one(
         return Conversion(None, "refused")
 
     assert select_grasp(grasps, refuse, 0.5)[0] is None and tried == [40, 60, 12, 18]
-    assert make_policy("rectangle", weights=weights)._shift(crop, 0, 0) == crop  # 1: the candidates as they are
+    assert _shifted(make_policy("rectangle", weights=weights), crop, 0, 0) == crop  # 1: the candidates as they are
     with pytest.raises(HarnessError, match="rectangle: wider must be a factor of 1 or more"):
         make_policy("rectangle", weights=weights, wider=0.9)
 
@@ -190,8 +198,9 @@ def test_the_confidence_blur_is_the_released_codes_the_cards_or_the_options_and_
     assert policy.blur == 4.0 and policy.provenance().settings["blur"] == 4.0
     assert make_policy(kind, weights=str(weights), blur="0").blur == 0.0  # an option wins, as the CLI passes it
     read_with = []
-    for name in ("oar_candidates", "triangle_candidates", "rectangle_candidates"):
-        monkeypatch.setattr(postprocess, name, lambda *args, sigma, **kwargs: read_with.append(sigma) or [])
+    for name in ("oar_read", "triangle_read", "rectangle_read"):
+        monkeypatch.setattr(postprocess, name,
+                            lambda *args, sigma, **kwargs: read_with.append(sigma) or postprocess.Candidates.empty())
     observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
                               CameraIntrinsics(), np.eye(4), 0.0)
     jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166)
@@ -216,8 +225,8 @@ def test_a_card_calibrated_per_hand_reads_out_for_the_hand_it_plans_for(tmp_path
     assert policy.provenance().settings["blur_by_hand"] == {"parallel": 4.0}
     read_with = []
     grasp = ImageGrasp(1.0, 1.0, 0.0, 10.0, confidence=0.9)
-    monkeypatch.setattr(postprocess, "oar_candidates",
-                        lambda *args, sigma, **kwargs: read_with.append(sigma) or [_AsGrasp(grasp)])
+    monkeypatch.setattr(postprocess, "oar_read",
+                        lambda *args, sigma, **kwargs: read_with.append(sigma) or postprocess.Candidates.of([grasp]))
     observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
                               CameraIntrinsics(), np.eye(4), 0.0)
     widths = {}
@@ -234,14 +243,6 @@ def test_a_card_calibrated_per_hand_reads_out_for_the_hand_it_plans_for(tmp_path
         make_policy("affga", weights=str(weights))
 
 
-class _AsGrasp:
-    def __init__(self, grasp):
-        self.grasp = grasp
-
-    def to_image_grasp(self):
-        return self.grasp
-
-
 def test_a_gathered_map_reads_as_the_whole_map_converted():
     # The angle map is converted to numpy only at the candidates' pixels: the same values as converting it whole.
     from policies.learned import _Gathered
@@ -250,7 +251,13 @@ def test_a_gathered_map_reads_as_the_whole_map_converted():
     rows, cols = np.array([0, 7, 39, 7]), np.array([49, 3, 0, 3])
     gathered = _Gathered(tensor)
     assert gathered.shape == (120, 40, 50)
-    np.testing.assert_array_equal(gathered[:, rows, cols], tensor.float().numpy()[:, rows, cols])
+    whole = tensor.float().numpy()
+    np.testing.assert_array_equal(gathered[:, rows, cols], whole[:, rows, cols])
+    again_rows, again_cols = np.array([7, 1, 39, 2, 1]), np.array([3, 1, 0, 2, 1])  # read before, and new
+    np.testing.assert_array_equal(gathered[:, again_rows, again_cols], whole[:, again_rows, again_cols])
+    np.testing.assert_array_equal(gathered[:, rows, cols], whole[:, rows, cols])
+    np.testing.assert_array_equal(gathered[:, np.array([], int), np.array([], int)], whole[:, :0, 0])
+    np.testing.assert_array_equal(gathered[3], whole[3])  # any other index: converted where indexed
 
 
 def test_each_read_out_setting_defaults_to_the_released_read_out(tmp_path):
@@ -271,18 +278,22 @@ def test_the_fallback_follows_every_primary_candidate_and_is_tried_only_once_all
     from harness.trials.conversion import Conversion
     from harness.trials.trial import select_grasp
     from policies.learned import with_fallback
+    from policies.postprocess import Candidates
 
     primary = [ImageGrasp(1.0, 1.0, 0.0, 10.0, confidence=0.9), ImageGrasp(2.0, 1.0, 0.0, 10.0, confidence=0.6)]
     fallback = [ImageGrasp(3.0, 1.0, 0.0, 10.0, confidence=0.95), ImageGrasp(1.0, 1.0, 0.0, 10.0, confidence=0.8),
                 ImageGrasp(4.0, 1.0, 0.0, 10.0, confidence=0.7), ImageGrasp(5.0, 1.0, 0.0, 10.0, confidence=0.55)]
-    merged = with_fallback(primary, fallback)
+    merged = with_fallback(Candidates.of(primary), Candidates.of(fallback)).grasps()
     assert [g.u for g in merged] == [1.0, 2.0, 3.0, 4.0, 5.0]  # a grasp the primary has is not repeated
     assert merged[:2] == primary and all(0.5 < g.confidence < 0.6 for g in merged[2:])
     assert merged[4].confidence == 0.55  # never more confident than it was
     tried: list[float] = []
     assert select_grasp(merged, lambda g: tried.append(g.u) or Conversion(None, "refused"), 0.5, reasons=10)[0] is None
     assert tried == [1.0, 2.0, 3.0, 4.0, 5.0]  # the primary first, then the fallback in its own order
-    assert with_fallback([], fallback) == fallback  # nothing primary: the fallback as it reads
+    assert with_fallback(Candidates.empty(), Candidates.of(fallback)).grasps() == fallback  # as it reads
+    sized = Candidates.of([replace(g, jaw_sizes_px=(8.0, 20.0)) for g in fallback])
+    with pytest.raises(PolicyError, match="cannot follow"):  # one read-out's jaw sizes, another's
+        with_fallback(Candidates.of(primary), sized)
 
 
 def test_a_hand_whose_read_out_is_calibrated_away_from_the_released_one_falls_back_to_it(tmp_path, monkeypatch):
@@ -293,8 +304,8 @@ def test_a_hand_whose_read_out_is_calibrated_away_from_the_released_one_falls_ba
 
     weights = _checkpoint(tmp_path / "affga.pt", "affga")
     weights.with_suffix(".card.json").write_text(json.dumps({"blur_by_hand": {"parallel": 4.0}}))
-    monkeypatch.setattr(postprocess, "oar_candidates", lambda *args, sigma, **kwargs: [
-        _AsGrasp(ImageGrasp(sigma, 1.0, 0.0, 10.0, confidence=0.9))])
+    monkeypatch.setattr(postprocess, "oar_read", lambda *args, sigma, **kwargs: postprocess.Candidates.of([
+        ImageGrasp(sigma, 1.0, 0.0, 10.0, confidence=0.9)]))
     observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
                               CameraIntrinsics(), np.eye(4), 0.0)
 

@@ -8,14 +8,18 @@ import numpy as np
 import pytest
 import torch
 
-from harness.contract import PolicyError
+from harness.contract import ImageGrasp, PolicyError
 from policies.networks import GGCNN, AFFGANet, TriangleNet, parameter_count
 from policies.postprocess import (
+    Candidates,
     angle_mode_bins,
     bin_to_angle,
     oar_candidates,
+    oar_read,
     rectangle_candidates,
+    rectangle_read,
     triangle_candidates,
+    triangle_read,
 )
 
 
@@ -200,6 +204,45 @@ def test_gg_cnn_maps_read_at_peaks_as_released_or_at_every_pixel_above_one_half(
     every = rectangle_candidates(quality, cos2, sin2, width, sigma=0, mode="all")
     assert [(r.x, r.y) for r in every] == [(10.0, 10.0), (40.0, 40.0), (12.0, 10.0)]
     assert [r.confidence for r in every] == [0.9, 0.8, 0.7]
+
+
+@pytest.mark.parametrize("options", [{}, {"angle_modes": 3, "centred": True}, {"mode": "peaks", "sigma": 0}])
+def test_a_read_as_arrays_is_the_representations_image_grasps_exactly(options):
+    # The policies read candidates as arrays; the representations' own geometry must give the same grasps,
+    # bit for bit (the triangle's centre goes through its base and back).
+    rng = np.random.default_rng(3)
+    confidence = _smooth(rng.random((48, 48)))
+    angles, widths = rng.normal(size=(120, 48, 48)).astype(np.float32), rng.random((48, 48)).astype(np.float32)
+    oars = oar_read(confidence, angles, widths, 200.0, 8.5, 20.5, **options)
+    assert len(oars) > 10
+    assert oars.grasps() == [o.to_image_grasp() for o in oar_candidates(confidence, angles, widths, 200.0, 8.5,
+                                                                        20.5, **options)]
+    triangles = triangle_read(confidence, angles, widths, 200.0, 25.0, 7.5, **options)
+    assert triangles.grasps() == [t.to_image_grasp(d1=7.5) for t in triangle_candidates(
+        confidence, angles, widths, 200.0, 25.0, **options)]
+    gg_options = {k: v for k, v in options.items() if k != "angle_modes"}
+    cos2, sin2 = rng.normal(size=(2, 48, 48)).astype(np.float32)
+    rectangles = rectangle_read(confidence, cos2, sin2, widths, **gg_options)
+    assert len(rectangles) and rectangles.grasps() == [r.to_image_grasp() for r in rectangle_candidates(
+        confidence, cos2, sin2, widths, **gg_options)]
+
+
+def _smooth(noise: np.ndarray) -> np.ndarray:
+    from scipy import ndimage
+
+    smooth = ndimage.gaussian_filter(noise, 3).astype(np.float32)
+    return (smooth - smooth.min()) / (smooth.max() - smooth.min())
+
+
+def test_candidates_as_arrays_keep_the_grasps_they_were_made_of():
+    grasps = [ImageGrasp(1.0, 2.0, 0.5, 30.0, (8.0, 20.0), 0.9), ImageGrasp(3.0, 4.0, 1.5, 12.0, (8.0, 20.0), 0.7)]
+    candidates = Candidates.of(grasps)
+    assert len(candidates) == 2 and candidates.grasps() == grasps
+    assert candidates.take(np.array([1])).grasps() == grasps[1:]
+    assert candidates.then(candidates).grasps() == grasps + grasps
+    assert Candidates.of([]).grasps() == [] and len(Candidates.empty()) == 0
+    with pytest.raises(PolicyError, match="share their jaw sizes"):
+        Candidates.of([grasps[0], ImageGrasp(1.0, 2.0, 0.5, 30.0, None, 0.9)])
 
 
 def test_below_threshold_gives_nothing():

@@ -20,8 +20,8 @@ Six options of the network policies are calibrated this way:
   parallel jaw's pads pinching an object's top let it go; a hand opened wide and taken deeper meets more
   on the way down.
 
-Each value in turn runs the same trials (``single`` and ``clutter5`` on the ``train`` objects, on a
-seed no reported table uses, with a reduced quota), with the card's other settings and without the
+Each value in turn runs the same trials (by default ``single`` and ``clutter5`` on the ``train`` objects,
+on a seed no reported table uses, with a reduced quota; ``protocols`` and ``seeds`` widen them), with the card's other settings and without the
 policy's fallback to the released read-out (so that each value is measured alone), and the value
 with the highest headline rate (every step counts) goes on the card, with every value's figures
 beside it, unless it beats the neutral value (no change to the network's read-out) by no more than
@@ -59,9 +59,11 @@ class Calibration:
     values: tuple[float, ...] = ()
     """The values to try; empty: the option's :data:`TRIED`."""
     protocols: tuple[str, ...] = ("single", "clutter5")
-    """The trials each value runs: ``clutter10`` beside them shows a value more pile states."""
+    """The trials each value runs: ``clutter10`` beside them, and more ``seeds``, show a value more pile states."""
     group: str = "train"
     seed: int = CALIBRATION_SEED
+    seeds: int = 1
+    """How many consecutive seeds from ``seed`` each protocol runs at (one set each)."""
     successes_per_object: int = 3
     max_attempts: int = 150
     max_attempts_per_object: int = 10
@@ -75,6 +77,8 @@ class Calibration:
             check_setting(self.option, value, "calibration values")
         if len(set(self.values)) != len(self.values):
             raise HarnessError(f"{self.option} values must differ, got {list(self.values)}")
+        if self.seeds < 1:
+            raise HarnessError(f"calibration seeds must be at least 1, got {self.seeds}")
         if not self.protocols or len(set(self.protocols)) != len(self.protocols):
             raise HarnessError(f"calibration protocols must be named, each once, got {list(self.protocols)}")
 
@@ -88,9 +92,10 @@ def calibration_specs(policy: str, grippers: tuple[str, ...], weights: Path, val
                       calibration: Calibration) -> list[SetSpec]:
     """One value's sets: every protocol with every gripper the policy is reported with."""
     options = (("weights", str(weights)), (calibration.option, f"{value:g}"), ("fallback", "0"))  # the read-out alone
-    return [SetSpec(load(name, calibration.overrides), policy, gripper, calibration.group, calibration.seed,
+    return [SetSpec(load(name, calibration.overrides), policy, gripper, calibration.group, seed,
                     run_id=f"{calibration.option}-{policy}-{value:g}", policy_options=options)
-            for gripper in grippers for name in calibration.protocols]
+            for gripper in grippers for name in calibration.protocols
+            for seed in range(calibration.seed, calibration.seed + calibration.seeds)]
 
 
 MARGIN_SE = 1.0
@@ -136,7 +141,7 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
         summary, figure = result.summary, pooled(result.summary)
         figures[f"{value:g}"] = {**figure, "headline": round(figure["headline"], 4),
                                  "by_set": {f"{row.protocol} / {row.gripper}": round(float(row.success_rate), 4)
-                                            for row in summary.itertuples()}}
+                                            for row in summary.itertuples()}}  # pooled over the seeds
         for gripper, figures_of_hand in hands.items():
             figures_of_hand[f"{value:g}"] = pooled(summary[summary["gripper"] == gripper])
     chosen = choose(figures, neutral)
