@@ -74,10 +74,13 @@ $PY -m harness calibrate --policy triangle --gripper three-finger --option centr
   --out results/calibrate-triangle
 # And whether the harness executes a grasp whose descent something stops within one depth step of the surface
 # only where no later candidate comes down deeper (1) or the first that converts (0), written on the card as
-# "deeper" with its figures in "deeper_calibration" (2026-12-21, at 96e3c41, with the physics of that day:
-# its "0" rows are not the earlier calibrations' figures).
-$PY -m harness calibrate --policy affga --gripper all --option deeper --per-hand --workers 2 --out results/calibrate-affga
-$PY -m harness calibrate --policy triangle --gripper three-finger --option deeper --workers 2 \
-  --out results/calibrate-triangle
-$PY -m harness calibrate --policy rectangle --gripper parallel --option deeper --workers 2 \
-  --out results/calibrate-rectangle
+# "deeper" with its figures in "deeper_calibration". First chosen on single and clutter5 at seed 101 (2026-12-21,
+# at 96e3c41: AFFGA-Net 1 for the parallel jaw, 0 for three fingers; the triangle network 1; GG-CNN 0); chosen
+# again (2026-12-21, at 748943c) on clutter10 as well and at seeds 101 and 102, three times the steps, which the
+# cards carry since: AFFGA-Net 0 for the parallel jaw and 1 for three fingers, the others as before.
+$PY -m harness calibrate --policy triangle --gripper three-finger --option deeper --protocols single clutter5 clutter10 \
+  --seeds 2 --workers 2 --out results/calibrate-triangle-wide2
+$PY -m harness calibrate --policy rectangle --gripper parallel --option deeper --protocols single clutter5 clutter10 \
+  --seeds 2 --workers 2 --out results/calibrate-rectangle-wide2
+$PY -m harness calibrate --policy affga --gripper all --per-hand --option deeper --protocols single clutter5 clutter10 \
+  --seeds 2 --workers 2 --out results/calibrate-affga-wide2
