@@ -350,7 +350,9 @@ def cmd_policies(args: argparse.Namespace) -> int:
 
 
 def _label_settings(args: argparse.Namespace, settings: LabelSettings) -> LabelSettings:
-    """The labeller's settings with ``--axis-half-length`` applied."""
+    """The labeller's settings with ``--axis-half-length`` and ``--every-pixel`` applied."""
+    if args.every_pixel:
+        settings = replace(settings, every_pixel=True)
     if args.axis_half_length is None:
         return settings
     if not args.axis_half_length > 0:
@@ -362,6 +364,9 @@ def _add_label_axis_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--axis-half-length", type=float, metavar="M",
                         help="label grasps at most this far from a part's centre along its axis, metres "
                              "(default: the labeller's own, 3 cm)")
+    parser.add_argument("--every-pixel", action="store_true",
+                        help="check the conversion at every labelled pixel and angle, not only at each band's "
+                             "middle and edges (slower)")
 
 
 def _verify_also(args: argparse.Namespace) -> tuple[str, ...]:

@@ -37,6 +37,18 @@ def test_a_label_axis_that_is_not_a_length_is_refused_before_any_scene(tmp_path,
     assert "--axis-half-length" in capsys.readouterr().err and not out.exists()
 
 
+def test_every_pixel_and_the_axis_reach_the_labeller():
+    import argparse
+
+    from harness.cli import _label_settings
+    from harness.learning.labelling import LabelSettings
+
+    given = _label_settings(argparse.Namespace(every_pixel=True, axis_half_length=0.015), LabelSettings())
+    assert given.every_pixel and given.axis_half_length_m == 0.015
+    assert _label_settings(argparse.Namespace(every_pixel=False, axis_half_length=None), LabelSettings()) == \
+        LabelSettings()
+
+
 def test_assets_list_shows_every_default_set(capsys):
     assert main(["assets", "list"]) == 0
     out = capsys.readouterr().out

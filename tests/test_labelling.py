@@ -86,6 +86,35 @@ def test_a_band_whose_edge_would_put_a_jaw_on_a_neighbour_is_not_labelled():
     assert 0 < len(checked) < len(label_observation(observation, segmentation, JAWS, FLOOR_Z, middle_only))
 
 
+def _refused_pixels(labels: GraspLabels, observation) -> int:
+    """Labelled pixels one of whose own grasps (each admissible way) the conversion refuses."""
+    from harness.contract import ImageGrasp
+    from harness.trials.conversion import image_to_world
+
+    refused = 0
+    for row in range(len(labels)):
+        ways = [float(labels.theta[row])] + ([float(labels.theta[row]) + math.pi] if labels.kind[row] == SYMMETRIC
+                                             else [])
+        refused += not all(image_to_world(ImageGrasp(float(labels.cols[row]), float(labels.rows[row]), way,
+                                                     float(labels.width_px[row])), observation, JAWS, FLOOR_Z).ok
+                           for way in ways)
+    return refused
+
+
+def test_every_pixel_keeps_only_labels_whose_own_grasps_convert():
+    # Checked at the bands' middles only, the bar beside a post has pixels whose jaw lands on the post.
+    observation, segmentation = _world([(-0.04, 0.04, -0.01, 0.01, 0.03), (-0.005, 0.005, 0.016, 0.026, 0.05)])
+    middle_only = replace(LabelSettings(), band_edges=False)
+    loose = label_observation(observation, segmentation, JAWS, FLOOR_Z, middle_only)
+    checked = label_observation(observation, segmentation, JAWS, FLOOR_Z, replace(middle_only, every_pixel=True))
+    assert _refused_pixels(loose, observation) > 0
+    assert _refused_pixels(checked, observation) == 0 and 0 < len(checked) < len(loose)
+    assert {ONE_WAY, SYMMETRIC} <= set(checked.kind.tolist())  # one way only where the other fails
+    for row in range(len(checked)):
+        assert checked.angles[row].sum() == (2 if checked.kind[row] == SYMMETRIC else 1)
+        assert checked.angles[row, angle_bin(checked.theta[row])]
+
+
 def test_a_neighbour_on_one_side_makes_a_one_way_label_pointing_at_it():
     # Two posts 3 cm either side of the bar's middle, 1.5 cm beyond its +y side: room for the single
     # finger's 21 mm jaw between them, not for the paired fingers' 83 mm.

@@ -21,8 +21,9 @@ Six options of the network policies are calibrated this way:
   on the way down.
 
 Each value in turn runs the same trials (by default ``single`` and ``clutter5`` on the ``train`` objects,
-on a seed no reported table uses, with a reduced quota; ``protocols`` and ``seeds`` widen them), with the card's other settings and without the
-policy's fallback to the released read-out (so that each value is measured alone), and the value
+on a seed no reported table uses, with a reduced quota; ``protocols`` and ``seeds`` widen them), with
+the card's other settings and without the policy's fallback to the released read-out (so that each
+value is measured alone), and the value
 with the highest headline rate (every step counts) goes on the card, with every value's figures
 beside it, unless it beats the neutral value (no change to the network's read-out) by no more than
 its standard error. ``per_hand`` also chooses a value for each hand from its own trials (``OPTION_by_hand``

@@ -61,6 +61,11 @@ class LabelSettings:
     """Check the conversion from both edges of a step's band across the axis too, not only from its
     middle: every pixel of the band is labelled, and from an edge a jaw's footprint can reach a
     neighbour (label precision 90.5 % -> 97.6 % on the same 42 verified labels)."""
+    every_pixel: bool = False
+    """Check the conversion at every labelled pixel, at each of its angles (an any-angle label at the
+    ``round_directions``), not only at each band's middle and edges: a pixel the checks passed over can
+    still be one the conversion refuses. A symmetric label that converts one way only becomes one-way
+    there; a pixel none of whose grasps converts is dropped."""
 
     @classmethod
     def first(cls) -> LabelSettings:
@@ -167,6 +172,45 @@ def label_observation(observation: Observation, segmentation: np.ndarray, jaws: 
 
 def _label_object(observation: Observation, mask: np.ndarray, index: int, heights: np.ndarray, jaws: JawGeometry,
                   floor_z: float, settings: LabelSettings, conversion: ConversionSettings) -> GraspLabels | None:
+    def try_grasp(u: float, v: float, theta: float, width_px: float) -> bool:
+        """Both the label's width and the padded chord it was widened from convert."""
+        return all(image_to_world(ImageGrasp(float(u), float(v), float(theta), float(w)), observation, jaws, floor_z,
+                                  conversion, heights).ok
+                   for w in {width_px, width_px / (1 + settings.width_tolerance)})
+
+    labels = _object_labels(observation, mask, index, heights, jaws, floor_z, settings, conversion, try_grasp)
+    if labels is None or not settings.every_pixel:
+        return labels
+    return _converting_pixels(labels, try_grasp, settings)
+
+
+def _converting_pixels(labels: GraspLabels, try_grasp, settings: LabelSettings) -> GraspLabels | None:
+    """``labels`` where each pixel's own grasps convert (:attr:`LabelSettings.every_pixel`)."""
+    keep = np.ones(len(labels), bool)
+    kind, theta, angles = labels.kind.copy(), labels.theta.copy(), labels.angles.copy()
+    round_thetas = 2 * np.pi * np.arange(settings.round_directions) / settings.round_directions
+    for i in range(len(labels)):
+        u, v, width = labels.cols[i], labels.rows[i], labels.width_px[i]
+        if kind[i] == ANY:
+            keep[i] = all(try_grasp(u, v, t, width) for t in round_thetas)
+            continue
+        ways = [float(theta[i])] + ([float(theta[i]) + np.pi] if kind[i] == SYMMETRIC else [])
+        ok = [try_grasp(u, v, t, width) for t in ways]
+        if not any(ok):
+            keep[i] = False
+        elif not all(ok):
+            way = ways[ok.index(True)] % (2 * np.pi)
+            kind[i], theta[i] = ONE_WAY, way
+            angles[i] = False
+            angles[i, angle_bin(way)] = True
+    checked = GraspLabels(labels.rows, labels.cols, angles, labels.width_px, kind, theta, labels.object_index)
+    return checked.select(keep) if keep.any() else None
+
+
+def _object_labels(observation: Observation, mask: np.ndarray, index: int, heights: np.ndarray, jaws: JawGeometry,
+                   floor_z: float, settings: LabelSettings, conversion: ConversionSettings,
+                   try_grasp) -> GraspLabels | None:
+    """One object's labels as its bands' checks (``try_grasp``) find them; None: none."""
     if mask.sum() < settings.min_part_px:
         return None
     top = float(np.nanpercentile(heights[mask], 98))
@@ -178,13 +222,6 @@ def _label_object(observation: Observation, mask: np.ndarray, index: int, height
     points = np.stack([cols, rows], axis=1).astype(float)
     centre = points.mean(axis=0)
     metres_per_px = float(np.median(observation.depth[mask])) / observation.intrinsics.fx
-
-    def try_grasp(u: float, v: float, theta: float, width_px: float) -> bool:
-        """Both the label's width and the padded chord it was widened from convert."""
-        return all(image_to_world(ImageGrasp(float(u), float(v), float(theta), float(w)), observation, jaws, floor_z,
-                                  conversion, heights).ok
-                   for w in {width_px, width_px / (1 + settings.width_tolerance)})
-
     angles = np.pi * np.arange(settings.directions) / settings.directions
     chords = np.array([_chord(points, centre, a)[0] for a in angles])
     valid = chords > 0
