@@ -331,6 +331,9 @@ def test_training_and_calibration_measure_each_read_out_without_the_fallback(tmp
     specs = calibration_specs("affga", ("parallel",), tmp_path / "w.pt", 4.0, Calibration(option="blur"))
     assert specs and all(dict(spec.policy_options)["fallback"] == "0" for spec in specs)
     assert make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle"))).fallback
+    # deeper chooses among every candidate the policy proposes, the fallback's too: measured as the tables run it
+    deeper = calibration_specs("affga", ("parallel",), tmp_path / "w.pt", 1.0, Calibration(option="deeper"))
+    assert deeper and all("fallback" not in dict(spec.policy_options) for spec in deeper)
 
 
 def test_a_card_can_ask_the_harness_to_take_shallow_grasps_last_for_one_hand(tmp_path):

@@ -22,8 +22,9 @@ Six options of the network policies are calibrated this way:
 
 Each value in turn runs the same trials (by default ``single`` and ``clutter5`` on the ``train`` objects,
 on a seed no reported table uses, with a reduced quota; ``protocols`` and ``seeds`` widen them), with
-the card's other settings and without the policy's fallback to the released read-out (so that each
-value is measured alone), and the value
+the card's other settings and, for the read-out's settings, without the policy's fallback to the
+released read-out (so that each value is measured alone; ``deeper`` chooses among every candidate the
+policy proposes, the fallback's too, and is measured with it, as the tables run it), and the value
 with the highest headline rate (every step counts) goes on the card, with every value's figures
 beside it, unless it beats the neutral value (no change to the network's read-out) by no more than
 its standard error. ``per_hand`` also chooses a value for each hand from its own trials (``OPTION_by_hand``
@@ -43,7 +44,7 @@ from harness.files import atomic_write
 from harness.trials.protocols import load
 from harness.trials.results import git_commit, pooled
 from harness.trials.runner import SetSpec
-from policies.learned import check_setting
+from policies.learned import READ_OUT, check_setting
 
 CALIBRATION_SEED = 101
 """The evaluation stream's seed of the calibration trials: not the physics check's (100) nor a table's."""
@@ -92,7 +93,9 @@ class Calibration:
 def calibration_specs(policy: str, grippers: tuple[str, ...], weights: Path, value: float,
                       calibration: Calibration) -> list[SetSpec]:
     """One value's sets: every protocol with every gripper the policy is reported with."""
-    options = (("weights", str(weights)), (calibration.option, f"{value:g}"), ("fallback", "0"))  # the read-out alone
+    options: tuple[tuple[str, str], ...] = (("weights", str(weights)), (calibration.option, f"{value:g}"))
+    if calibration.option in READ_OUT:
+        options += (("fallback", "0"),)  # the read-out alone; deeper chooses among all a policy proposes
     return [SetSpec(load(name, calibration.overrides), policy, gripper, calibration.group, seed,
                     run_id=f"{calibration.option}-{policy}-{value:g}", policy_options=options)
             for gripper in grippers for name in calibration.protocols
