@@ -79,8 +79,8 @@ $PY -m harness calibrate --policy triangle --gripper three-finger --option centr
 # again (2026-12-21, at 748943c) on clutter10 as well and at seeds 101 and 102, three times the steps, which the
 # cards carry since: AFFGA-Net 0 for the parallel jaw and 1 for three fingers, the others as before.
 $PY -m harness calibrate --policy triangle --gripper three-finger --option deeper --protocols single clutter5 clutter10 \
-  --seeds 2 --workers 2 --out results/calibrate-triangle-wide2
+  --seeds 2 --workers 2 --out results/calibrate-triangle-wide3
 $PY -m harness calibrate --policy rectangle --gripper parallel --option deeper --protocols single clutter5 clutter10 \
-  --seeds 2 --workers 2 --out results/calibrate-rectangle-wide2
+  --seeds 2 --workers 2 --out results/calibrate-rectangle-wide3
 $PY -m harness calibrate --policy affga --gripper all --per-hand --option deeper --protocols single clutter5 clutter10 \
-  --seeds 2 --workers 2 --out results/calibrate-affga-wide2
+  --seeds 2 --workers 2 --out results/calibrate-affga-wide3
