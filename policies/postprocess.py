@@ -58,6 +58,7 @@ class Candidates:
         if other.jaw_sizes_px != self.jaw_sizes_px:
             raise PolicyError(f"candidates with jaw sizes {other.jaw_sizes_px} cannot follow ones with "
                               f"{self.jaw_sizes_px}")
+
         def joined(name: str) -> np.ndarray:
             return np.concatenate([getattr(self, name), getattr(other, name)])
 
@@ -98,8 +99,9 @@ def _peaks(quality: np.ndarray, threshold: float, mode: str, min_distance: int,
     return rows[order], cols[order]
 
 
-def bin_to_angle(index: int, bins: int) -> float:
-    """Angle bin -> radians in [0, 2 pi): bin k covers [k, k + 1) x 2 pi / bins and reads as its start."""
+def bin_to_angle(index, bins: int):
+    """Angle bin (an int, or an array of them) -> radians in [0, 2 pi): bin k covers [k, k + 1) x 2 pi / bins
+    and reads as its start."""
     return (index % bins) * 2 * math.pi / bins
 
 
@@ -163,7 +165,7 @@ def oar_read(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, widt
         scored = joint[keep]
     else:
         mode_of, pixel_of, scored = np.zeros(rows.size, int), np.arange(rows.size), scores
-    theta = np.mod((modes[mode_of, pixel_of] % bins) * 2 * math.pi / bins, TWO_PI)
+    theta = np.mod(bin_to_angle(modes[mode_of, pixel_of], bins), TWO_PI)
     return Candidates(cols[pixel_of].astype(float), rows[pixel_of].astype(float), theta,
                       widths[pixel_of].astype(float), scored.astype(float), (d1_px, d2_px))
 
