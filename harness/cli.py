@@ -470,7 +470,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     calibration = Calibration(args.option, tuple(args.values or ()))
     if args.protocols:
         calibration = replace(calibration, protocols=tuple(args.protocols))
-    calibration = replace(calibration, seeds=args.seeds)
+    calibration = replace(calibration, seeds=args.seeds, full_quota=args.full_quota)
     neutral = released_setting(policy, args.option)
     out = Path(args.out or f"results/calibrate-{args.policy}")
     record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,
@@ -727,6 +727,9 @@ def build_parser() -> argparse.ArgumentParser:
                              help="the protocols each value runs (default: single clutter5)")
     calibration.add_argument("--seeds", type=_positive, default=1,
                              help="how many consecutive seeds from 101 each protocol runs at (default 1)")
+    calibration.add_argument("--full-quota", action="store_true",
+                             help="run each protocol at its own quota, as the tables do (default: 3 successes an "
+                                  "object, at most 150 attempts)")
     calibration.add_argument("--per-hand", action="store_true",
                              help="also choose a value for each hand from its own trials (the policy reads its hand's)")
     calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")

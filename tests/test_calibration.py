@@ -87,6 +87,10 @@ def test_the_calibration_runs_the_protocols_it_is_told(tmp_path):
                                                            ("clutter5", 102), ("clutter10", 101), ("clutter10", 102)]
     with pytest.raises(HarnessError, match="calibration seeds must be at least 1"):
         Calibration(seeds=0)
+    reduced, full = (calibration_specs("rectangle", ("parallel",), weights, 1.0, replace(wide, full_quota=quota))
+                     for quota in (False, True))
+    assert [s.protocol.successes_per_object for s in reduced] == [3, 3, 3]
+    assert [s.protocol.successes_per_object for s in full] == [10, 10, 10]  # the tables' quota
     for protocols in ((), ("single", "single")):
         with pytest.raises(HarnessError, match="calibration protocols must be named"):
             Calibration("deeper", protocols=protocols)

@@ -69,6 +69,8 @@ class Calibration:
     successes_per_object: int = 3
     max_attempts: int = 150
     max_attempts_per_object: int = 10
+    full_quota: bool = False
+    """Run each protocol at its own quota (the tables'), not the reduced one above."""
 
     def __post_init__(self) -> None:
         if self.option not in TRIED:
@@ -86,6 +88,8 @@ class Calibration:
 
     @property
     def overrides(self) -> dict[str, str]:
+        if self.full_quota:
+            return {}
         return {"successes_per_object": str(self.successes_per_object), "max_attempts": str(self.max_attempts),
                 "max_attempts_per_object": str(self.max_attempts_per_object)}
 
