@@ -467,10 +467,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     policy = make_policy(args.policy, **({"weights": args.weights} if args.weights else {}))
     weights = Path(policy.provenance().weights or "")
-    calibration = Calibration(args.option, tuple(args.values or ()))
-    if args.protocols:
-        calibration = replace(calibration, protocols=tuple(args.protocols))
-    calibration = replace(calibration, seeds=args.seeds, full_quota=args.full_quota)
+    calibration = Calibration(args.option, tuple(args.values or ()), tuple(args.protocols or Calibration.protocols),
+                              seeds=args.seeds, full_quota=args.full_quota)
     neutral = released_setting(policy, args.option)
     out = Path(args.out or f"results/calibrate-{args.policy}")
     record = calibrate(args.policy, _grippers(args.gripper), weights.resolve(), out, calibration, args.workers,

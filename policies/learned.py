@@ -224,7 +224,7 @@ class _NetworkPolicy(Policy):
         ``blur``, else the released code's (:attr:`released_blur`). ``wider``: each candidate is
         followed by a copy this many times wider (by default the card's ``wider``, else 1: none).
         ``angles``: how many distinct angles are read at each pixel, the best first (by default the
-        card's ``angles``, else 1; :func:`policies.postprocess.oar_candidates`). ``centre``: 1 ranks each
+        card's ``angles``, else 1; :func:`policies.postprocess.oar_read`). ``centre``: 1 ranks each
         confident region's pixels from its centre outwards, the regions by their peaks (by default the
         card's ``centre``, else 0: every pixel by its own confidence). ``deeper``: 1 asks the harness to
         execute a shallow grasp only where no later candidate comes down deeper

@@ -211,13 +211,6 @@ def angle_mode_bins(values: np.ndarray, count: int, separation: int) -> np.ndarr
     return np.stack(picked)
 
 
-def _triangle_bases(read: Candidates) -> tuple[np.ndarray, np.ndarray]:
-    """Each triangle's base midpoint: half its width behind the grasp centre, away from the apex."""
-    cos, sin = _unit(read.theta)
-    half = read.width_px / 2
-    return read.u - half * cos, read.v - half * -sin
-
-
 def _unit(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """cos and sin of each angle by :mod:`math`, as the representations' geometry computes them (a read
     has few distinct angles: the bins)."""
@@ -227,23 +220,30 @@ def _unit(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return cos[index], sin[index]
 
 
+def _triangles(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float, base_px: float,
+               threshold: float, mode: str, sigma: float, min_distance: int, limit: int | None, angle_modes: int,
+               centred: bool) -> tuple[Candidates, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """The maps read at the grasp centres (the AGA region), each triangle's base midpoint, half its width
+    behind the centre, away from the apex, and that half width along the arrow (pixels, x and y)."""
+    read = oar_read(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma, min_distance,
+                    limit, angle_modes=angle_modes, centred=centred)
+    cos, sin = _unit(read.theta)
+    half = read.width_px / 2
+    along = (half * cos, half * -sin)
+    return read, (read.u - along[0], read.v - along[1]), along
+
+
 def triangle_read(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
                   base_px: float, d1_px: float, threshold: float = 0.5, mode: str = "all", sigma: float = 1.0,
                   min_distance: int = 2, limit: int | None = None, angle_modes: int = 1,
                   centred: bool = False) -> Candidates:
     """Triangle-network maps (grasp-class probability, angle logits or sigmoids, width) -> triangles as
     :class:`Candidates`, each at its grasp centre, halfway between base and apex, with jaw sizes
-    (``d1_px``, ``base_px``) (:meth:`~policies.representations.Triangle.to_image_grasp`).
-
-    The maps are read at the grasp centre (the AGA region); the triangle's base midpoint lies
-    half the width behind it, away from the apex.
-    """
-    read = oar_read(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma, min_distance,
-                    limit, angle_modes=angle_modes, centred=centred)
-    bases = _triangle_bases(read)
-    cos, sin = _unit(read.theta)
-    half = read.width_px / 2
-    return replace(read, u=bases[0] + half * cos, v=bases[1] + half * -sin, jaw_sizes_px=(d1_px, base_px))
+    (``d1_px``, ``base_px``), as :meth:`~policies.representations.Triangle.to_image_grasp` places them
+    (from the base, so the same floats)."""
+    read, base, along = _triangles(confidence, angles, width, width_scale, base_px, threshold, mode, sigma,
+                                   min_distance, limit, angle_modes, centred)
+    return replace(read, u=base[0] + along[0], v=base[1] + along[1], jaw_sizes_px=(d1_px, base_px))
 
 
 def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.ndarray, width_scale: float,
@@ -251,9 +251,8 @@ def triangle_candidates(confidence: np.ndarray, angles: np.ndarray, width: np.nd
                         min_distance: int = 2, limit: int | None = None, angle_modes: int = 1,
                         centred: bool = False) -> list[Triangle]:
     """:func:`triangle_read`'s grasps as :class:`~policies.representations.Triangle` objects (base and apex)."""
-    read = oar_read(confidence, angles, width, width_scale, 0.0, base_px, threshold, mode, sigma, min_distance,
-                    limit, angle_modes=angle_modes, centred=centred)
-    x, y = _triangle_bases(read)
+    read, (x, y), _ = _triangles(confidence, angles, width, width_scale, base_px, threshold, mode, sigma,
+                                 min_distance, limit, angle_modes, centred)
     return [Triangle(bx, by, w, theta, base_px, q) for bx, by, (_, _, theta, w, q)
             in zip(x.tolist(), y.tolist(), read.rows(), strict=True)]
 
