@@ -191,10 +191,14 @@ def with_fallback(primary: Candidates, fallback: Candidates) -> Candidates:
     if not len(primary):
         return fallback
     below = np.nextafter(primary.confidence.min(), 0)
-    have = set(primary.identities())
-    new = np.array([key not in have for key in fallback.identities()], bool)
-    added = fallback.take(np.flatnonzero(new))
+    added = lacking(primary, fallback)
     return primary.then(replace(added, confidence=np.minimum(added.confidence, below)))
+
+
+def lacking(have: Candidates, grasps: Candidates) -> Candidates:
+    """The candidates of ``grasps`` that ``have`` lacks, in their order."""
+    known = set(have.identities())
+    return grasps.take(np.flatnonzero(np.array([key not in known for key in grasps.identities()], bool)))
 
 
 class _NetworkPolicy(Policy):
@@ -232,7 +236,8 @@ class _NetworkPolicy(Policy):
         the candidates of a hand's calibrated read-out, where it differs from the released one, by the
         released read-out's (:func:`with_fallback`), so that a pile state in which a calibrated setting
         (a wider blur, wider widths) leaves no grasp that converts is not a certain failure; training's
-        check and the calibration measure each read-out alone (0). ``network``: a network in memory
+        check and the calibration measure each read-out alone (0). With it, :meth:`plan_again` reads
+        every angle where nothing planned converts. ``network``: a network in memory
         instead of weights on disk (training validates through the same plan code); it runs in fp32
         on ``device``."""
         import torch
@@ -243,6 +248,7 @@ class _NetworkPolicy(Policy):
         for name, value in given.items():
             setattr(self, name, self.released(name) if value is None else check_setting(name, value, self.name))
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
+        self._proposed: tuple | None = None
         """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``...)."""
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
@@ -298,7 +304,27 @@ class _NetworkPolicy(Policy):
         released = {name: self.released(name) for name in READ_OUT}
         if self.fallback and chosen != released:
             grasps = with_fallback(grasps, self._read(maps, jaws, released))
+        self._proposed = (observation, jaws, maps, grasps)
         return grasps.grasps()
+
+    def plan_again(self, observation: Observation, jaws: JawGeometry) -> list[ImageGrasp]:
+        """With ``fallback``: the hand's read-out at each pixel's other angles, every one the angle map
+        separates (:data:`policies.postprocess.EVERY_ANGLE`), less what :meth:`plan` proposed. Asked only
+        when nothing planned converts: a pile whose best angles all put a jaw on a neighbour may have
+        grasps turned the other way, and reading them at every step would multiply the candidates."""
+        from policies.postprocess import EVERY_ANGLE, Candidates
+
+        chosen = {name: self.setting(name, jaws) for name in READ_OUT}
+        if not self.fallback or not self.angle_bins or chosen["angles"] >= EVERY_ANGLE:
+            return []
+        seen, hand, maps, proposed = self._proposed or (None, None, None, Candidates.empty())
+        if seen is not observation or hand != jaws:
+            maps, proposed = self._maps(observation), Candidates.empty()
+        return lacking(proposed, self._read(maps, jaws, chosen | {"angles": float(EVERY_ANGLE)})).grasps()
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._proposed = None  # the last plan's maps, for plan_again in the same step only
+        super().reset(rng)
 
     @abc.abstractmethod
     def _maps(self, observation: Observation) -> tuple:

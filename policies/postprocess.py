@@ -15,6 +15,11 @@ CENTRED_STEP = 1e-9
 """How much less confident each next pixel of a centred read-out reads (10,000 pixels: 1e-5)."""
 MODE_SEPARATION_DEG = 30.0
 """How far apart (degrees) the angles that ``angle_modes`` reads at one pixel lie at least."""
+EVERY_ANGLE = round(360.0 / MODE_SEPARATION_DEG)
+"""Every angle ``angle_modes`` can read at one pixel, as the network policies' ``plan_again`` reads them.
+In the triangle network's known 10-object pile, 20 of 233 steps had no usable grasp, each time five in a
+row in an unchanged pile whose best angles at every confident pixel put a jaw on a neighbour; read at
+every angle, three of those four piles offered grasps that convert."""
 
 
 @dataclass(frozen=True, eq=False)  # arrays

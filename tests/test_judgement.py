@@ -4,6 +4,7 @@ the headline rate counts: every step the robot was asked to grasp."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from types import SimpleNamespace
 from typing import ClassVar
 
@@ -163,6 +164,49 @@ def test_in_household150_a_no_grasp_step_uses_one_of_the_objects_trials(tmp_path
     assert len(result.trials) == 6 and set(result.trials["outcome"]) == {"no_grasp"}
     row = result.summary.iloc[0]
     assert row.steps == 6 and row.success_rate == 0.0 and row.executed == 0
+
+
+class AsksTwice(Policy):
+    """Plans ``first``; asked again, ``again`` (an exception is raised)."""
+
+    name = "asks-twice"
+    inputs = "depth"
+
+    def __init__(self, first, again):
+        self.first, self.again, self.asked = first, again, 0
+
+    def plan(self, observation, jaws, ground_truth=None):
+        return self.first
+
+    def plan_again(self, observation, jaws):
+        self.asked += 1
+        if isinstance(self.again, Exception):
+            raise self.again
+        return self.again
+
+
+@pytest.mark.slow
+def test_a_policy_is_asked_again_only_when_nothing_it_planned_can_be_executed(brick_grasp):
+    usable = brick_grasp.candidate
+    too_wide = replace(usable, width_px=usable.width_px * 20)
+
+    def trial(policy):
+        scene = _brick_and_ball()  # as the oracle saw it
+        camera = OverheadCamera(scene)
+        try:
+            return run_trial(Executor(scene), camera, policy, target=0)
+        finally:
+            camera.close()
+
+    twice = AsksTwice([too_wide], [usable])
+    result = trial(twice)
+    assert twice.asked == 1 and result.outcome == "success" and result.candidate == usable
+    assert result.candidates == 2 and "more than the gripper opens" in result.rejections[0]
+    once = AsksTwice([usable], [too_wide])
+    assert trial(once).candidate == usable and once.asked == 0
+    assert trial(AsksTwice([too_wide], [too_wide])).outcome == "no_grasp"
+    failing = trial(AsksTwice([too_wide], ValueError("no maps")))
+    assert failing.outcome == "policy_error" and "ValueError: no maps" in failing.detail
 
 
 # ------------------------------------------------------------ privileged policies and depth

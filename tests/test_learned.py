@@ -323,6 +323,34 @@ def test_a_hand_whose_read_out_is_calibrated_away_from_the_released_one_falls_ba
         make_policy("affga", weights=str(weights), fallback=2)
 
 
+def test_asked_again_a_network_policy_reads_every_angle_less_what_it_planned(tmp_path, monkeypatch):
+    from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation
+    from policies import postprocess
+
+    modes = []
+
+    def read(*args, angle_modes, **kwargs):
+        modes.append(angle_modes)
+        thetas = (0.0, np.pi, np.pi / 2)[:1 if angle_modes == 1 else 3]
+        return postprocess.Candidates.of([ImageGrasp(1.0, 1.0, t, 10.0, confidence=0.9 - t / 10) for t in thetas])
+
+    monkeypatch.setattr(postprocess, "oar_read", read)
+    observation = Observation(np.zeros((480, 640, 3), np.uint8), np.full((480, 640), 0.8, np.float32),
+                              CameraIntrinsics(), np.eye(4), 0.0)
+    jaws = JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166)
+    policy = make_policy("affga", weights=str(_checkpoint(tmp_path / "affga.pt", "affga")))
+    policy.reset(np.random.default_rng(0))
+    assert [g.theta for g in policy.plan(observation, jaws)] == [0.0]
+    assert [g.theta for g in policy.plan_again(observation, jaws)] == [np.pi, np.pi / 2]  # not 0 again, best first
+    assert modes == [1, postprocess.EVERY_ANGLE]
+    policy.reset(np.random.default_rng(1))  # a new step: the maps are not kept; read again, nothing planned
+    assert [g.theta for g in policy.plan_again(observation, jaws)] == [0.0, np.pi, np.pi / 2]
+    unasked = make_policy("affga", weights=str(tmp_path / "affga.pt"), fallback=0)
+    assert unasked.plan(observation, jaws) and unasked.plan_again(observation, jaws) == []
+    rectangle = make_policy("rectangle", weights=str(_checkpoint(tmp_path / "gg.pt", "rectangle")))
+    assert rectangle.plan_again(observation, jaws) == []  # no angle bins to read again
+
+
 def test_training_and_calibration_measure_each_read_out_without_the_fallback(tmp_path):
     from harness.learning.calibration import Calibration, calibration_specs
     from policies.learned import policy_for_network

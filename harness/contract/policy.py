@@ -77,3 +77,9 @@ class Policy(abc.ABC):
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:
         """Grasp candidates, best first, each with a confidence in [0, 1]."""
+
+    def plan_again(self, observation: Observation, jaws: JawGeometry) -> list[ImageGrasp]:
+        """More candidates for the same ``observation``, asked once in a step and only when none of
+        :meth:`plan`'s could be executed: grasps too many to propose at every step (default: none). The
+        step abstains only when none of these can be executed either."""
+        return []

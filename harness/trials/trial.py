@@ -172,22 +172,39 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         rehearsals = Rehearsals(executor, convert, segmentation, require_target, multiple_counts)
         truth = privileged_truth(executor, clean_depth, observation, target, segmentation, descent_for(convert, eq11),
                                  rehearsals, blocked, failed)
-    start = time.perf_counter()
-    try:
-        with time_limit(timeout_s):
-            candidates = list(policy.plan(observation, jaws, truth))
-    except PolicyTimeout as exc:
-        return TrialResult(POLICY_ERROR, detail=f"PolicyTimeout: {exc}", planning_seconds=time.perf_counter() - start,
-                           observation=observation, rehearsals=_count(rehearsals))
-    except Exception as exc:  # a third-party policy's failure is recorded, never fatal
-        return TrialResult(POLICY_ERROR, detail=f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}",
-                           planning_seconds=time.perf_counter() - start, observation=observation,
+    planning = 0.0
+
+    def proposals(call) -> list[ImageGrasp] | TrialResult:
+        """``call``'s candidates, or the step's ``policy_error``; the time limit covers every call."""
+        nonlocal planning
+        start = time.perf_counter()
+        try:
+            with time_limit(max(timeout_s - planning, 1e-3) if timeout_s > 0 else 0.0):
+                return list(call())
+        except PolicyTimeout as exc:
+            detail = f"PolicyTimeout: {exc}"
+        except Exception as exc:  # a third-party policy's failure is recorded, never fatal
+            detail = f"{type(exc).__name__}: {exc}; {traceback.format_exc(limit=2)}"
+        finally:
+            planning += time.perf_counter() - start
+        return TrialResult(POLICY_ERROR, detail=detail, planning_seconds=planning, observation=observation,
                            rehearsals=_count(rehearsals))
-    planning = time.perf_counter() - start
+
+    candidates = proposals(lambda: policy.plan(observation, jaws, truth))
+    if isinstance(candidates, TrialResult):
+        return candidates
     defer = (shallow_last or policy.defers_shallow_grasps(jaws)) and not policy.needs_ground_truth
     shallow_m = settings.depth_step_m + SHALLOW_SLACK_M if defer else None
     index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11,
                                                  shallow_m=shallow_m)
+    if index is None:  # nothing could be executed: the policy may propose more (Policy.plan_again)
+        more = proposals(lambda: policy.plan_again(observation, jaws))
+        if isinstance(more, TrialResult):
+            return more
+        if more:
+            later, conversion, _ = select_grasp(more, convert, confidence_threshold, screen=eq11, shallow_m=shallow_m)
+            index = None if later is None else len(candidates) + later
+            candidates += more
     if index is None or conversion is None or conversion.grasp is None:
         detail = "the policy proposed nothing" if not candidates else f"none of {len(candidates)} candidates was usable"
         return TrialResult(NO_GRASP, candidates=len(candidates), rejections=rejections, planning_seconds=planning,
