@@ -146,7 +146,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     :meth:`~harness.contract.Policy.defers_shallow_grasps`): an unprivileged policy's candidate whose hand
     would come down at most one depth step below the grasp point's surface is executed only where no
     later candidate goes deeper (:func:`select_grasp`); a privileged policy is told each candidate's
-    descent and orders by it itself."""
+    descent and orders by it itself. Where none of the policy's candidates can be executed, it is asked
+    once more (:meth:`~harness.contract.Policy.plan_again`) before the step abstains."""
     scene = executor.scene
     colour = "rgb" in policy.inputs if rgb is None else rgb
     observation, clean_depth = camera.observe_with_clean_depth(colour, depth_rng)
