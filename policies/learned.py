@@ -248,8 +248,9 @@ class _NetworkPolicy(Policy):
         for name, value in given.items():
             setattr(self, name, self.released(name) if value is None else check_setting(name, value, self.name))
         self.by_hand: dict[str, dict[str, float]] = {name: {} for name in given}
-        self._proposed: tuple | None = None
         """Per-hand values of a setting the card calibrated per hand (``widen_by_hand``, ``blur_by_hand``...)."""
+        self._proposed: tuple | None = None
+        """The last plan's observation, hand, maps and candidates, for :meth:`plan_again` in the same step."""
         if candidates not in ("all", "peaks", "max"):
             raise HarnessError(f"{self.name}: candidates must be all, peaks or max, got {candidates!r}")
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
@@ -323,7 +324,7 @@ class _NetworkPolicy(Policy):
         return lacking(proposed, self._read(maps, jaws, chosen | {"angles": float(EVERY_ANGLE)})).grasps()
 
     def reset(self, rng: np.random.Generator) -> None:
-        self._proposed = None  # the last plan's maps, for plan_again in the same step only
+        self._proposed = None  # a new step: the maps are not kept past it
         super().reset(rng)
 
     @abc.abstractmethod
