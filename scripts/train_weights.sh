@@ -77,10 +77,12 @@ $PY -m harness calibrate --policy triangle --gripper three-finger --option centr
 # "deeper" with its figures in "deeper_calibration". First chosen on single and clutter5 at seed 101 (2026-12-21,
 # at 96e3c41: AFFGA-Net 1 for the parallel jaw, 0 for three fingers; the triangle network 1; GG-CNN 0); chosen
 # again (2026-12-21, at 748943c) on clutter10 as well and at seeds 101 and 102, three times the steps, which the
-# cards carry since: AFFGA-Net 0 for the parallel jaw and 1 for three fingers, the others as before.
+# cards carry since: AFFGA-Net 0 for the parallel jaw and 1 for three fingers, the others as before. The two
+# networks whose angles are bins were measured once more at 2f05fb6, where they read every angle of a step
+# in which nothing planned converts (Policy.plan_again): the same choices, whose figures the cards carry.
 $PY -m harness calibrate --policy triangle --gripper three-finger --option deeper --protocols single clutter5 clutter10 \
-  --seeds 2 --workers 2 --out results/calibrate-triangle-wide3
+  --seeds 2 --workers 2 --out results/calibrate-triangle-wide4
 $PY -m harness calibrate --policy rectangle --gripper parallel --option deeper --protocols single clutter5 clutter10 \
   --seeds 2 --workers 2 --out results/calibrate-rectangle-wide3
 $PY -m harness calibrate --policy affga --gripper all --per-hand --option deeper --protocols single clutter5 clutter10 \
-  --seeds 2 --workers 2 --out results/calibrate-affga-wide3
+  --seeds 2 --workers 2 --out results/calibrate-affga-wide4
