@@ -138,6 +138,14 @@ def test_the_vectorised_eq11_screen_refuses_exactly_what_eq11_refuses():
                for c, p in zip(conversions, past_eq11, strict=True) if p]
     assert sum(c.ok for c in conversions) > 50 and refused_by_eq11.sum() > 500
     assert min(margins) < 0.0065  # some pass eq. 11 by little more than its 5 mm
+    # Told the hand, it also reads the opening and a few samples of each jaw's footprint, as given or not
+    sized = [replace(g, jaw_sizes_px=(4.0, 30.0)) if k % 2 else g for k, g in enumerate(grasps)]
+    with_jaws = eq11_screen(sized, observation, floor_z=0.0, jaws=JAWS)
+    converted = np.array([image_to_world(g, observation, JAWS, floor_z=0.0).ok for g in sized])
+    blocked = np.array([image_to_world(g, observation, JAWS, floor_z=0.0).reason.startswith(after_eq11[0])
+                        for g in sized])
+    assert not (converted & ~with_jaws).any() and not (with_jaws & ~screen).any()
+    assert (blocked & ~with_jaws).sum() > 0.5 * blocked.sum()  # most blocked footprints never convert one by one
 
 
 @pytest.mark.parametrize("seed", range(6))

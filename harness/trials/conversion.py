@@ -182,12 +182,15 @@ PART_LEVEL_STEP_M = 0.006
 
 
 def eq11_screen(grasps: list[ImageGrasp], observation: Observation, floor_z: float,
-                settings: ConversionSettings = ConversionSettings(), heights: np.ndarray | None = None) -> np.ndarray:
+                settings: ConversionSettings = ConversionSettings(), heights: np.ndarray | None = None,
+                jaws: JawGeometry | None = None) -> np.ndarray:
     """Eq. 11 for many candidates at once: False where :func:`image_to_world` is sure to refuse.
 
     The same quantities (the median depth around the grasp point, the surface under each jaw's
     centre), vectorised, with 1e-9 m of slack so that rounding never refuses a grasp that the
-    one-by-one check would pass. True says only that the footprints and descent are still to check.
+    one-by-one check would pass. With ``jaws``, also the hand's opening and a few of the samples each
+    jaw's footprint reads (:func:`_footprints_clear`): nine in ten of a pile's candidates that pass eq. 11
+    have a footprint blocked at the grasp point's height. True says only that the rest is still to check.
     """
     if not grasps:
         return np.zeros(0, bool)
@@ -218,7 +221,73 @@ def eq11_screen(grasps: list[ImageGrasp], observation: Observation, floor_z: flo
         inside = (ju >= 0) & (ju < intrinsics.width) & (jv >= 0) & (jv < intrinsics.height)
         jaw = heights[np.where(inside, jv, 0).astype(int), np.where(inside, ju, 0).astype(int)] - floor_z
         possible &= inside & (d_xy - jaw >= settings.jaw_clearance_m - 1e-9)
+    if jaws is not None:
+        kept = np.flatnonzero(possible)
+        sizes = [grasps[i].jaw_sizes_px for i in kept.tolist()]
+        possible[kept] = _footprints_clear(observation, heights, jaws, floor_z, settings, u[kept], v[kept],
+                                           theta[kept], width[kept], point_depth[kept], point_z[kept], sizes)
     return possible
+
+
+FOOTPRINT_SCREEN_SAMPLES = 5
+"""How many of a footprint's samples along each of its sides the screen reads (the ends and between)."""
+
+
+def _footprints_clear(observation: Observation, heights: np.ndarray, jaws: JawGeometry, floor_z: float,
+                      settings: ConversionSettings, u: np.ndarray, v: np.ndarray, theta: np.ndarray,
+                      width_px: np.ndarray, depth: np.ndarray, point_z: np.ndarray,
+                      sizes: list[tuple[float, float] | None]) -> np.ndarray:
+    """False where :func:`image_to_world` refuses for the opening, or where a subset of the samples each
+    jaw's footprint reads (the same points, :func:`_footprint_top`) already stands too high for the hand
+    at the grasp point's height: what a subset sees, the whole footprint sees."""
+    intrinsics, pose = observation.intrinsics, observation.camera_pose
+    cos = np.fromiter(map(math.cos, theta.tolist()), float, len(theta))  # math's, as image_to_world's
+    sin = np.fromiter(map(math.sin, theta.tolist()), float, len(theta))
+    half = width_px / 2
+    jaw1, jaw2 = (np.stack([u + half * cos, v + half * -sin], 1), np.stack([u - half * cos, v - half * -sin], 1))
+
+    def world_xy(pixels: np.ndarray) -> np.ndarray:
+        camera = np.stack([(pixels[:, 0] - intrinsics.cx) * depth / intrinsics.fx,
+                           (pixels[:, 1] - intrinsics.cy) * depth / intrinsics.fy, depth], 1)
+        return (camera @ pose[:3, :3].T + pose[:3, 3])[:, :2]
+
+    width = np.linalg.norm(world_xy(jaw1) - world_xy(jaw2), axis=1)
+    clear = width <= jaws.max_opening + 1e-9
+    metres_per_px = depth / intrinsics.fx
+    thickness_px = jaws.jaw_thickness / metres_per_px
+    opening = np.minimum(width + jaws.opening_margin, jaws.max_opening)
+    outward = (opening - width) / 2 / metres_per_px + thickness_px / 2
+    axis = np.stack([cos, -sin], 1)
+    given = np.array([size if size is not None else (np.nan, np.nan) for size in sizes], float).reshape(-1, 2)
+    tcp_z = np.maximum(point_z, floor_z + jaws.reach_below_tcp + settings.floor_margin_m)
+    limit = tcp_z - jaws.reach_below_tcp - settings.floor_margin_m + 1e-4 + 1e-9  # as image_to_world's free()
+    rows_n, cols_n = heights.shape
+    for centres, across_px in ((jaw1 + axis * outward[:, None], np.where(np.isnan(given[:, 0]), jaws.d1 / metres_per_px,
+                                                                          given[:, 0])),
+                               (jaw2 - axis * outward[:, None], np.where(np.isnan(given[:, 1]), jaws.d2 / metres_per_px,
+                                                                          given[:, 1]))):
+        counts = np.stack([np.maximum(2, thickness_px.astype(int) + 1), np.maximum(2, across_px.astype(int) + 1)], 1)
+        for n_along, n_across in np.unique(counts[clear], axis=0).tolist():
+            group = np.flatnonzero(clear & (counts[:, 0] == n_along) & (counts[:, 1] == n_across))
+            along = _unit_samples(n_along)[_spread(n_along)][None, :, None] * thickness_px[group, None, None]
+            across = _unit_samples(n_across)[_spread(n_across)][None, None, :] * across_px[group, None, None]
+            a = axis[group]
+            cols = (centres[group, 0, None, None] + along * a[:, 0, None, None]) + across * -a[:, 1, None, None]
+            rows = (centres[group, 1, None, None] + along * a[:, 1, None, None]) + across * a[:, 0, None, None]
+            inside = ((cols >= 0) & (cols <= cols_n - 1) & (rows >= 0) & (rows <= rows_n - 1)).all(axis=(1, 2))
+            seen = heights[np.clip(np.round(rows), 0, rows_n - 1).astype(int), np.clip(np.round(cols), 0, cols_n - 1)
+                           .astype(int)]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN samples: the full footprint decides
+                top = np.nanmax(seen, axis=(1, 2))
+            clear[group] = inside & ~(top > limit[group])
+    return clear
+
+
+@functools.lru_cache(maxsize=256)
+def _spread(count: int) -> np.ndarray:
+    """Indices of :data:`FOOTPRINT_SCREEN_SAMPLES` of ``count`` samples, the first and last among them."""
+    return np.unique(np.linspace(0, count - 1, min(count, FOOTPRINT_SCREEN_SAMPLES)).round().astype(int))
 
 
 def image_to_world(
@@ -289,9 +358,8 @@ def image_to_world(
     tops = [_footprint_top(observation, heights, jaw1_px + axis * outward, axis, thickness_px, d1_px),
             _footprint_top(observation, heights, jaw2_px - axis * outward, axis, thickness_px, d2_px)]
     record["footprint_top_1"], record["footprint_top_2"] = tops[0] - floor_z, tops[1] - floor_z
-    pads_tcp = _pads_lowest_tcp(jaws.pads, opening, observation, heights, centre[:2], yaw, float(point[2]))
-    record["pads_lowest_tcp"] = pads_tcp - floor_z
     lowest = floor_z + jaws.reach_below_tcp + settings.floor_margin_m
+    pads_tcp = -math.inf  # until the footprints are free: the commonest refusal, and the pads cost the most
 
     def free(tcp_z: float) -> bool:
         # 0.1 mm of slack: the floor's own depth pixels are the footprint's top in free space.
@@ -300,8 +368,13 @@ def image_to_world(
 
     # Start at the grasp point's surface (or as low as the floor lets the pads go) and step down.
     tcp_z = max(float(point[2]), lowest)
+    blocked = "a jaw's footprint or pad is blocked at the grasp point's height"
     if not free(tcp_z):
-        return Conversion(None, "a jaw's footprint or pad is blocked at the grasp point's height", record)
+        return Conversion(None, blocked, record)
+    pads_tcp = _pads_lowest_tcp(jaws.pads, opening, observation, heights, centre[:2], yaw, float(point[2]))
+    record["pads_lowest_tcp"] = pads_tcp - floor_z
+    if not free(tcp_z):
+        return Conversion(None, blocked, record)
     steps = int(settings.max_descent_m / settings.depth_step_m + 1e-9)
     for _ in range(steps):
         if (tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9

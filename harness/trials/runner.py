@@ -324,7 +324,7 @@ class SetRunner:
         credited = verdict.credited
         success = credited is not None
         detail = "; ".join(text for text in (result.detail, "" if success or not result.rejections
-                                             else "refused first: " + "; ".join(result.rejections[:2])) if text)[:300]
+                                             else "refused first: " + "; ".join(result.rejections)) if text)[:300]
         if verdict.notes:  # after the cut, so that a placement's note is never lost
             detail = "; ".join(text for text in (detail, *verdict.notes) if text)
         return {

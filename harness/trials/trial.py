@@ -98,6 +98,9 @@ SHALLOW_SLACK_M = 5e-4
 """A shallow grasp comes down at most one depth step (:class:`ConversionSettings`), give or take this."""
 SCREEN_BATCHES = (64, 4)
 """The first screened batch, and the factor each next one grows by."""
+EXPLAINED_REFUSALS = 2
+"""How many of a step's first refusals are explained exactly (its row names them) before the rest are
+screened: each is a full conversion."""
 
 
 def _screen_batch(screened: int) -> int:
@@ -135,7 +138,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
               hold_seconds: float = 0.0, timeout_s: float = 0.0, rgb: bool | None = None,
               require_target: bool = True, depth_rng: np.random.Generator | None = None,
               blocked: Sequence[ImageGrasp] = (), failed: Sequence[FailedGrasp] = (),
-              multiple_counts: bool = False, shallow_last: bool = False) -> TrialResult:
+              multiple_counts: bool = False, shallow_last: bool = False,
+              reasons: int = EXPLAINED_REFUSALS) -> TrialResult:
     """``rgb``: render colour (None: only if the policy's inputs include it; depth-only policies then
     see a black image and the attempt skips a render). ``depth_rng`` draws the depth noise of this
     step, if the camera has a noise model. ``target`` (an object index) is what an oracle is told to
@@ -147,7 +151,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     would come down at most one depth step below the grasp point's surface is executed only where no
     later candidate goes deeper (:func:`select_grasp`); a privileged policy is told each candidate's
     descent and orders by it itself. Where none of the policy's candidates can be executed, it is asked
-    once more (:meth:`~harness.contract.Policy.plan_again`) before the step abstains."""
+    once more (:meth:`~harness.contract.Policy.plan_again`) before the step abstains. ``reasons``: how
+    many of the first refusals are explained (:func:`select_grasp`)."""
     scene = executor.scene
     colour = "rgb" in policy.inputs if rgb is None else rgb
     observation, clean_depth = camera.observe_with_clean_depth(colour, depth_rng)
@@ -164,7 +169,7 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
         return image_to_world(candidate, perceived, jaws, scene.arena.floor_z, settings, heights)
 
     def eq11(candidates: Sequence[ImageGrasp]) -> np.ndarray:
-        return eq11_screen(list(candidates), perceived, scene.arena.floor_z, settings, heights)
+        return eq11_screen(list(candidates), perceived, scene.arena.floor_z, settings, heights, jaws)
 
     segmentation: np.ndarray | None = None
     truth, rehearsals = None, None
@@ -197,13 +202,14 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     defer = (shallow_last or policy.defers_shallow_grasps(jaws)) and not policy.needs_ground_truth
     shallow_m = settings.depth_step_m + SHALLOW_SLACK_M if defer else None
     index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11,
-                                                 shallow_m=shallow_m)
+                                                 reasons=reasons, shallow_m=shallow_m)
     if index is None:  # nothing could be executed: the policy may propose more (Policy.plan_again)
         more = proposals(lambda: policy.plan_again(observation, jaws))
         if isinstance(more, TrialResult):
             return more
         if more:
-            later, conversion, _ = select_grasp(more, convert, confidence_threshold, screen=eq11, shallow_m=shallow_m)
+            later, conversion, _ = select_grasp(more, convert, confidence_threshold, screen=eq11, reasons=0,
+                                                shallow_m=shallow_m)
             index = None if later is None else len(candidates) + later
             candidates += more
     if index is None or conversion is None or conversion.grasp is None:
@@ -264,7 +270,7 @@ def grasp_once(set_name: str, object_name: str, policy: Policy, gripper_name: st
         assert world.executor is not None  # a world built with a gripper has one
         world.executor.on_tick = recorder
         try:
-            result = run_trial(world.executor, camera, policy, target=0, hold_seconds=hold_seconds)
+            result = run_trial(world.executor, camera, policy, target=0, hold_seconds=hold_seconds, reasons=10)
         finally:
             if recorder is not None:
                 recorder.finish()
