@@ -259,13 +259,12 @@ def _footprints_clear(observation: Observation, heights: np.ndarray, jaws: JawGe
     outward = (opening - width) / 2 / metres_per_px + thickness_px / 2
     axis = np.stack([cos, -sin], 1)
     given = np.array([size if size is not None else (np.nan, np.nan) for size in sizes], float).reshape(-1, 2)
+    jaw_px = np.where(np.isnan(given), np.array([jaws.d1, jaws.d2]) / metres_per_px[:, None], given)
     tcp_z = np.maximum(point_z, floor_z + jaws.reach_below_tcp + settings.floor_margin_m)
     limit = tcp_z - jaws.reach_below_tcp - settings.floor_margin_m + 1e-4 + 1e-9  # as image_to_world's free()
     rows_n, cols_n = heights.shape
-    for centres, across_px in ((jaw1 + axis * outward[:, None], np.where(np.isnan(given[:, 0]), jaws.d1 / metres_per_px,
-                                                                          given[:, 0])),
-                               (jaw2 - axis * outward[:, None], np.where(np.isnan(given[:, 1]), jaws.d2 / metres_per_px,
-                                                                          given[:, 1]))):
+    for centres, across_px in ((jaw1 + axis * outward[:, None], jaw_px[:, 0]), (jaw2 - axis * outward[:, None],
+                                                                                jaw_px[:, 1])):
         counts = np.stack([np.maximum(2, thickness_px.astype(int) + 1), np.maximum(2, across_px.astype(int) + 1)], 1)
         for n_along, n_across in np.unique(counts[clear], axis=0).tolist():
             group = np.flatnonzero(clear & (counts[:, 0] == n_along) & (counts[:, 1] == n_across))
