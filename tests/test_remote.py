@@ -8,6 +8,7 @@ import os
 import subprocess
 import threading
 import time
+import urllib.request
 import venv
 from http.server import BaseHTTPRequestHandler, HTTPServer
 from pathlib import Path
@@ -16,8 +17,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from harness.contract import CameraIntrinsics, JawGeometry, Observation, PolicyError
-from harness.contract.wire import decode_request, encode_request
+from harness.contract import CameraIntrinsics, ImageGrasp, JawGeometry, Observation, Policy, PolicyError
+from harness.contract.wire import decode_answer, decode_request, encode_request
 from harness.serving import make_server
 from policies.baselines import HeuristicPolicy
 from policies.remote import RemotePolicy
@@ -58,6 +59,7 @@ def _faulty(behaviour: str) -> HTTPServer:
             bodies = {"malformed": b"{not json", "no list": b'{"candidates": 3}',
                       "unknown kind": json.dumps({"candidates": [{"representation": "ellipse", "x": 1}]}).encode(),
                       "missing field": json.dumps({"candidates": [{"representation": "oar", "x": 1.0}]}).encode(),
+                      "bad flag": json.dumps({"candidates": [], "plans_again": "yes"}).encode(),
                       "out of range": json.dumps({"candidates": [
                           {"u": math.nan, "v": 3.0, "theta": 0.0, "width_px": 20.0, "confidence": 0.9},
                           {"u": 5000.0, "v": -20.0, "theta": 0.0, "width_px": 20.0, "confidence": 0.9}]}).encode()}
@@ -122,7 +124,8 @@ def test_every_representation_arrives_as_its_image_grasp():
 
 @pytest.mark.parametrize(("behaviour", "message"), [
     ("malformed", "not JSON"), ("no list", 'no list "candidates"'), ("unknown kind", "unknown representation"),
-    ("missing field", "field 'y' is missing"), ("slow", "did not answer within 0.5 s"),
+    ("missing field", "field 'y' is missing"), ("bad flag", "'plans_again' is 'yes', not true or false"),
+    ("slow", "did not answer within 0.5 s"),
     ("drop", "dropped the connection mid-reply"), ("error", "answered 500: CUDA out of memory"),
 ])
 def test_a_fault_on_the_wire_is_a_policy_error_that_says_what_happened(behaviour, message):
@@ -151,6 +154,58 @@ def test_a_served_policy_plans_what_it_plans_in_process():
     assert remote == HeuristicPolicy(min_pixels=5).plan(observation, JAWS)
 
 
+class _AskedAgain(Policy):
+    """One candidate planned and one more when asked again, deferring shallow grasps for the parallel jaw
+    only; it notes whether it was asked again about the very observation it planned from."""
+
+    name = "asked-again"
+
+    def __init__(self) -> None:
+        self.planned: Observation | None = None
+        self.asked_about_the_planned: list[bool] = []
+
+    def plan(self, observation, jaws, ground_truth=None):
+        self.planned = observation
+        return [ImageGrasp(10.0, 12.0, 0.5, 20.0, None, 0.9)]
+
+    def plan_again(self, observation, jaws):
+        self.asked_about_the_planned.append(observation is self.planned)
+        return [ImageGrasp(30.0, 20.0, 2.0, 25.0, (4.0, 6.0), 0.7)]
+
+    def defers_shallow_grasps(self, jaws):
+        return jaws.hand == "parallel"
+
+
+def test_a_served_policy_is_asked_again_and_defers_as_it_does_in_process():
+    served, local, observation = _AskedAgain(), _AskedAgain(), _observation()
+    three_finger = JawGeometry(d1=0.02, d2=0.08, jaw_thickness=0.02, max_opening=0.1, reach_below_tcp=0.02,
+                               hand="three-finger")
+    with _Serving(make_server(served, port=0)) as serving:
+        remote = RemotePolicy(serving.url)
+        for jaws in (JAWS, three_finger):
+            assert remote.plan(observation, jaws) == local.plan(observation, jaws)
+            assert remote.defers_shallow_grasps(jaws) == local.defers_shallow_grasps(jaws)
+            assert remote.plan_again(observation, jaws) == local.plan_again(observation, jaws)
+        assert served.asked_about_the_planned == [True, True]
+        remote.plan(observation, JAWS)
+        remote.plan_again(_observation(), JAWS)  # equal arrays, but another step's: decoded anew
+        assert served.asked_about_the_planned[-1] is False
+        remote.reset(np.random.default_rng(1))
+        assert not remote.defers_shallow_grasps(JAWS) and remote.plan_again(observation, JAWS) == []
+
+
+def test_a_server_that_does_not_offer_plan_again_is_never_asked():
+    with _Serving(_faulty("out of range")) as serving:  # it answers every POST with two candidates
+        remote = RemotePolicy(serving.url)
+        assert len(remote.plan(_observation(), JAWS)) == 2
+        assert remote.plan_again(_observation(), JAWS) == [] and not remote.defers_shallow_grasps(JAWS)
+    with _Serving(make_server(HeuristicPolicy(min_pixels=5), port=0)) as serving:  # a policy without plan_again
+        request = urllib.request.Request(f"{serving.url}/plan", data=encode_request(_observation(), JAWS, 0),
+                                         method="POST")
+        with urllib.request.urlopen(request) as response:
+            assert decode_answer(response.read()).plans_again is False
+
+
 def test_a_privileged_policy_is_not_served():
     from policies.oracle import OraclePolicy
 
@@ -158,11 +213,12 @@ def test_a_privileged_policy_is_not_served():
         make_server(OraclePolicy(), port=0)
 
 
-def _smoke(policy: str, out: Path, options=(), on_row=None) -> pd.DataFrame:
+def _smoke(policy: str, out: Path, options=(), on_row=None, protocol_name: str = "smoke",
+           attempts: int = 6) -> pd.DataFrame:
     from harness.trials import protocols
     from harness.trials.runner import TIMING_COLUMNS, SetSpec, run_set
 
-    protocol = protocols.load("smoke", {"max_attempts": "6"})
+    protocol = protocols.load(protocol_name, {"max_attempts": str(attempts)})
     spec = SetSpec(protocol, policy, "three-finger", "known", 0, run_id="remote", policy_options=tuple(options))
     (out / "sets").mkdir(parents=True)
     path = run_set(spec, out, on_row=on_row)
@@ -174,6 +230,18 @@ def test_a_remote_heuristic_writes_the_rows_of_the_heuristic_in_process(tmp_path
     local = _smoke("heuristic", tmp_path / "local")
     with _Serving(make_server(HeuristicPolicy(), port=0)) as serving:
         remote = _smoke("remote", tmp_path / "remote", [("url", serving.url)])
+    pd.testing.assert_frame_equal(remote.drop(columns=["set_id"]), local.drop(columns=["set_id"]))
+
+
+@pytest.mark.slow
+def test_a_served_network_writes_the_rows_of_the_network_in_process(tmp_path):
+    """AFFGA-Net with three fingers defers shallow grasps (its card's ``deeper``): in this pile it does at the
+    first step, so the served network matches only if the answer carries that."""
+    from policies.registry import make_policy
+
+    local = _smoke("affga", tmp_path / "local", protocol_name="clutter10", attempts=3)
+    with _Serving(make_server(make_policy("affga"), port=0)) as serving:
+        remote = _smoke("remote", tmp_path / "remote", [("url", serving.url)], protocol_name="clutter10", attempts=3)
     pd.testing.assert_frame_equal(remote.drop(columns=["set_id"]), local.drop(columns=["set_id"]))
 
 
