@@ -17,7 +17,8 @@ import csv
 import sys
 from pathlib import Path
 
-from attempt_cost import pin_to_one_core, use_tree
+from attempt_cost import pin_to_one_core
+from own_checkout import use_tree
 
 
 def single_attempts(seeds: int, grippers: list[str], policy: str = "oracle") -> list[dict]:

@@ -20,20 +20,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from own_checkout import use_tree
+
 WORKLOADS = {
     "single": ("single", {"max_attempts": "{n}"}),
     "clutter10": ("clutter10", {"max_attempts": "{n}"}),
     "pile5": ("pile5", {"rounds": "10", "max_attempts": "{n}"}),
 }
 """Workload name -> (protocol, overrides); pile5 is the 10-round pile that VGN's figures were measured on."""
-
-
-def use_tree(tree: Path) -> None:
-    """Import ``harness`` and ``policies`` from another checkout: first on the path, and an editable
-    install's import hook (which would otherwise win over the path) set aside."""
-    sys.meta_path[:] = [f for f in sys.meta_path if "__editable__" not in getattr(f, "__module__", "")
-                        and "__editable__" not in getattr(f, "__name__", "")]
-    sys.path.insert(0, str(tree.resolve()))
 
 
 def pin_to_one_core() -> None:

@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import own_checkout  # noqa: F401  (first: this checkout's harness)
 import pandas as pd
 
 from harness.trials.conversion import _median_depth, _world_point

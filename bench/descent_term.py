@@ -24,6 +24,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import own_checkout  # noqa: F401  (first: this checkout's harness)
 from oracle_study import any_success, held_out_scores, offline_choice, study_lines
 
 from policies.oracle import SHALLOW_BELOW_M

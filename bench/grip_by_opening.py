@@ -16,6 +16,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
+import own_checkout  # noqa: F401  (first: this checkout's harness)
 import pandas as pd
 
 from harness.sim import assets

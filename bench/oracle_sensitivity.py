@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+import own_checkout  # noqa: F401  (first: this checkout's harness)
 import pandas as pd
 
 from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation

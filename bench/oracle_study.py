@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+import own_checkout  # noqa: F401  (first: this checkout's harness)
 
 from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation
 from harness.files import atomic_write

@@ -18,6 +18,7 @@ import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
 from attempt_cost import pin_to_one_core
 
 TIMED = (

@@ -20,7 +20,8 @@ import sys
 import time
 from pathlib import Path
 
-from attempt_cost import pin_to_one_core, use_tree
+from attempt_cost import pin_to_one_core
+from own_checkout import use_tree
 
 CASES = (("affga", "parallel"), ("affga", "three-finger"), ("triangle", "three-finger"), ("rectangle", "parallel"))
 """(policy, hand) as the tables report them."""
