@@ -116,3 +116,29 @@ def test_the_clean_depth_is_the_observed_render_before_its_noise(lone_ball):
     np.testing.assert_array_equal(clean, observation.depth)
     np.testing.assert_array_equal(seen.depth, DepthNoise().apply(clean, np.random.default_rng(7)))
     assert not np.array_equal(seen.depth, clean)
+
+
+@pytest.mark.slow
+def test_the_segmentation_is_the_renderers_own_mapped_to_objects():
+    """The camera reads segmentation colours itself; MuJoCo's segmentation mode, mapped from geoms to
+    objects, gives the same image (the bin, the floor and the gripper -1), and the scene's render flags
+    are left as they were."""
+    import mujoco
+
+    from harness.sim.world import build_world
+
+    rng = np.random.default_rng(3)
+    with build_world(sample_objects("known", 10, rng), "three-finger", rng=rng) as world:
+        camera = world.camera
+        flags = camera.renderer.scene.flags.copy()
+        ours = camera.segmentation()
+        renderer = camera.renderer
+        renderer.update_scene(world.scene.data, camera=camera.camera_id)
+        renderer.enable_segmentation_rendering()
+        ids = renderer.render()
+        renderer.disable_segmentation_rendering()
+        is_geom = (ids[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids[..., 0] >= 0)
+        theirs = np.where(is_geom, world.scene.geom_object[np.maximum(ids[..., 0], 0)], -1)
+        np.testing.assert_array_equal(ours, theirs)
+        assert set(np.unique(ours)) == {-1, *range(10)}
+        np.testing.assert_array_equal(camera.renderer.scene.flags, flags)

@@ -14,6 +14,9 @@ from harness.sim.scene import CAMERA_NAME, Scene
 
 # MuJoCo cameras look along their -z axis with +y up; OpenCV cameras look along +z with +y down.
 _OPENCV_FROM_MUJOCO_CAMERA = np.diag([1.0, -1.0, -1.0])
+_ID_COLOURS = [int(mujoco.mjtRndFlag.mjRND_SEGMENT), int(mujoco.mjtRndFlag.mjRND_IDCOLOR)]
+"""The scene's render flags that paint each visible geom in its segmentation id (its scene index + 1)."""
+_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 
 
 @dataclass(frozen=True)
@@ -85,8 +88,8 @@ class OverheadCamera:
         self.noise = noise
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.camera_id = scene.model.camera(CAMERA_NAME).id
-        self._object_of_geom = np.append(scene.geom_object, -1).astype(np.int32)
-        """Each geom's object (-1: none), and a last entry -1 for segmentation pixels that are not geoms."""
+        self._object_of_geom = scene.geom_object.astype(np.int32)
+        """Each geom's object (-1: none)."""
         self.render_seconds = 0.0
         """Wall seconds spent rendering (for the speed benchmark)."""
         self.noise_seconds = 0.0
@@ -104,18 +107,21 @@ class OverheadCamera:
         transform[:3, 3] = data.cam_xpos[self.camera_id]
         return transform
 
-    def _render(self, depth: bool = False, segmentation: bool = False) -> np.ndarray:
+    def _render(self, depth: bool = False, ids: bool = False) -> np.ndarray:
+        """One frame: colour, depth (``depth``), or each pixel's segmentation id as a colour (``ids``)."""
         start = time.perf_counter()
         self.renderer.update_scene(self.scene.data, camera=self.camera_id)
+        flags = self.renderer.scene.flags
+        before = flags[_ID_COLOURS].copy()
         if depth:
             self.renderer.enable_depth_rendering()
-        if segmentation:
-            self.renderer.enable_segmentation_rendering()
+        if ids:
+            flags[_ID_COLOURS] = 1
         try:
             return self.renderer.render()
         finally:
             self.renderer.disable_depth_rendering()
-            self.renderer.disable_segmentation_rendering()
+            flags[_ID_COLOURS] = before
             self.render_seconds += time.perf_counter() - start
 
     def rgb(self) -> np.ndarray:
@@ -153,11 +159,21 @@ class OverheadCamera:
         return Observation(colour, self._sensed(clean, rng), self.intrinsics, self.pose(), self.scene.time), clean
 
     def segmentation(self) -> np.ndarray:
-        """(H, W) object index per pixel, -1 for everything that is not an object (ground truth only)."""
-        ids = self._render(segmentation=True)
-        geom_ids, types = ids[..., 0], ids[..., 1]
-        is_geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)
-        return self._object_of_geom[np.where(is_geom, geom_ids, -1)]
+        """(H, W) object index per pixel, -1 for everything that is not an object (ground truth only).
+
+        Rendered in segmentation colours and read through one table from a pixel's id to its object. The
+        renderer's own segmentation mode builds an (H, W, 2) image of ids and types first, which cost as
+        much again as the render (the same result, tested)."""
+        colours = self._render(ids=True)
+        scene = self.renderer.scene
+        object_of_id = np.full(scene.ngeom + 1, -1, np.int32)
+        for geom in scene.geoms[:scene.ngeom]:
+            if geom.segid >= 0 and geom.objtype == _GEOM and geom.objid >= 0:
+                object_of_id[geom.segid + 1] = self._object_of_geom[geom.objid]
+        ids = colours[..., 0].astype(np.int32)
+        ids |= colours[..., 1].astype(np.int32) << 8
+        ids |= colours[..., 2].astype(np.int32) << 16
+        return object_of_id[ids]
 
     def close(self) -> None:
         self.renderer.close()
