@@ -39,11 +39,11 @@ def _build_one(spec: assets.ObjectSpec, ship: bool) -> tuple[str, bool, int]:
 
 def _build(specs: list[assets.ObjectSpec], ship: bool, jobs: int) -> tuple[int, dict[str, str]]:
     """Build specs in ``jobs`` processes; return how many were decomposed and which failed why."""
-    from tqdm import tqdm
+    from harness.progress import progress_bar
 
     failures: dict[str, str] = {}
     decomposed = 0
-    with tqdm(total=len(specs), desc="objects", unit="obj") as bar:
+    with progress_bar(total=len(specs), desc="objects", unit="obj") as bar:
 
         def record(name: str, outcome: Callable[[], tuple[str, bool, int]]) -> None:
             nonlocal decomposed

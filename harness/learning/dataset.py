@@ -218,7 +218,7 @@ def _generate_chunk(spec: DatasetSpec, root: str, indices: list[int],
 def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "",
              settings: LabelSettings = LabelSettings()) -> dict:
     """Generate the scenes not yet on disk; return the manifest."""
-    from tqdm import tqdm
+    from harness.progress import progress_bar
 
     _check_spec(spec)
     root = Path(root)
@@ -248,7 +248,7 @@ def generate(spec: DatasetSpec, root: Path, workers: int = 1, command: str = "",
     failures = {}
     rehearsals: Counter = Counter(previous.get("rehearsals", {}))
     chunks = [todo[i:i + 10] for i in range(0, len(todo), 10)]
-    with tqdm(total=len(todo), desc="scenes", unit="scene") as bar:
+    with progress_bar(total=len(todo), desc="scenes", unit="scene") as bar:
         def record(results):
             for index, outcomes, error in results:
                 if error:

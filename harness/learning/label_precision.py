@@ -27,17 +27,17 @@ def measure(set_name: str, scenes: int, per_scene: int, gripper_name: str = "thr
     """``execute_with``: the hand the labels are executed with, when not the one they were made and
     verified with (``gripper_name``); ``verify_also``: further hands each label must also pass with."""
     import pandas as pd
-    from tqdm import tqdm
 
     from harness.contract import ImageGrasp, SceneError, surface_heights
     from harness.learning.labelling import label_observation
+    from harness.progress import progress_bar
     from harness.sim.scene import sample_specs
     from harness.sim.world import build_world, twin_world
     from harness.trials.conversion import image_to_world
 
     known = {s.name for s in assets.load_object_set("known").objects}
     rows = []
-    for index in tqdm(range(scenes), desc="label precision", unit="scene"):
+    for index in progress_bar(range(scenes), desc="label precision", unit="scene"):
         rng = seeding.stream(seeding.TRAINING, seed, index)
         count = int(rng.integers(1, 11))
         world = build_world(sample_specs(set_name, count, rng), gripper_name)

@@ -307,9 +307,9 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     """Train, validate every epoch, keep the best; return the card of the best epoch."""
     import torch
     from torch.utils.data import DataLoader, Dataset
-    from tqdm import tqdm
 
     from harness.learning.dataset import check_training_data, scene_files, stored_jaws
+    from harness.progress import progress_bar
     from policies.learned import build_network
 
     manifest = check_training_data(Path(data))
@@ -364,7 +364,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         network.train()
         totals: dict[str, float] = {}
         began, batches = time.perf_counter(), 0
-        bar = tqdm(loader, desc=f"{recipe.network} epoch {epoch + 1}/{recipe.epochs}", unit="batch",
+        bar = progress_bar(loader, desc=f"{recipe.network} epoch {epoch + 1}/{recipe.epochs}", unit="batch",
                    disable=not progress)
         for inputs, target in bar:
             inputs = inputs.to(device, memory_format=torch.channels_last)

@@ -118,7 +118,7 @@ def _check_resume(out: Path, manifest: dict) -> None:
 
 def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str = "local", resume: bool = False,
                  show_progress: bool = True, snapshots: str = "none") -> CampaignResult:
-    from tqdm import tqdm
+    from harness.progress import progress_bar
 
     if not specs:
         raise HarnessError("nothing to run: no sets")
@@ -151,15 +151,15 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
     results.write_manifest(out, manifest)
 
     total = sum(expected_attempts(s) for s in specs)
-    bar = tqdm(total=total, unit="attempt", desc=f"{len(specs)} set(s)", disable=not show_progress)
+    bar = progress_bar(total=total, unit="attempt", desc=f"{len(specs)} set(s)", disable=not show_progress)
 
     def refresh() -> None:
         rows, counted, successes = _count_rows(out, set_ids)
         bar.total = estimated_total(specs, rows, successes, total)
         bar.n = rows
         bar.set_postfix_str(f"headline {100 * successes / counted:.1f}% ({successes} of {counted} counted steps)"
-                            if counted else "")
-        bar.refresh()
+                            if counted else "", refresh=False)
+        bar.update(0)  # redrawn when the bar's interval has passed (a log's is long: harness.progress)
 
     refresh()
     threads = max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None

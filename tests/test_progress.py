@@ -1,0 +1,39 @@
+"""Progress bars: redrawn in place on a terminal, seldom in a log."""
+
+from __future__ import annotations
+
+import io
+import sys
+import time
+
+from harness.progress import LOG_EVERY_S, progress_bar
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_bar_in_a_log_refreshes_every_interval_and_on_a_terminal_as_tqdm_does(monkeypatch):
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    with progress_bar(total=3) as bar:
+        assert bar.mininterval == LOG_EVERY_S
+    monkeypatch.setattr(sys, "stderr", _Terminal())
+    with progress_bar(total=3) as bar:
+        assert bar.mininterval < 1
+    with progress_bar(total=3, mininterval=2.0) as bar:
+        assert bar.mininterval == 2.0
+
+
+def _redraws(stream: io.StringIO, monkeypatch) -> int:
+    """Redraws of a bar over 20 steps 20 ms apart, written where standard error is ``stream``."""
+    monkeypatch.setattr(sys, "stderr", stream)
+    with progress_bar(range(20), file=stream, miniters=1) as steps:
+        for _ in steps:
+            time.sleep(0.02)
+    assert "20/20" in stream.getvalue()
+    return stream.getvalue().count("\r")
+
+
+def test_a_bar_in_a_log_writes_its_first_and_last_state_where_a_terminal_redraws_as_it_goes(monkeypatch):
+    assert _redraws(io.StringIO(), monkeypatch) <= 3 < _redraws(_Terminal(), monkeypatch)
