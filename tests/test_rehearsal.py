@@ -26,8 +26,12 @@ def test_rehearsals_leave_the_real_state_as_it_was():
         observation, clean_depth = world.camera.observe_with_clean_depth()
         jaws = world.gripper.jaws()
         segmentation = world.camera.segmentation()
+        restores: list[int] = []
+        restore = scene.restore_state
+        scene.restore_state = lambda state: (restores.append(1), restore(state))[1]  # type: ignore[method-assign]
         rehearsals = Rehearsals(executor, lambda c: image_to_world(c, observation, jaws, scene.arena.floor_z),
                                 segmentation, require_target=True)
+        assert not restores  # a step that rehearses nothing restores nothing
         before, active, steps = scene.save_state(), set(scene.active), scene.physics_steps
         oracle = OraclePolicy()
         from harness.trials.rehearsal import privileged_truth
@@ -37,6 +41,7 @@ def test_rehearsals_leave_the_real_state_as_it_was():
         found, order = oracle.candidates(observation, jaws, truth)
         outcomes = [rehearsals(found.grasp(int(i))).outcome for i in order[:40:5]]
         assert rehearsals.count >= 5 and scene.physics_steps > steps  # they ran, in this very MjData
+        assert len(restores) == rehearsals.count + 1  # the saved state before the first, and after each
         np.testing.assert_array_equal(scene.save_state(), before)
         assert scene.active == active and outcomes
 

@@ -36,9 +36,10 @@ def planned_target(segmentation: np.ndarray, u: float, v: float, radius: int = 2
 
 
 class Rehearsals:
-    """Rehearses candidates of one step; counts them. Construct it before the step's real attempt:
-    it saves the starting state and restores it at once, so the real attempt starts as every
-    rehearsal does."""
+    """Rehearses candidates of one step; counts them. Construct it before the step's real attempt: it
+    saves the starting state, the first rehearsal restores it into a fresh ``MjData`` before it runs and
+    every rehearsal after, so a real attempt that follows rehearsals starts as each of them did. A step
+    that rehearses nothing (the oracle's) restores nothing."""
 
     def __init__(self, executor: Executor, convert: Callable[[ImageGrasp], Conversion], segmentation: np.ndarray,
                  require_target: bool, multiple_counts: bool = False) -> None:
@@ -48,7 +49,8 @@ class Rehearsals:
         self.require_target, self.multiple_counts = require_target, multiple_counts
         self.scene = executor.scene
         self.start = self.scene.save_state()
-        self.scene.restore_state(self.start)
+        self._from_start = False
+        """Whether the scene runs from the saved state restored (the first rehearsal restores it)."""
         self.outcomes: list[str] = []
         """The outcome of each rehearsal run (refused candidates are not rehearsed and not counted)."""
         self.sim_seconds = 0.0
@@ -71,6 +73,9 @@ class Rehearsals:
         if conversion.grasp is None:
             return Rehearsal("refused", False, detail=conversion.reason)
         target = planned_target(self.segmentation, candidate.u, candidate.v)
+        if not self._from_start:
+            self.scene.restore_state(self.start)
+            self._from_start = True
         on_tick, self.executor.on_tick = self.executor.on_tick, None  # a video shows the real attempt only
         try:
             record = self.executor.attempt(conversion.grasp, target=target, require_target=self.require_target,
