@@ -13,7 +13,9 @@ for set in known unknown; do
     $PY -m harness dataset generate --set $set --scenes 150 --seed 1 --out data/eval_$set --workers 2 --evaluation-only
 done
 for net in affga triangle rectangle; do
-  for data in "data/train-rims --split val" "data/eval_known" "data/eval_unknown"; do
+  # The held-out scenes of the data the network was trained on, as its card records it.
+  trained_on=$($PY -c "import json, sys; print(json.load(open(sys.argv[1]))['data'])" policies/weights/$net.card.json)
+  for data in "$trained_on --split val" "data/eval_known" "data/eval_unknown"; do
     $PY -m harness evaluate --policy $net --data $data | tee -a results/eval/detection.txt
   done
 done

@@ -170,6 +170,9 @@ def test_angles_and_centre_take_whole_numbers_and_angles_only_networks_with_angl
 
 def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp_path):
     import json
+    from pathlib import Path
+
+    import policies
 
     weights = _checkpoint(tmp_path / "tri.pt", "triangle")
     assert make_policy("triangle", weights=str(weights)).widen == 1.0  # no card
@@ -177,7 +180,9 @@ def test_the_weights_card_sets_the_default_widen_and_the_manifest_records_it(tmp
     policy = make_policy("triangle", weights=str(weights))
     assert policy.widen == 1.3 and policy.provenance().settings["widen"] == 1.3
     assert make_policy("triangle", weights=str(weights), widen=1.0).widen == 1.0  # an option wins
-    assert make_policy("triangle").widen == 1.3  # the shipped card's calibration
+    shipped = json.loads((Path(policies.__file__).parent / "weights" / "triangle.card.json").read_text())
+    settings = make_policy("triangle").provenance().settings  # the shipped weights, with their card
+    assert settings["widen"] == shipped["widen"] and settings["deeper"] == shipped["deeper"] == 1.0
     weights.with_suffix(".card.json").write_text(json.dumps({"widen": -1}))
     with pytest.raises(HarnessError, match=r"tri.card.json: widen must be a positive factor"):
         make_policy("triangle", weights=str(weights))
