@@ -158,7 +158,7 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
         bar.total = estimated_total(specs, rows, successes, total)
         bar.n = rows
         bar.set_postfix_str(f"headline {100 * successes / counted:.1f}% ({successes} of {counted} counted steps)"
-                            if counted else "", refresh=False)
+                            if counted else "")
         bar.update(0)  # redrawn when the bar's interval has passed (a log's is long: harness.progress)
 
     refresh()
