@@ -281,6 +281,8 @@ def test_the_manifest_records_the_cpu_and_the_releases_that_change_the_numbers()
     found = machine()
     assert found["packages"]["mujoco"] == mujoco.__version__ and found["packages"]["numpy"] == np.__version__
     assert found["cpu_model"] and found["cpus"] >= 1
+    assert "pinned" in found["arithmetic"] and set(found["arithmetic"]["cpu_flags"]) <= {
+        "avx2", "fma", "avx512f", "avx512_bf16", "amx_bf16"}
 
 
 def test_the_progress_total_expects_the_owed_successes_at_the_rate_seen():

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from harness import arithmetic
 from harness.contract import Provenance
 from harness.files import atomic_write
 from harness.trials.protocol import Protocol
@@ -124,7 +125,8 @@ RECORDED_PACKAGES = ("mujoco", "dm-control", "numpy", "scipy", "trimesh", "coacd
 
 
 def machine() -> dict:
-    """What a run ran on: the same commit gave other counts on another CPU model or MuJoCo release."""
+    """What a run ran on: the same commit gave other counts on another CPU model or MuJoCo release, and
+    the flags of one "AMD EPYC" differ from another's (:mod:`harness.arithmetic`)."""
     from importlib import metadata
 
     model = platform.processor()
@@ -138,7 +140,7 @@ def machine() -> dict:
         except metadata.PackageNotFoundError:
             versions[name] = None
     return {"platform": platform.platform(), "python": sys.version.split()[0], "cpus": os.cpu_count(),
-            "cpu_model": model, "packages": versions}
+            "cpu_model": model, "arithmetic": arithmetic.describe(), "packages": versions}
 
 
 def manifest(protocols: dict[str, Protocol], set_ids: list[str], seeds: list[int], policy: str,
