@@ -12,13 +12,14 @@ the confusion between their outcomes and the agreement per object.
 
 from __future__ import annotations
 
+from own_checkout import use_tree
+
 import argparse
 import csv
 import sys
 from pathlib import Path
 
 from attempt_cost import pin_to_one_core
-from own_checkout import use_tree
 
 
 def single_attempts(seeds: int, grippers: list[str], policy: str = "oracle") -> list[dict]:

@@ -11,6 +11,8 @@ from one run on one machine.
 
 from __future__ import annotations
 
+from own_checkout import use_tree
+
 import argparse
 import json
 import os
@@ -19,8 +21,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-from own_checkout import use_tree
 
 WORKLOADS = {
     "single": ("single", {"max_attempts": "{n}"}),

@@ -16,13 +16,14 @@ the objects after five failures in a row; a step with no usable grasp leaves the
 
 from __future__ import annotations
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
+
 import argparse
 import math
 import tempfile
 from pathlib import Path
 
 import numpy as np
-import own_checkout  # noqa: F401  (first: this checkout's harness)
 import pandas as pd
 
 from harness.trials.conversion import _median_depth, _world_point

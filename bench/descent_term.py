@@ -19,12 +19,13 @@ not fitted to, and whether a fit to both studies would choose better there.
 
 from __future__ import annotations
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
+
 import argparse
 import json
 from pathlib import Path
 
 import numpy as np
-import own_checkout  # noqa: F401  (first: this checkout's harness)
 from oracle_study import any_success, held_out_scores, offline_choice, study_lines
 
 from policies.oracle import SHALLOW_BELOW_M

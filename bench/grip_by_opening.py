@@ -11,12 +11,13 @@ the hand. Each attempt gives one row.
 
 from __future__ import annotations
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
+
 import argparse
 from functools import partial
 from pathlib import Path
 
 import numpy as np
-import own_checkout  # noqa: F401  (first: this checkout's harness)
 import pandas as pd
 
 from harness.sim import assets

@@ -15,6 +15,8 @@ of the grasp and the pose, it fails as well, and a better oracle must see what p
 
 from __future__ import annotations
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
+
 import argparse
 import json
 import math
@@ -24,7 +26,6 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
-import own_checkout  # noqa: F401  (first: this checkout's harness)
 import pandas as pd
 
 from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation

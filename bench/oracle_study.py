@@ -19,6 +19,8 @@ interrupted step twice.
 
 from __future__ import annotations
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
+
 import argparse
 import gzip
 import json
@@ -30,7 +32,6 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
-import own_checkout  # noqa: F401  (first: this checkout's harness)
 
 from harness.contract import GroundTruth, ImageGrasp, JawGeometry, Observation
 from harness.files import atomic_write

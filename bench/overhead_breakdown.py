@@ -12,13 +12,14 @@ a call. "Python in the attempt" is an attempt's time less the physics the scene 
 
 from __future__ import annotations
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
+
 import argparse
 import importlib
 import time
 from collections import Counter, defaultdict
 from pathlib import Path
 
-import own_checkout  # noqa: F401  (first: this checkout's harness)
 from attempt_cost import pin_to_one_core
 
 TIMED = (

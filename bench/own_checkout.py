@@ -2,11 +2,14 @@
 script lies in, not from wherever the environment installed them. Without it, a script run from a
 second worktree silently times the editable install's code (the first worktree's).
 
-A script's ``--tree`` (:func:`use_tree`) then puts another checkout before this one.
+A script's ``--tree`` (:func:`use_tree`) then puts another checkout before this one. It also holds NumPy's
+and OpenBLAS's kernels where the harness does (``harness/arithmetic.py``), before the script loads NumPy, so
+that its rows are the harness's own runs' on a CPU with AVX-512 too, whichever checkout it then imports.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -21,6 +24,17 @@ def use_tree(tree: Path) -> None:
     sys.path.insert(0, str(Path(tree).resolve()))
 
 
+def _hold_arithmetic() -> None:
+    """``harness.arithmetic.configure`` from this checkout's file, without importing ``harness`` (which
+    would come before ``--tree``'s)."""
+    spec = importlib.util.spec_from_file_location("_own_checkout_arithmetic", ROOT / "harness" / "arithmetic.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.configure()
+
+
+_hold_arithmetic()
 if "harness" in sys.modules and not Path(sys.modules["harness"].__file__ or "").resolve().is_relative_to(ROOT):
     raise ImportError(f"harness was imported from {sys.modules['harness'].__file__} before bench/own_checkout.py "
                       f"could put {ROOT} first: import own_checkout before harness")

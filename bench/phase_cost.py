@@ -14,6 +14,8 @@ printed to compare.
 
 from __future__ import annotations
 
+import own_checkout  # noqa: F401  (first: this checkout's harness)
+
 import argparse
 import dataclasses
 import tempfile
@@ -22,7 +24,6 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
-import own_checkout  # noqa: F401  (first: this checkout's harness)
 from attempt_cost import pin_to_one_core
 
 TIMERS = {"constraint solve": "mjTIMER_CONSTRAINT", "constraint projection": "mjTIMER_POS_PROJECT",

@@ -12,6 +12,8 @@ policies propose the same candidates, by a digest of each plan.
 
 from __future__ import annotations
 
+from own_checkout import use_tree
+
 import argparse
 import csv
 import statistics
@@ -21,7 +23,6 @@ import time
 from pathlib import Path
 
 from attempt_cost import pin_to_one_core
-from own_checkout import use_tree
 
 CASES = (("affga", "parallel"), ("affga", "three-finger"), ("triangle", "three-finger"), ("rectangle", "parallel"))
 """(policy, hand) as the tables report them."""

@@ -58,10 +58,12 @@ def test_the_flags_are_read_from_cpuinfo(tmp_path: Path):
 
 
 @pytest.mark.skipif(not arithmetic.cpu_flags() >= arithmetic.NEEDED_FLAGS, reason="needs an x86-64 CPU with AVX2")
-def test_importing_harness_first_pins_this_process_before_numpy_loads():
+@pytest.mark.parametrize("first", ["harness", "own_checkout, numpy, harness"])
+def test_importing_harness_or_a_bench_scripts_own_checkout_first_pins_before_numpy_loads(first: str):
     environ = {key: value for key, value in os.environ.items()
                if key not in {*arithmetic.PINS, arithmetic.NATIVE}}
-    code = ("import harness, os, sys; from harness import arithmetic; "
+    bench = Path(__file__).resolve().parents[1] / "bench"
+    code = (f"import sys; sys.path.insert(0, {str(bench)!r}); import {first}, os; from harness import arithmetic; "
             "print(arithmetic.describe()['pinned'], os.environ['OPENBLAS_CORETYPE'], 'numpy' in sys.modules)")
     shown = subprocess.run([sys.executable, "-c", code], env=environ, capture_output=True, text=True, check=True)
     assert shown.stdout.split() == ["True", "Haswell", "True"]
