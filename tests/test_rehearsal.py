@@ -89,13 +89,14 @@ def test_a_rehearsed_grasp_plays_out_as_the_real_attempt(tmp_path, monkeypatch):
     protocol = protocols.load("clutter5", {"max_attempts": "56", "objects_used": "5"})
     spec = SetSpec(protocol, policy.name, "parallel", "known", 3, run_id="test")
     runner.SetRunner(spec, tmp_path, lambda: policy).run()
-    assert len(outcomes) == len(policy.rehearsals) == 56
+    assert 50 <= len(outcomes) == len(policy.rehearsals) <= 56  # the quota can be met before the cap
     pairs = [(r, o) for r, o in zip(policy.rehearsals, outcomes, strict=True) if r is not None]
     assert len(pairs) >= 50
     assert [r.success for r, _ in pairs] == [o == "success" for _, o in pairs]
     assert [r.outcome for r, o in pairs if not r.stopped_early] == [o for r, o in pairs if not r.stopped_early]
     assert sum(not r.stopped_early and o != "success" for r, o in pairs) >= 2  # whole failures compared too
-    assert 5 <= sum(o == "success" for o in outcomes) <= 47, "the draw should give successes and failures"
+    successes = sum(o == "success" for o in outcomes)
+    assert successes >= 5 and len(outcomes) - successes >= 5, "the draw should give successes and failures"
 
 
 @pytest.mark.parametrize("multiple_counts", [True, False])
