@@ -7,7 +7,6 @@ number of workers or the backend; ``trials.csv`` lists the sets in the run's own
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -162,16 +161,15 @@ def run_campaign(specs: list[SetSpec], out: Path, workers: int = 1, backend: str
         bar.update(0)  # redrawn when the bar's interval has passed (a log's is long: harness.progress)
 
     refresh()
-    threads = max(1, (os.cpu_count() or 1) // workers) if workers > 1 else None
     try:
         if backend == "ray":
-            _run_ray(specs, out, workers, refresh, snapshots, threads)
+            _run_ray(specs, out, workers, refresh, snapshots)
         elif backend == "local" and workers <= 1:
             for spec in specs:
                 run_set(spec, out, on_row=lambda _row: refresh(), snapshots=snapshots)
         elif backend == "local":
             with worker_pool(workers, keep_memory=True) as pool:
-                futures = [pool.submit(run_set, spec, out, None, snapshots, threads) for spec in longest_first(specs)]
+                futures = [pool.submit(run_set, spec, out, None, snapshots) for spec in longest_first(specs)]
                 while not all(f.done() for f in futures):
                     time.sleep(0.5)
                     refresh()
@@ -213,7 +211,7 @@ def write_pictures(out: Path, summary: pd.DataFrame) -> Path | None:
     return write_report(out)
 
 
-def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: str, threads: int | None) -> None:
+def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: str) -> None:
     try:
         import ray
     except ImportError as exc:
@@ -223,7 +221,7 @@ def _run_ray(specs: list[SetSpec], out: Path, workers: int, refresh, snapshots: 
         ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
     try:
         remote = ray.remote(num_cpus=1)(run_set)
-        pending = [remote.remote(spec, out, None, snapshots, threads) for spec in longest_first(specs)]
+        pending = [remote.remote(spec, out, None, snapshots) for spec in longest_first(specs)]
         while pending:
             done, pending = ray.wait(pending, timeout=0.5)
             for ref in done:

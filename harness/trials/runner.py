@@ -361,19 +361,28 @@ def _num(value: float | None) -> str:
     return "" if value is None else f"{float(value):.6g}"
 
 
+POLICY_THREADS = 1
+"""Torch threads a learned policy plans with, whatever the number of workers or cores: a network's
+near-tied outputs follow the threads' split of its arithmetic, and with two threads AFFGA-Net took other
+grasps than with one (the main job's unknown pile: 142 steps against 127)."""
+
+
 def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None, snapshots: str = "none",
-            threads: int | None = None) -> Path:
-    """Run (or resume) one set; returns its rows file. ``threads``: torch threads for a learned policy
-    (workers sharing a machine each take their share of the cores instead of all of them)."""
+            threads: int = POLICY_THREADS) -> Path:
+    """Run (or resume) one set; returns its rows file. ``threads``: torch threads for a learned policy."""
     import sys
 
     from harness.allocator import keep_freed_memory
     from policies.registry import make_policy
 
+    def policy():
+        made = make_policy(spec.policy, **dict(spec.policy_options))
+        if "torch" in sys.modules:  # a learned policy has loaded it
+            sys.modules["torch"].set_num_threads(threads)
+        return made
+
     keep_freed_memory()
-    runner = SetRunner(spec, out, lambda: make_policy(spec.policy, **dict(spec.policy_options)), on_row, snapshots)
-    if threads and "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(threads)
+    runner = SetRunner(spec, out, policy, on_row, snapshots)
     runner.run()
     return runner.rows_path
 
