@@ -295,3 +295,26 @@ def test_the_progress_total_expects_the_owed_successes_at_the_rate_seen():
     assert estimated_total([spec], rows=0, successes=0, planned=4) == 4
     assert estimated_total([spec], rows=10, successes=2, planned=4) == 12  # 2 owed at 20 %: 10 more, capped at 12
     assert estimated_total([spec], rows=10, successes=4, planned=4) == 10
+
+
+def test_a_learned_policy_plans_with_one_torch_thread_whatever_the_workers(tmp_path, monkeypatch):
+    """Two threads split a network's arithmetic otherwise than one and flip its near-tied choices, so every set
+    (in process or on a worker) sets the same count once its policy has loaded torch."""
+    from types import SimpleNamespace
+
+    import policies.registry
+
+    threads: list[int] = []
+    monkeypatch.setitem(sys.modules, "torch", SimpleNamespace(set_num_threads=threads.append))
+    monkeypatch.setattr(policies.registry, "make_policy", lambda name, **_: name)
+
+    class Runner:
+        def __init__(self, spec, out, factory, on_row, snapshots):
+            self.factory, self.rows_path = factory, out / "rows.csv"
+
+        def run(self):
+            assert self.factory() == "affga"
+
+    monkeypatch.setattr(runner, "SetRunner", Runner)
+    runner.run_set(SetSpec(protocols.load("smoke"), "affga", "three-finger", "known", 0), tmp_path)
+    assert threads == [runner.POLICY_THREADS] == [1]
