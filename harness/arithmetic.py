@@ -60,10 +60,12 @@ def pin(environ: MutableMapping[str, str], flags: frozenset[str], machine: str, 
 
 def configure() -> None:
     """Pin this process's environment (see :func:`pin`), before NumPy loads if it has not."""
+    flags = cpu_flags()
     _state.clear()
-    _state.update(pin(os.environ, cpu_flags(), platform.machine(), "numpy" in sys.modules))
+    _state.update(pin(os.environ, flags, platform.machine(), "numpy" in sys.modules))
+    _state["cpu_flags"] = [flag for flag in REPORTED_FLAGS if flag in flags]
 
 
 def describe() -> dict:
     """For a manifest: whether this process's arithmetic is held, and the flags its CPU has."""
-    return dict(_state) | {"cpu_flags": [flag for flag in REPORTED_FLAGS if flag in cpu_flags()]}
+    return dict(_state)

@@ -367,9 +367,8 @@ near-tied outputs follow the threads' split of its arithmetic, and with two thre
 grasps than with one (the main job's unknown pile: 142 steps against 127)."""
 
 
-def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None, snapshots: str = "none",
-            threads: int = POLICY_THREADS) -> Path:
-    """Run (or resume) one set; returns its rows file. ``threads``: torch threads for a learned policy."""
+def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = None, snapshots: str = "none") -> Path:
+    """Run (or resume) one set; returns its rows file."""
     import sys
 
     from harness.allocator import keep_freed_memory
@@ -378,7 +377,7 @@ def run_set(spec: SetSpec, out: Path, on_row: Callable[[dict], None] | None = No
     def policy():
         made = make_policy(spec.policy, **dict(spec.policy_options))
         if "torch" in sys.modules:  # a learned policy has loaded it
-            sys.modules["torch"].set_num_threads(threads)
+            sys.modules["torch"].set_num_threads(POLICY_THREADS)
         return made
 
     keep_freed_memory()
