@@ -729,7 +729,8 @@ def build_parser() -> argparse.ArgumentParser:
                              help="run each protocol at its own quota, as the tables do (default: 3 successes an "
                                   "object, at most 150 attempts)")
     calibration.add_argument("--per-hand", action="store_true",
-                             help="also choose a value for each hand from its own trials (the policy reads its hand's)")
+                             help="also choose a value for each hand from its own trials (the policy reads its "
+                                  "hand's); with one --gripper, only that hand's value is written")
     calibration.add_argument("--workers", type=_positive, default=1, help="worker processes (default 1)")
     calibration.add_argument("--out", help="trials folder (default results/calibrate-POLICY)")
     calibration.add_argument("--resume", action="store_true", help="continue an interrupted calibration in --out")

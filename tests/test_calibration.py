@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from harness.contract import HarnessError
-from harness.learning.calibration import Calibration, calibrate, calibration_specs, choose
+from harness.learning.calibration import Calibration, calibrate, calibration_specs, choose, with_choice
 from policies.learned import build_network
 from policies.registry import make_policy
 
@@ -98,6 +98,28 @@ def test_the_calibration_runs_the_protocols_it_is_told(tmp_path):
         calibration_specs("rectangle", ("parallel",), weights, 1.0, Calibration(protocols=("clutter7",)))
 
 
+def _record(chosen, grippers, by_hand=None):
+    record = {"chosen": chosen, "grippers": list(grippers)}
+    return {**record, "by_hand": {g: {"chosen": v} for g, v in by_hand.items()}} if by_hand else record
+
+
+def test_a_calibration_of_one_hand_leaves_the_other_hands_value_alone():
+    card = {"epoch": 3, "centre": 0.0, "centre_by_hand": {"three-finger": 1.0}}
+    parallel = _record(1.0, ("parallel",), {"parallel": 1.0})
+    one = with_choice(card, "centre", parallel)
+    assert one["centre"] == 0.0 and one["centre_by_hand"] == {"three-finger": 1.0, "parallel": 1.0}
+    assert one["centre_calibration_parallel"] == parallel and "centre_calibration" not in one
+    assert card == {"epoch": 3, "centre": 0.0, "centre_by_hand": {"three-finger": 1.0}}  # a copy is written
+
+    both = with_choice(one, "centre", _record(1.0, ("parallel", "three-finger"), {"parallel": 0.0,
+                                                                                   "three-finger": 1.0}))
+    assert both["centre"] == 1.0 and both["centre_by_hand"] == {"parallel": 0.0, "three-finger": 1.0}
+    assert "centre_calibration_parallel" not in both and both["centre_calibration"]["chosen"] == 1.0
+    pooled_only = with_choice(both, "centre", _record(0.0, ("parallel",)))  # no per_hand: the global value
+    assert pooled_only["centre"] == 0.0 and "centre_by_hand" not in pooled_only
+    assert with_choice(one, "centre", _record(1.0, ("three-finger", "parallel")))["centre"] == 1.0
+
+
 def test_weights_without_a_card_are_refused(tmp_path):
     weights = _weights(tmp_path / "gg.pt")
     weights.with_suffix(".card.json").unlink()
@@ -126,15 +148,16 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
                      Calibration("blur", (0.0, 2.0), protocols=("smoke",), group="known", successes_per_object=1,
                                  max_attempts=2, max_attempts_per_object=1), neutral=2.0, per_hand=True)
     card = json.loads(weights.with_suffix(".card.json").read_text())
-    assert card["widen_calibration"] == record and card["blur_calibration"] == blur  # the first choice stays
+    assert card["widen_calibration"] == record and card["blur_calibration_parallel"] == blur  # the first stays
     assert blur["with"] == {"widen": card["widen"]} and set(blur["by_blur"]) == {"0", "2"}
-    by_hand = blur["by_hand"]["parallel"]  # one hand: its own choice is the pooled one
-    assert card["blur_by_hand"] == {"parallel": card["blur"]} and by_hand["chosen"] == card["blur"]
+    by_hand = blur["by_hand"]["parallel"]  # one hand: its own choice is the pooled one, written for it alone
+    assert card["blur_by_hand"] == {"parallel": blur["chosen"]} and by_hand["chosen"] == blur["chosen"]
+    assert "blur" not in card and "blur_calibration" not in card
     assert {v: f["headline"] for v, f in blur["by_blur"].items()} == by_hand["headline"]
     policy = make_policy("rectangle", weights=str(weights))
-    assert (policy.widen, policy.blur, policy.by_hand["blur"]) == (card["widen"], card["blur"], card["blur_by_hand"])
+    assert (policy.widen, policy.by_hand["blur"]) == (card["widen"], card["blur_by_hand"])
     again = calibrate("rectangle", ("parallel",), weights, tmp_path / "out", calibration, resume=True)
-    assert again["with"] == {"blur": card["blur"], "blur_by_hand": card["blur_by_hand"]}  # the card beside the option
+    assert again["with"] == {"blur_by_hand": card["blur_by_hand"]}  # the card beside the option
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0,
                                                          "wider": 1.0, "angles": 1.0, "centre": 0.0,

@@ -29,8 +29,8 @@ with the highest headline rate (every step counts) goes on the card, with every 
 beside it, unless it beats the neutral value (no change to the network's read-out) by no more than
 its standard error. ``per_hand`` also chooses a value for each hand from its own trials (``OPTION_by_hand``
 on the card; the policy reads the value of the hand it plans for): the parallel jaw and the
-three-fingered hand need not want the same read-out. The ``unknown`` objects never take part, so
-the choice leaks nothing about them.
+three-fingered hand need not want the same read-out; on one hand alone it sets that hand's value and no
+other. The ``unknown`` objects never take part, so the choice leaks nothing about them.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from pathlib import Path
 
 from harness.contract import HarnessError
 from harness.files import atomic_write
+from harness.sim.grippers import GRIPPERS
 from harness.trials.protocols import load
 from harness.trials.results import git_commit, pooled
 from harness.trials.runner import SetSpec
@@ -133,8 +134,7 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
               calibration: Calibration = Calibration(), workers: int = 1, resume: bool = False,
               command: str = "", neutral: float = 1.0, per_hand: bool = False) -> dict:
     """Run every value's trials (``out/OPTION-VALUE/``; ``resume`` continues them), choose, and write
-    the option and ``OPTION_calibration`` on the card beside ``weights`` (and ``OPTION_by_hand`` with
-    ``per_hand``; without, any earlier one is removed). Returns the calibration record."""
+    the choice on the card beside ``weights`` (:func:`with_choice`). Returns the calibration record."""
     from harness.trials.campaign import run_campaign
 
     card_path = weights.with_suffix(".card.json")
@@ -167,9 +167,27 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
                                        "steps": {v: f["steps"] for v, f in figures_of_hand.items()}}
                              for gripper, figures_of_hand in hands.items()}
     record = json.loads(json.dumps(record))  # as the card will hold it
-    card[option], card[f"{option}_calibration"] = float(chosen), record
-    card.pop(f"{option}_by_hand", None)
-    if per_hand:
-        card[f"{option}_by_hand"] = {gripper: entry["chosen"] for gripper, entry in record["by_hand"].items()}
-    atomic_write(card_path, json.dumps(card, indent=2) + "\n")
+    atomic_write(card_path, json.dumps(with_choice(card, option, record), indent=2) + "\n")
     return record
+
+
+def with_choice(card: dict, option: str, record: dict) -> dict:
+    """``card`` with a calibration ``record`` of ``option`` written on it.
+
+    A calibration of every hand sets the global value (and, per hand, ``OPTION_by_hand``; without,
+    any earlier one goes). A per-hand calibration of some hands sets only their entries of
+    ``OPTION_by_hand`` and their records ``OPTION_calibration_HAND``: the global value, which the
+    other hands read, stays as it was.
+    """
+    card = dict(card)
+    by_hand = {gripper: entry["chosen"] for gripper, entry in record.get("by_hand", {}).items()}
+    if by_hand and set(record["grippers"]) != set(GRIPPERS):
+        card[f"{option}_by_hand"] = {**card.get(f"{option}_by_hand", {}), **by_hand}
+        card.update({f"{option}_calibration_{gripper}": record for gripper in by_hand})
+        return card
+    for key in [f"{option}_by_hand", *(f"{option}_calibration_{gripper}" for gripper in GRIPPERS)]:
+        card.pop(key, None)
+    card[option], card[f"{option}_calibration"] = record["chosen"], record
+    if by_hand:
+        card[f"{option}_by_hand"] = by_hand
+    return card
