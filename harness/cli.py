@@ -523,6 +523,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"attempts written to {out}")
         return 0
     out = Path(args.out)
+    if out.suffix != ".json":  # the figures are JSON; the tables beside them take the name's stem
+        out = out.with_name(out.name + ".json")
     figures = bench.run(out, tuple(args.parts), args.baseline)
     for part, values in figures.items():
         if part == "machine" or part.startswith("trial_") or not isinstance(values, dict) or part == "attempts":

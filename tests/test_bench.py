@@ -55,3 +55,19 @@ def test_the_attempt_table_reads_a_run_without_a_baseline(monkeypatch):
     assert figures["baseline"] == [] and figures["baseline_revision"] is None
     (row,) = bench.attempt_table(figures)
     assert row["CPU s/attempt now"] == 0.068 and "CPU s/attempt before" not in row
+
+
+def test_bench_figures_go_to_a_json_file_whatever_out_is_named(tmp_path, monkeypatch):
+    from harness import cli
+
+    written = []
+
+    def fake_run(out, parts, baseline):
+        written.append(out)
+        out.write_text("{}")
+        return {}
+
+    monkeypatch.setattr(bench, "run", fake_run)
+    for name, expected in (("figures.json", "figures.json"), ("bench", "bench.json"), ("b.txt", "b.txt.json")):
+        assert cli.main(["bench", "--parts", "scene", "--out", str(tmp_path / name)]) == 0
+        assert written[-1] == tmp_path / expected

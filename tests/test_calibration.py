@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from harness.contract import HarnessError
+from harness.learning import calibration as calibration_module
 from harness.learning.calibration import Calibration, calibrate, calibration_specs, choose, with_choice
 from policies.learned import build_network
 from policies.registry import make_policy
@@ -128,11 +129,15 @@ def test_weights_without_a_card_are_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_card(tmp_path):
+def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_card(tmp_path, monkeypatch):
     weights = _weights(tmp_path / "gg.pt")
     calibration = Calibration("widen", (1.0, 1.5), protocols=("smoke",), group="known",
                               successes_per_object=1, max_attempts=2, max_attempts_per_object=1)
+    commits = iter(["abc", "def"])  # the checkout changes while the trials run
+    monkeypatch.setattr(calibration_module, "git_commit", lambda: next(commits))
     record = calibrate("rectangle", ("parallel",), weights, tmp_path / "out", calibration, command="calibrate it")
+    assert (record["git_commit"], record["git_commit_at_end"]) == ("abc", "def")
+    monkeypatch.undo()
     card = json.loads(weights.with_suffix(".card.json").read_text())
     assert card["epoch"] == 3  # what training wrote stays
     assert card["widen_calibration"] == record
@@ -157,6 +162,7 @@ def test_calibration_writes_the_chosen_factor_and_every_factors_figures_on_the_c
     policy = make_policy("rectangle", weights=str(weights))
     assert (policy.widen, policy.by_hand["blur"]) == (card["widen"], card["blur_by_hand"])
     again = calibrate("rectangle", ("parallel",), weights, tmp_path / "out", calibration, resume=True)
+    assert "git_commit_at_end" not in again  # the same checkout from start to end
     assert again["with"] == {"blur_by_hand": card["blur_by_hand"]}  # the card beside the option
     manifest = json.loads((tmp_path / "out" / "blur-0" / "manifest.json").read_text())
     assert manifest["policy_provenance"]["settings"] == {"candidates": "all", "widen": card["widen"], "blur": 0.0,

@@ -140,7 +140,7 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
     card_path = weights.with_suffix(".card.json")
     if not card_path.is_file():
         raise HarnessError(f"{weights} has no card ({card_path.name}): calibrate weights that training wrote")
-    option, figures = calibration.option, {}
+    option, figures, commit = calibration.option, {}, git_commit()  # the code the trials start on
     hands: dict[str, dict[str, dict]] = {gripper: {} for gripper in grippers}
     for value in calibration.values:
         folder = out / f"{option}-{value:g}"
@@ -155,7 +155,7 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
     chosen = choose(figures, neutral)
     card = json.loads(card_path.read_text())
     record = {"chosen": float(chosen), f"by_{option}": figures, "grippers": list(grippers), "command": command,
-              "git_commit": git_commit(), "calibration": asdict(calibration),
+              "git_commit": commit, "calibration": asdict(calibration),
               "with": {key: card[key] for name in TRIED if name != option
                        for key in (name, f"{name}_by_hand") if key in card},
               "selected_by": "headline success rate (every step counts), pooled over the protocols and grippers; "
@@ -166,6 +166,8 @@ def calibrate(policy: str, grippers: tuple[str, ...], weights: Path, out: Path,
                                        "headline": {v: round(f["headline"], 4) for v, f in figures_of_hand.items()},
                                        "steps": {v: f["steps"] for v, f in figures_of_hand.items()}}
                              for gripper, figures_of_hand in hands.items()}
+    if (end := git_commit()) != commit:  # the checkout changed while the trials ran: say so
+        record["git_commit_at_end"] = end
     record = json.loads(json.dumps(record))  # as the card will hold it
     atomic_write(card_path, json.dumps(with_choice(card, option, record), indent=2) + "\n")
     return record
