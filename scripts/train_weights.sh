@@ -2,8 +2,8 @@
 # The exact pipeline that produced policies/weights/*.pt (about 4 hours on 2 CPU cores).
 # Each weights file's card (policies/weights/<net>.card.json) records the commands again, with the
 # seeds, data size, epochs, the physics check that chose the kept epoch and the image metric.
-# Checkpoints and the physics check's trial rows stay in results/train-<net>*/ (not in git); a run
-# that stops can be continued with the same command plus --resume.
+# Checkpoints, every epoch's weights (epochs/) and the physics check's trial rows stay in results/train-<net>*/
+# (not in git); a run that stops can be continued with the same command plus --resume.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 from harness.contract import HarnessError, ImageGrasp
 from harness.learning import dataset
@@ -14,6 +15,7 @@ from harness.learning.labelling import ANGLE_BINS, ONE_WAY, SYMMETRIC, GraspLabe
 from harness.learning.metrics import grasp_correct, jaccard, rectangle_polygon
 from harness.learning.training import History, Recipe, Warp, random_warp, train, warp_image, warp_labels
 from harness.trials.results import git_commit
+from policies.registry import make_policy
 
 
 def _labels(points, theta: float, width: float = 40.0, kind: int = ONE_WAY) -> GraspLabels:
@@ -163,6 +165,21 @@ def test_the_kept_epoch_is_the_one_the_physics_check_rates_best(tiny_dataset, tm
     rows = list((out / "physics" / "epoch-2" / "sets").glob("*.csv"))
     assert sorted(r.name for r in rows) == ["clutter5-rectangle-parallel-train-m5-s100.csv",
                                             "single-rectangle-parallel-train-m1-s100.csv"]
+    for epoch in history:  # every epoch's weights stay, each with its own card, to be checked again
+        weights = out / "epochs" / f"rectangle-epoch-{epoch['epoch']}.pt"
+        epoch_card = json.loads(weights.with_suffix(".card.json").read_text())
+        assert epoch_card["epoch"] == epoch["epoch"]
+        assert epoch_card["physics"] == json.loads(json.dumps(epoch["physics"]))  # as JSON holds it
+        assert make_policy("rectangle", weights=str(weights)).provenance().weights == str(weights)
+    kept, shipped = (torch.load(path, weights_only=False)["state_dict"]
+                     for path in (out / "epochs" / f"rectangle-epoch-{card['epoch']}.pt", out / "rectangle.pt"))
+    assert _same_tensors(kept, shipped)  # the kept epoch's weights are the ones the run ships
+
+
+def _same_tensors(a, b) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same_tensors(a[k], b[k]) for k in a)
+    return torch.equal(a, b) if isinstance(a, torch.Tensor) else a == b
 
 
 def test_history_keeps_the_best_physics_epoch_and_breaks_ties_by_held_out_loss():

@@ -6,7 +6,9 @@ smaller than the inference crop (the networks are fully convolutional) and few e
 epoch ends with a checkpoint (``--resume`` continues from it), the image metric on every held-out
 scene, a physics check of trials on training objects (:mod:`harness.learning.selection`) and a
 training-curve PNG; the epoch the physics check rates best (or, with ``select_by="image"``, the image
-metric) is saved as a policy checkpoint with its card (see :mod:`policies.learned`).
+metric) is saved as a policy checkpoint with its card (see :mod:`policies.learned`). Every epoch's
+weights and card also stay in ``epochs/``: a check of 50-80 steps picks among noisy figures, and the best
+few epochs can then be run again on more trials (``calibrate --weights``, ``run --policy-option weights=``).
 """
 
 from __future__ import annotations
@@ -399,8 +401,10 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
                        f"{record['physics']['steps']} steps" if "physics" in record else "")
             print(f"epoch {epoch + 1}: train loss {record['train_loss']:.4f}, val loss {val_loss:.4f}, "
                   f"val top-1 correct {100 * metric:.1f} %{physics} ({seconds:.0f} s)", flush=True)
+        card = _card(recipe, Path(data), manifest, history, record, command, len(train_files), len(val_files))
+        # Every epoch's weights stay, so that the best few can be checked again on more trials than the check's.
+        save_policy_checkpoint(network, recipe, card, out / "epochs" / f"{recipe.network}-epoch-{epoch + 1}.pt")
         if history.best is record:
-            card = _card(recipe, Path(data), manifest, history, record, command, len(train_files), len(val_files))
             save_policy_checkpoint(network, recipe, card, out / f"{recipe.network}.pt")
         state = {"recipe": asdict(recipe), "network": network.state_dict(), "optimiser": optimiser.state_dict(),
                  "scheduler": scheduler.state_dict(), "history": history.epochs, "epoch": epoch,
