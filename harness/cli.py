@@ -448,12 +448,16 @@ def cmd_train(args: argparse.Namespace) -> int:
         "learning_rate": args.lr, "lr_halvings": args.lr_halvings, "crop": args.crop, "seed": args.seed,
         "max_scenes": args.max_scenes, "threads": args.threads, "confidence_pos_weight": args.pos_weight,
         "precision": args.precision, "select_by": args.select_by, "physics_steps": args.physics_steps,
+        "recheck_top": args.recheck_top, "recheck_seeds": args.recheck_seeds, "recheck_steps": args.recheck_steps,
         "loss_weights": tuple(args.loss_weights) if args.loss_weights else None}.items() if v is not None})
     out = Path(args.out or f"results/train-{args.policy}")
     command = "python -m harness " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else ""
-    card = train(recipe, Path(args.data), out, resume=args.resume, command=command)
+    card = train(recipe, Path(args.data), out, resume=args.resume, command=command, workers=args.workers)
     physics = (f", physics check {100 * card['physics']['headline']:.1f} % of {card['physics']['steps']} steps"
                if card.get("physics") else "")
+    if card.get("recheck"):
+        figure = card["recheck"]["by_epoch"][str(card["epoch"])]
+        physics += f", recheck {100 * figure['headline']:.1f} % of {figure['steps']} steps"
     print(f"kept epoch {card['epoch']}: held-out top-1 correct {100 * card['val_metric']:.1f} %{physics}; weights "
           f"{out}/{args.policy}.pt with its card {out}/{args.policy}.card.json, curve {out}/training_curve.png")
     return 0
@@ -702,6 +706,13 @@ def build_parser() -> argparse.ArgumentParser:
     training.add_argument("--select-by", choices=["physics", "image"],
                           help="keep the epoch with the best physics check (default) or image metric")
     training.add_argument("--physics-steps", type=int, help="steps per protocol of the physics check (default 40)")
+    training.add_argument("--recheck-top", type=int, metavar="K",
+                          help="after the last epoch, run the physics check's best K epochs again on fresh trials "
+                               "(single, clutter5, clutter10 at seeds from 200) and keep the best there (default 0: "
+                               "none); with --resume, a finished run is rechecked without training again")
+    training.add_argument("--recheck-seeds", type=int, help="seeds of the recheck's trials (default 2)")
+    training.add_argument("--recheck-steps", type=int, help="steps per protocol and seed of the recheck (default 150)")
+    training.add_argument("--workers", type=_positive, default=1, help="processes that run the recheck's trials")
     training.add_argument("--seed", type=int)
     training.add_argument("--resume", action="store_true")
     training.set_defaults(func=cmd_train)

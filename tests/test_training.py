@@ -176,6 +176,45 @@ def test_the_kept_epoch_is_the_one_the_physics_check_rates_best(tiny_dataset, tm
     assert _same_tensors(kept, shipped)  # the kept epoch's weights are the ones the run ships
 
 
+@pytest.mark.slow
+def test_a_recheck_runs_the_best_epochs_again_on_fresh_trials_and_keeps_the_best_there(tiny_dataset, tmp_path):
+    recipe = Recipe("rectangle", epochs=3, batch_size=2, crop=96, threads=1, physics_steps=2)
+    out = tmp_path / "run"
+    first = train(recipe, tiny_dataset, out, progress=False)
+    assert "recheck" not in first and not (out / "recheck").exists()
+    rechecked = Recipe("rectangle", epochs=3, batch_size=2, crop=96, threads=1, physics_steps=2, recheck_top=2,
+                       recheck_seeds=1, recheck_steps=3)
+    card = train(rechecked, tiny_dataset, out, resume=True, progress=False, workers=2)  # no epoch trains again
+    assert card["history"] == json.loads(json.dumps(first["history"]))
+    ranked = sorted(first["history"], key=lambda e: (-e["physics"]["headline"], e["val_loss"]))[:2]
+    figures = card["recheck"]["by_epoch"]
+    assert list(figures) == [str(e["epoch"]) for e in ranked]  # the check's best two, its best first
+    assert all(f["steps"] == 9 for f in figures.values())  # single, clutter5 and clutter10, three steps each
+    kept = max(ranked, key=lambda e: (figures[str(e["epoch"])]["headline"], -ranked.index(e)))
+    assert card["epoch"] == card["recheck"]["chosen"] == kept["epoch"]
+    assert card["physics"] == json.loads(json.dumps(kept["physics"])) and "seeds 200-200" in card["selected_by"]
+    rows = sorted(r.name for r in (out / "recheck" / f"epoch-{kept['epoch']}" / "sets").glob("*.csv"))
+    assert rows == [f"{name}-rectangle-parallel-train-m{m}-s200.csv"
+                    for name, m in (("clutter10", 10), ("clutter5", 5), ("single", 1))]
+    kept_weights, shipped = (torch.load(path, weights_only=False) for path in
+                             (out / "epochs" / f"rectangle-epoch-{kept['epoch']}.pt", out / "rectangle.pt"))
+    assert _same_tensors(kept_weights["state_dict"], shipped["state_dict"])
+    assert shipped["card"] == card == json.loads((out / "rectangle.card.json").read_text())
+    assert make_policy("rectangle", weights=str(out / "rectangle.pt")).provenance().weights == str(out / "rectangle.pt")
+    again = train(rechecked, tiny_dataset, out, resume=True, progress=False)  # the recheck's trials are kept
+    assert again["recheck"]["by_epoch"] == figures
+
+
+def test_a_recheck_needs_every_epochs_weights(tmp_path):
+    from harness.learning.training import _rechecked
+
+    history = History([{"epoch": 1, "val_metric": 0.5, "val_loss": 1.0, "physics": {"headline": 0.5}}])
+    with pytest.raises(HarnessError, match=r"missing: .*rectangle-epoch-1\.pt"):
+        _rechecked(Recipe("rectangle", recheck_top=1), tmp_path, history, 1, False, dict)
+    with pytest.raises(HarnessError, match="recheck-top"):
+        Recipe("rectangle", recheck_top=-1)
+
+
 def _same_tensors(a, b) -> bool:
     if isinstance(a, dict):
         return isinstance(b, dict) and a.keys() == b.keys() and all(_same_tensors(a[k], b[k]) for k in a)
@@ -187,6 +226,7 @@ def test_history_keeps_the_best_physics_epoch_and_breaks_ties_by_held_out_loss()
               {"epoch": 2, "val_metric": 0.2, "val_loss": 0.9, "physics": {"headline": 0.7}},
               {"epoch": 3, "val_metric": 0.3, "val_loss": 0.8, "physics": {"headline": 0.7}}]
     assert History(epochs).best["epoch"] == 3
+    assert [e["epoch"] for e in History(epochs).ranked()] == [3, 2, 1]
     assert History(epochs, "image").best["epoch"] == 1
     with pytest.raises(HarnessError, match="select-by"):
         Recipe("affga", select_by="loss")

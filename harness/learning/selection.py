@@ -7,6 +7,11 @@ and ``clutter5`` on the ``train`` objects, on a seed no reported table uses, wit
 cut to one success, five steps at most per object (so that one hard object cannot fill it) and a cap
 on the steps. Its headline rate (every step counts) picks the epoch.
 ``unknown`` objects never take part, so choosing the epoch leaks nothing about them.
+
+A check of 50-80 steps picks among noisy figures, and the epoch it rates best is partly the one that was
+lucky on its trials: GG-CNN's kept epoch read 92.6 % of 54 steps there and 76.5 % of 187 in the width
+calibration that followed. :class:`Recheck` therefore runs the best few epochs again on fresh trials (other
+seeds, a larger quota, the piles of ten as well) and keeps the one that does best there.
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ from harness.trials.runner import SetRunner, SetSpec
 
 VALIDATION_SEED = 100
 """The evaluation stream's seed of the selection trials; the reported tables run seeds 0 upward."""
+RECHECK_SEED = 200
+"""The first seed of the recheck: neither the check's (100), a calibration's (101 upward) nor a table's."""
 
 
 @dataclass(frozen=True)
@@ -55,3 +62,52 @@ def physics_check(kind: str, network, device, gripper: str, out: Path, check: Ph
     return {**pooled(summary),
             "by_protocol": dict(zip(summary["protocol"], summary["success_rate"].round(4), strict=True)),
             "check": asdict(check)}
+
+
+@dataclass(frozen=True)
+class Recheck:
+    """The second stage of the selection: the ``top`` epochs of the check, each run again on trials the
+    check never saw, with the calibrations' quota (three successes per object); the best headline wins."""
+
+    top: int = 0
+    """How many of the check's best epochs run again (0: none; the check alone keeps the epoch)."""
+    seeds: int = 2
+    """Consecutive seeds from :data:`RECHECK_SEED` each protocol runs at."""
+    steps: int = 150
+    """Steps per protocol and seed."""
+    protocols: tuple[str, ...] = ("single", "clutter5", "clutter10")
+    group: str = "train"
+    successes_per_object: int = 3
+    attempts_per_object: int = 10
+
+    def describe(self) -> str:
+        return (f"then the check's best {self.top} epochs run again on {', '.join(self.protocols)} on the "
+                f"{self.group!r} objects at evaluation seeds {RECHECK_SEED}-{RECHECK_SEED + self.seeds - 1}, "
+                f"{self.successes_per_object} successes per object, at most {self.attempts_per_object} steps per "
+                f"object and {self.steps} per set: the best headline rate there (every step counts) is kept")
+
+
+def recheck(kind: str, gripper: str, weights: dict[int, Path], out: Path, check: Recheck, workers: int = 1,
+            progress: bool = True) -> dict[int, dict]:
+    """Run each epoch's weights (``{epoch: path}``) on the recheck's trials, in ``out/epoch-N`` (an
+    interrupted recheck continues where it stopped); return each epoch's pooled figures and protocol
+    rates (pooled over the seeds)."""
+    from harness.trials.campaign import run_campaign
+
+    overrides = {"successes_per_object": str(check.successes_per_object), "max_attempts": str(check.steps),
+                 "max_attempts_per_object": str(check.attempts_per_object)}
+    figures: dict[int, dict] = {}
+    for epoch, path in weights.items():
+        specs = [SetSpec(load(name, overrides), kind, gripper, check.group, seed, run_id=f"recheck-{kind}-{epoch}",
+                         policy_options=(("weights", str(path)),))
+                 for name in check.protocols for seed in range(RECHECK_SEED, RECHECK_SEED + check.seeds)]
+        folder = out / f"epoch-{epoch}"
+        result = run_campaign(specs, folder, workers=workers, resume=(folder / "manifest.json").exists(),
+                              show_progress=progress)
+        figures[epoch] = {**pooled(result.summary),
+                          "by_protocol": dict(zip(result.summary["protocol"],
+                                                  result.summary["success_rate"].round(4), strict=True))}
+        if progress:
+            print(f"recheck of epoch {epoch}: {100 * figures[epoch]['headline']:.1f} % of "
+                  f"{figures[epoch]['steps']} steps", flush=True)
+    return figures

@@ -7,8 +7,9 @@ epoch ends with a checkpoint (``--resume`` continues from it), the image metric 
 scene, a physics check of trials on training objects (:mod:`harness.learning.selection`) and a
 training-curve PNG; the epoch the physics check rates best (or, with ``select_by="image"``, the image
 metric) is saved as a policy checkpoint with its card (see :mod:`policies.learned`). Every epoch's
-weights and card also stay in ``epochs/``: a check of 50-80 steps picks among noisy figures, and the best
-few epochs can then be run again on more trials (``calibrate --weights``, ``run --policy-option weights=``).
+weights and card also stay in ``epochs/``: a check of 50-80 steps picks among noisy figures, so with
+``recheck_top`` the check's best few epochs run again on fresh trials once the last epoch is done, and
+the best of them there is kept (:class:`harness.learning.selection.Recheck`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 from harness.contract import ANGLE_BINS, HarnessError
 from harness.files import atomic_write
 from harness.learning.labelling import GraspLabels, bin_centres
-from harness.learning.selection import PhysicsCheck, physics_check
+from harness.learning.selection import PhysicsCheck, Recheck, physics_check, recheck
 from harness.trials.results import git_commit
 from policies.learned import AFFGAPolicy, RectanglePolicy, TrianglePolicy
 
@@ -77,6 +78,11 @@ class Recipe:
     metric (``image``, the first shipped weights' rule)."""
     physics_steps: int = 40
     """Steps per protocol of the physics check."""
+    recheck_top: int = 0
+    """How many of the physics check's best epochs run again on the recheck's trials (0: none)."""
+    recheck_seeds: int = 2
+    recheck_steps: int = 150
+    """Steps per protocol and seed of the recheck."""
 
     def __post_init__(self) -> None:
         if self.network not in WIDTH_SCALE:
@@ -85,13 +91,19 @@ class Recipe:
             raise HarnessError(f"--lr-halvings must be at least 0, got {self.lr_halvings}")
         if self.select_by not in ("physics", "image"):
             raise HarnessError(f"--select-by must be physics or image, got {self.select_by!r}")
-        for name in ("epochs", "batch_size", "crop", "physics_steps"):
+        if self.recheck_top < 0:
+            raise HarnessError(f"--recheck-top must be at least 0, got {self.recheck_top}")
+        for name in ("epochs", "batch_size", "crop", "physics_steps", "recheck_seeds", "recheck_steps"):
             if getattr(self, name) < 1:
                 raise HarnessError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
 
     @property
     def physics_check(self) -> PhysicsCheck:
         return PhysicsCheck(steps=self.physics_steps)
+
+    @property
+    def recheck(self) -> Recheck:
+        return Recheck(self.recheck_top, self.recheck_seeds, self.recheck_steps)
 
     @property
     def inputs(self) -> str:
@@ -283,10 +295,14 @@ class History:
 
     @property
     def best(self) -> dict | None:
-        """The kept epoch; ties go to the lower held-out loss."""
+        """The epoch the check keeps; ties go to the lower held-out loss."""
+        return next(iter(self.ranked()), None)
+
+    def ranked(self) -> list[dict]:
+        """The epochs, the check's best first."""
         if self.select_by == "physics":
-            return max(self.epochs, key=lambda e: (e["physics"]["headline"], -e["val_loss"]), default=None)
-        return max(self.epochs, key=lambda e: (e["val_metric"], -e["val_loss"]), default=None)
+            return sorted(self.epochs, key=lambda e: (-e["physics"]["headline"], e["val_loss"]))
+        return sorted(self.epochs, key=lambda e: (-e["val_metric"], e["val_loss"]))
 
 
 def _card(recipe: Recipe, data: Path, manifest: dict, history: History, epoch: dict, command: str,
@@ -305,8 +321,9 @@ def _card(recipe: Recipe, data: Path, manifest: dict, history: History, epoch: d
 
 
 def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: str = "",
-          progress: bool = True) -> dict:
-    """Train, validate every epoch, keep the best; return the card of the best epoch."""
+          progress: bool = True, workers: int = 1) -> dict:
+    """Train, validate every epoch, keep the best (rechecked on ``workers`` processes where the recipe
+    says so); return the card of the kept epoch."""
     import torch
     from torch.utils.data import DataLoader, Dataset
 
@@ -346,9 +363,9 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     history, start = History(select_by=recipe.select_by), 0
     if resume:
         state = torch.load(state_path, map_location=device, weights_only=False)
-        # Only the number of epochs may change on resume (to train a run longer).
+        # Only the number of epochs (to train a run longer) and the recheck after the last may change.
         changed = {k: (state["recipe"].get(k), v) for k, v in asdict(recipe).items()
-                   if k != "epochs" and state["recipe"].get(k) != v}
+                   if k not in AFTER_TRAINING and state["recipe"].get(k) != v}
         if changed:
             raise HarnessError(f"--resume with another recipe than the run in {out}: {changed}")
         network.load_state_dict(state["network"])
@@ -414,8 +431,37 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     best = history.best
     assert best is not None  # Recipe requires epochs >= 1, so an epoch is recorded
     card = _card(recipe, Path(data), manifest, history, best, command, len(train_files), len(val_files))
-    card["history"] = history.epochs
+    if recipe.recheck_top:
+        card = _rechecked(recipe, out, history, workers, progress,
+                          lambda epoch: _card(recipe, Path(data), manifest, history, epoch, command,
+                                              len(train_files), len(val_files)))
     atomic_write(out / "card.json", json.dumps(card, indent=2))
+    return card
+
+
+AFTER_TRAINING = ("epochs", "recheck_top", "recheck_seeds", "recheck_steps")
+"""The recipe's fields that a resumed run may change: they train it longer or choose among its epochs."""
+
+
+def _rechecked(recipe: Recipe, out: Path, history: History, workers: int, progress: bool, card_of) -> dict:
+    """Run the check's best epochs again (:class:`Recheck`), ship the best of them as ``NET.pt`` with the
+    recheck's figures on its card, and return that card."""
+    check = recipe.recheck
+    candidates = history.ranked()[:check.top]
+    weights = {e["epoch"]: out / "epochs" / f"{recipe.network}-epoch-{e['epoch']}.pt" for e in candidates}
+    if missing := [str(path) for path in weights.values() if not path.is_file()]:
+        raise HarnessError(f"the recheck runs the weights each epoch left in {out / 'epochs'}; missing: "
+                           f"{', '.join(missing)}")
+    figures = recheck(recipe.network, CHECK_GRIPPER[recipe.network], weights, out / "recheck", check, workers,
+                      progress)
+    # The recheck's best; a tie goes to the epoch the check rated higher.
+    kept = max(range(len(candidates)), key=lambda i: (figures[candidates[i]["epoch"]]["headline"], -i))
+    card = card_of(candidates[kept])
+    card["selected_by"] += "; " + check.describe()
+    card["recheck"] = {"check": asdict(check), "by_epoch": {str(epoch): f for epoch, f in figures.items()},
+                       "chosen": candidates[kept]["epoch"], "git_commit": git_commit()}
+    card = json.loads(json.dumps(card))  # as the files will hold it
+    _with_card(weights[candidates[kept]["epoch"]], out / f"{recipe.network}.pt", card)
     return card
 
 
@@ -477,16 +523,26 @@ def set_output_priors(network, kind: str, confidence: float = 0.02, angle: float
 
 def save_policy_checkpoint(network, recipe: Recipe, card: dict, path: Path) -> None:
     """The checkpoint format :func:`policies.learned.load_checkpoint` reads, packed to ship small."""
-    import torch
-
     from policies.learned import pack_state_dict
 
     options = {} if recipe.network == "rectangle" else {"channels": recipe.channels}
     state = pack_state_dict(network.state_dict())
-    checkpoint = {"network": recipe.network, "backbone": recipe.backbone, "options": options, "state_dict": state,
-                  "card": card}
+    _write_checkpoint({"network": recipe.network, "backbone": recipe.backbone, "options": options,
+                       "state_dict": state, "card": card}, path)
+
+
+def _with_card(source: Path, path: Path, card: dict) -> None:
+    """A copy of a policy checkpoint with another card: the same tensors, shipped under ``path``."""
+    import torch
+
+    _write_checkpoint({**torch.load(source, map_location="cpu", weights_only=False), "card": card}, path)
+
+
+def _write_checkpoint(checkpoint: dict, path: Path) -> None:
+    import torch
+
     atomic_write(path, partial(torch.save, checkpoint))
-    atomic_write(Path(path).with_suffix(".card.json"), json.dumps(card, indent=2))
+    atomic_write(Path(path).with_suffix(".card.json"), json.dumps(checkpoint["card"], indent=2))
 
 
 def plot_history(history: History, path: Path, title: str) -> None:
