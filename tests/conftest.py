@@ -2,6 +2,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+# harness before NumPy, so that the tests hold NumPy's and OpenBLAS's kernels where every run does
+# (harness.arithmetic); imported after it, NumPy keeps its CPU's own.
+import harness  # noqa: F401
+
+# isort: split
 import numpy as np
 import pytest
 import trimesh

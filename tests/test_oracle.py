@@ -460,6 +460,7 @@ def test_the_shipped_success_score_is_what_its_recorded_fit_gives_on_the_committ
     terms = {name: np.array([line[name] for line in lines], float) for name in FEATURES}
     refit = SuccessScore.fit(terms, np.array([line["success"] for line in lines], bool))
     # 1,500 Adam steps carry the last bits of OpenBLAS's kernels: fitted on a CPU with AVX-512, refitted on one
-    # with AVX2 alone, the scores (spread 1.8) differ by at most 0.006; another seed moves them by 3.9 and
+    # with AVX2 alone, the scores (spread 1.8) differ by at most 0.006 with harness.arithmetic's pins (which
+    # conftest.py applies) and on another AVX-512 CPU by 0.058 without them; another seed moves them by 3.9 and
     # 100 fewer steps by 0.5.
     assert np.allclose(refit(terms), shipped(terms), rtol=0, atol=0.05)
