@@ -59,9 +59,14 @@ def physics_check(kind: str, network, device, gripper: str, out: Path, check: Ph
     for spec in specs:
         SetRunner(spec, out, lambda: policy_for_network(kind, network, device)).run()
     summary = summarize(assemble_trials(out, [s.set_id for s in specs]), {s.protocol.name: s.protocol for s in specs})
+    return {**figures_of(summary), "check": asdict(check)}
+
+
+def figures_of(summary) -> dict:
+    """A selection's figures from its summary: the pooled headline with its counts, and each protocol's rate
+    (pooled over its seeds)."""
     return {**pooled(summary),
-            "by_protocol": dict(zip(summary["protocol"], summary["success_rate"].round(4), strict=True)),
-            "check": asdict(check)}
+            "by_protocol": dict(zip(summary["protocol"], summary["success_rate"].round(4), strict=True))}
 
 
 @dataclass(frozen=True)
@@ -104,9 +109,7 @@ def recheck(kind: str, gripper: str, weights: dict[int, Path], out: Path, check:
         folder = out / f"epoch-{epoch}"
         result = run_campaign(specs, folder, workers=workers, resume=(folder / "manifest.json").exists(),
                               show_progress=progress)
-        figures[epoch] = {**pooled(result.summary),
-                          "by_protocol": dict(zip(result.summary["protocol"],
-                                                  result.summary["success_rate"].round(4), strict=True))}
+        figures[epoch] = figures_of(result.summary)
         if progress:
             print(f"recheck of epoch {epoch}: {100 * figures[epoch]['headline']:.1f} % of "
                   f"{figures[epoch]['steps']} steps", flush=True)

@@ -378,6 +378,10 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
     loader: DataLoader = DataLoader(cast(Dataset, crops), batch_size=recipe.batch_size, shuffle=True, num_workers=0,
                                     drop_last=True, generator=torch.Generator().manual_seed(recipe.seed))
     jaws = stored_jaws(data)
+
+    def card_of(epoch: dict) -> dict:
+        return _card(recipe, Path(data), manifest, history, epoch, command, len(train_files), len(val_files))
+
     for epoch in range(start, recipe.epochs):
         crops.epoch = epoch
         network.train()
@@ -418,7 +422,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
                        f"{record['physics']['steps']} steps" if "physics" in record else "")
             print(f"epoch {epoch + 1}: train loss {record['train_loss']:.4f}, val loss {val_loss:.4f}, "
                   f"val top-1 correct {100 * metric:.1f} %{physics} ({seconds:.0f} s)", flush=True)
-        card = _card(recipe, Path(data), manifest, history, record, command, len(train_files), len(val_files))
+        card = card_of(record)
         # Every epoch's weights stay, so that the best few can be checked again on more trials than the check's.
         save_policy_checkpoint(network, recipe, card, out / "epochs" / f"{recipe.network}-epoch-{epoch + 1}.pt")
         if history.best is record:
@@ -430,11 +434,7 @@ def train(recipe: Recipe, data: Path, out: Path, resume: bool = False, command: 
         plot_history(history, out / "training_curve.png", recipe.network)
     best = history.best
     assert best is not None  # Recipe requires epochs >= 1, so an epoch is recorded
-    card = _card(recipe, Path(data), manifest, history, best, command, len(train_files), len(val_files))
-    if recipe.recheck_top:
-        card = _rechecked(recipe, out, history, workers, progress,
-                          lambda epoch: _card(recipe, Path(data), manifest, history, epoch, command,
-                                              len(train_files), len(val_files)))
+    card = _rechecked(recipe, out, history, workers, progress, card_of) if recipe.recheck_top else card_of(best)
     atomic_write(out / "card.json", json.dumps(card, indent=2))
     return card
 
