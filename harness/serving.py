@@ -66,7 +66,7 @@ def make_server(policy: Policy, host: str = "127.0.0.1", port: int = 8765, quiet
                     planned.update(body=body, observation=observation, jaws=jaws)
                 else:
                     candidates = list(policy.plan_again(observation, jaws))
-                answer = encode_candidates(candidates, policy.shallow_grasp_steps(jaws),
+                answer = encode_candidates(candidates, policy.defers_shallow_grasps(jaws),
                                            plans_again and route == "/plan")
             except PolicyError as exc:
                 self._reply(400, {"error": str(exc)})

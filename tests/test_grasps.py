@@ -255,4 +255,3 @@ def test_a_shallow_grasp_is_executed_only_where_no_later_candidate_comes_down_de
     assert select_grasp(candidates[:3], convert, 0.5, shallow_m=0.0035)[0] == 0  # none deeper: the first shallow
     assert select_grasp(candidates[:3], convert, 0.5, shallow_m=0.0035, screen=lambda batch: np.ones(len(batch),
                                                                                                      bool))[0] == 0
-    assert select_grasp(candidates, convert, 0.4, shallow_m=0.0125)[0] == 4  # four steps: 12 mm is shallow too

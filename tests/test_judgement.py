@@ -222,8 +222,8 @@ class Spy(Policy):
 
 
 class DeepSpy(Spy):
-    def shallow_grasp_steps(self, jaws):
-        return 2
+    def defers_shallow_grasps(self, jaws):
+        return True
 
 
 @pytest.mark.slow
@@ -252,8 +252,8 @@ def test_shallow_grasps_go_last_for_unprivileged_policies_only_where_the_protoco
             run_trial(Executor(scene), camera, policy, target=0, shallow_last=shallow_last)
     finally:
         camera.close()
-    # One 3 mm step, give or take; the oracle orders its own; a policy may ask for it itself, over more steps.
-    assert asked == [pytest.approx(0.0035), None, None, pytest.approx(0.0065)]
+    # One 3 mm step, give or take; the oracle orders its own; a policy may ask for it itself.
+    assert asked == [pytest.approx(0.0035), None, None, pytest.approx(0.0035)]
     assert not protocols.load("clutter10").shallow_grasps_last  # paper A's rule by default
     assert protocols.load("clutter10", {"shallow_grasps_last": "true"}).shallow_grasps_last
 

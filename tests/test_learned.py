@@ -375,15 +375,14 @@ def test_a_card_can_ask_the_harness_to_take_shallow_grasps_last_for_one_hand(tmp
     from harness.contract import JawGeometry
 
     weights = _checkpoint(tmp_path / "affga.pt", "affga")
-    weights.with_suffix(".card.json").write_text(json.dumps({"deeper_by_hand": {"parallel": 2}}))
+    weights.with_suffix(".card.json").write_text(json.dumps({"deeper_by_hand": {"parallel": 1}}))
 
     def jaws(hand):
         return JawGeometry(d1=0.021, d2=0.083, jaw_thickness=0.02, max_opening=0.124, reach_below_tcp=0.0166, hand=hand)
 
     policy = make_policy("affga", weights=str(weights))
-    assert policy.shallow_grasp_steps(jaws("parallel")) == 2 and policy.shallow_grasp_steps(jaws("three-finger")) == 0
-    assert make_policy("affga", weights=str(weights), deeper="0").shallow_grasp_steps(jaws("parallel")) == 0
-    assert policy.provenance().settings["deeper_by_hand"] == {"parallel": 2.0}
-    for bad in (-1, 1.5):
-        with pytest.raises(HarnessError, match=re.escape("affga: deeper must be a whole number of depth steps")):
-            make_policy("affga", weights=str(weights), deeper=bad)
+    assert policy.defers_shallow_grasps(jaws("parallel")) and not policy.defers_shallow_grasps(jaws("three-finger"))
+    assert not make_policy("affga", weights=str(weights), deeper="0").defers_shallow_grasps(jaws("parallel"))
+    assert policy.provenance().settings["deeper_by_hand"] == {"parallel": 1.0}
+    with pytest.raises(HarnessError, match=re.escape("affga: deeper must be 0 (off) or 1 (on)")):
+        make_policy("affga", weights=str(weights), deeper=3)

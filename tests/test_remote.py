@@ -172,8 +172,8 @@ class _AskedAgain(Policy):
         self.asked_about_the_planned.append(observation is self.planned)
         return [ImageGrasp(30.0, 20.0, 2.0, 25.0, (4.0, 6.0), 0.7)]
 
-    def shallow_grasp_steps(self, jaws):
-        return 2 if jaws.hand == "parallel" else 0
+    def defers_shallow_grasps(self, jaws):
+        return jaws.hand == "parallel"
 
 
 def test_a_served_policy_is_asked_again_and_defers_as_it_does_in_process():
@@ -184,38 +184,26 @@ def test_a_served_policy_is_asked_again_and_defers_as_it_does_in_process():
         remote = RemotePolicy(serving.url)
         for jaws in (JAWS, three_finger):
             assert remote.plan(observation, jaws) == local.plan(observation, jaws)
-            assert remote.shallow_grasp_steps(jaws) == local.shallow_grasp_steps(jaws)
+            assert remote.defers_shallow_grasps(jaws) == local.defers_shallow_grasps(jaws)
             assert remote.plan_again(observation, jaws) == local.plan_again(observation, jaws)
         assert served.asked_about_the_planned == [True, True]
         remote.plan(observation, JAWS)
         remote.plan_again(_observation(), JAWS)  # equal arrays, but another step's: decoded anew
         assert served.asked_about_the_planned[-1] is False
         remote.reset(np.random.default_rng(1))
-        assert remote.shallow_grasp_steps(JAWS) == 0 and remote.plan_again(observation, JAWS) == []
+        assert not remote.defers_shallow_grasps(JAWS) and remote.plan_again(observation, JAWS) == []
 
 
 def test_a_server_that_does_not_offer_plan_again_is_never_asked():
     with _Serving(_faulty("out of range")) as serving:  # it answers every POST with two candidates
         remote = RemotePolicy(serving.url)
         assert len(remote.plan(_observation(), JAWS)) == 2
-        assert remote.plan_again(_observation(), JAWS) == [] and remote.shallow_grasp_steps(JAWS) == 0
+        assert remote.plan_again(_observation(), JAWS) == [] and not remote.defers_shallow_grasps(JAWS)
     with _Serving(make_server(HeuristicPolicy(min_pixels=5), port=0)) as serving:  # a policy without plan_again
         request = urllib.request.Request(f"{serving.url}/plan", data=encode_request(_observation(), JAWS, 0),
                                          method="POST")
         with urllib.request.urlopen(request) as response:
             assert decode_answer(response.read()).plans_again is False
-
-
-def test_a_served_policy_says_how_many_depth_steps_are_shallow_and_the_wire_before_that_still_reads():
-    def answer(**fields) -> bytes:
-        return json.dumps({"candidates": [], **fields}).encode()
-
-    assert decode_answer(answer()).shallow_grasp_steps == 0
-    assert decode_answer(answer(shallow_grasp_steps=3)).shallow_grasp_steps == 3
-    assert decode_answer(answer(defers_shallow_grasps=True)).shallow_grasp_steps == 1  # the boolean of before
-    for bad in (-1, 1.5, True, "2"):
-        with pytest.raises(PolicyError, match=r"'shallow_grasp_steps' is .*, not a whole number of 0 or more"):
-            decode_answer(answer(shallow_grasp_steps=bad))
 
 
 def test_a_privileged_policy_is_not_served():

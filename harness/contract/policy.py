@@ -67,12 +67,11 @@ class Policy(abc.ABC):
         """What the manifest records of the policy (nothing, for a policy without weights)."""
         return Provenance()
 
-    def shallow_grasp_steps(self, jaws: JawGeometry) -> int:
-        """N > 0: the harness executes a grasp of this policy whose descent something stops within N of the
-        conversion's depth steps (3 mm each) below the grasp point's surface, so that the pads would pinch
-        only the object's top, only where no later candidate comes down deeper. 0: the first candidate
-        that converts. Whether that helps depends on the policy and the hand."""
-        return 0
+    def defers_shallow_grasps(self, jaws: JawGeometry) -> bool:
+        """True: the harness executes a grasp of this policy whose descent something stops within one
+        depth step of the grasp point's surface (the pads would pinch only the object's top) only where no
+        later candidate comes down deeper. Whether that helps depends on the policy and the hand."""
+        return False
 
     @abc.abstractmethod
     def plan(self, observation: Observation, jaws: JawGeometry,

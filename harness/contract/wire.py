@@ -20,12 +20,11 @@ The answer, ``application/json``: ``{"candidates": [...]}``, best first, each an
 - ``triangle`` (paper B): ``x, y, w, theta, d``, the base point, the apex ``w`` away along ``theta``;
 - ``rectangle`` (GG-CNN): ``x, y, w, h, theta``.
 
-Two optional fields in the answer carry what a policy in the harness's own process says besides
+Two optional booleans in the answer carry what a policy in the harness's own process says besides
 its candidates (:class:`harness.contract.Policy`), so that a served policy is judged as it would be in
-process; a server that sends neither is taken to mean 0 and false:
+process; a server that sends neither is taken to mean false for both:
 
-- ``shallow_grasp_steps``: its :meth:`~harness.contract.Policy.shallow_grasp_steps` for these jaws, a
-  whole number (a server written before it may send the boolean ``defers_shallow_grasps``, which means 1);
+- ``defers_shallow_grasps``: its :meth:`~harness.contract.Policy.defers_shallow_grasps` for these jaws;
 - ``plans_again``: it answers ``POST /plan_again``. The harness then sends that request, with the
   same body, when none of the step's candidates can be executed; the answer (the same form) is its
   :meth:`~harness.contract.Policy.plan_again`. A server that never says so is never asked.
@@ -87,10 +86,9 @@ def decode_request(body: bytes) -> tuple[Observation, JawGeometry, int]:
         raise PolicyError(f"a malformed plan request ({type(exc).__name__}: {exc})") from exc
 
 
-def encode_candidates(candidates: list[ImageGrasp], shallow_grasp_steps: int = 0,
+def encode_candidates(candidates: list[ImageGrasp], defers_shallow_grasps: bool = False,
                       plans_again: bool = False) -> bytes:
-    """Candidates as ``image`` grasps (what a served harness policy returns), with the policy's two answers
-    besides."""
+    """Candidates as ``image`` grasps (what a served harness policy returns), with the policy's two flags."""
     rows = []
     for c in candidates:
         row: dict[str, Any] = {"representation": "image", "u": c.u, "v": c.v, "theta": c.theta,
@@ -98,23 +96,23 @@ def encode_candidates(candidates: list[ImageGrasp], shallow_grasp_steps: int = 0
         if c.jaw_sizes_px is not None:
             row["d1_px"], row["d2_px"] = c.jaw_sizes_px
         rows.append(row)
-    return json.dumps({"candidates": rows, "shallow_grasp_steps": shallow_grasp_steps,
+    return json.dumps({"candidates": rows, "defers_shallow_grasps": defers_shallow_grasps,
                        "plans_again": plans_again}).encode()
 
 
 @dataclass(frozen=True)
 class Answer:
-    """A decoded answer: each candidate as (representation, fields, confidence), and what the policy says besides."""
+    """A decoded answer: each candidate as (representation, fields, confidence), and the policy's flags."""
 
     rows: list[tuple[str, dict[str, float], float]] = field(default_factory=list)
-    shallow_grasp_steps: int = 0
+    defers_shallow_grasps: bool = False
     plans_again: bool = False
 
 
 def decode_answer(body: bytes) -> Answer:
     """The server's answer. Values are passed on as they are (a NaN or a grasp outside the image is the
     trial's to refuse, with its reason in the row); anything that is not a list of candidates of a known
-    representation with numeric fields, or a field beside them of the wrong kind, is a :class:`PolicyError`."""
+    representation with numeric fields, or a flag that is not a boolean, is a :class:`PolicyError`."""
     try:
         answer = json.loads(body)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -136,10 +134,7 @@ def decode_answer(body: bytes) -> Answer:
         flags[name] = answer.get(name, False)
         if not isinstance(flags[name], bool):
             raise PolicyError(f"the policy server's {name!r} is {flags[name]!r}, not true or false")
-    steps = answer.get("shallow_grasp_steps", int(flags["defers_shallow_grasps"]))
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
-        raise PolicyError(f"the policy server's 'shallow_grasp_steps' is {steps!r}, not a whole number of 0 or more")
-    return Answer(rows, steps, flags["plans_again"])
+    return Answer(rows, **flags)
 
 
 def _number(index: int, row: dict, name: str) -> float:

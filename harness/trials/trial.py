@@ -95,7 +95,7 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
 
 
 SHALLOW_SLACK_M = 5e-4
-"""A shallow grasp comes down at most its depth steps (:class:`ConversionSettings`), give or take this."""
+"""A shallow grasp comes down at most one depth step (:class:`ConversionSettings`), give or take this."""
 SCREEN_BATCHES = (64, 4)
 """The first screened batch, and the factor each next one grows by."""
 EXPLAINED_REFUSALS = 2
@@ -147,8 +147,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     grasps blocked here since anything last moved, ``failed`` the set's latest failures (privileged
     policies see both in the truth). ``multiple_counts``: the protocol credits several objects in one grasp
     (what a rehearsal reports as counted). ``shallow_last`` (or the policy's own
-    :meth:`~harness.contract.Policy.shallow_grasp_steps`, N): an unprivileged policy's candidate whose hand
-    would come down at most one (N) depth steps below the grasp point's surface is executed only where no
+    :meth:`~harness.contract.Policy.defers_shallow_grasps`): an unprivileged policy's candidate whose hand
+    would come down at most one depth step below the grasp point's surface is executed only where no
     later candidate goes deeper (:func:`select_grasp`); a privileged policy is told each candidate's
     descent and orders by it itself. Where none of the policy's candidates can be executed, it is asked
     once more (:meth:`~harness.contract.Policy.plan_again`) before the step abstains. ``reasons``: how
@@ -199,8 +199,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     candidates = proposals(lambda: policy.plan(observation, jaws, truth))
     if isinstance(candidates, TrialResult):
         return candidates
-    steps = 0 if policy.needs_ground_truth else max(policy.shallow_grasp_steps(jaws), int(shallow_last))
-    shallow_m = steps * settings.depth_step_m + SHALLOW_SLACK_M if steps else None
+    defer = (shallow_last or policy.defers_shallow_grasps(jaws)) and not policy.needs_ground_truth
+    shallow_m = settings.depth_step_m + SHALLOW_SLACK_M if defer else None
     index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11,
                                                  reasons=reasons, shallow_m=shallow_m)
     if index is None:  # nothing could be executed: the policy may propose more (Policy.plan_again)
