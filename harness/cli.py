@@ -118,6 +118,39 @@ def cmd_assets_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_assets_fidelity(args: argparse.Namespace) -> int:
+    """``assets fidelity``: how far each object's collision hulls depart from what the camera renders."""
+    import mujoco
+    import numpy as np
+    import pandas as pd
+
+    from harness.progress import progress_bar
+    from harness.sim.collision_fidelity import DEEP_M, hull_departure
+    from harness.sim.physics import PhysicsOptions
+
+    rows = []
+    for name in args.sets:
+        for spec in progress_bar(assets.load_object_set(name).objects, desc=f"{name}: objects"):
+            asset = assets.load_object(spec)
+            root = assets.object_model(asset, PhysicsOptions())
+            model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+            found = hull_departure(model, np.vstack([asset.visual_vertices, *asset.hulls]),
+                                   tolerance_m=args.tolerance_mm / 1000)
+            rows.append({"set": name, "object": spec.name, "hulls": len(asset.hulls), "rays": found.rays,
+                         "hull_in_front": round(found.share(found.hull_in_front), 4),
+                         "deep_in_front": round(found.share(found.deep_in_front), 4),
+                         "visual_only": round(found.share(found.visual_only), 4)})
+    table = pd.DataFrame(rows).sort_values("hull_in_front", ascending=False)
+    print(f"share of rays along the six axes where a hull stands more than {args.tolerance_mm:g} mm (deep: "
+          f"{1000 * DEEP_M:g} mm) in front of the visual surface, or where only the visual mesh is hit")
+    print(table.to_string(index=False))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(args.out, index=False)
+        print(f"written: {args.out}")
+    return 0
+
+
 def write_scene_files(set_name: str, count: int, seed: int, out: Path) -> Path:
     """``scene``: build, drop and photograph a scene; write the images and a JSON description.
 
@@ -571,6 +604,13 @@ def build_parser() -> argparse.ArgumentParser:
     show = asset_commands.add_parser("show", help="list one set's objects (and those left out, with why)")
     show.add_argument("set", help="an object set (python -m harness assets list)")
     show.set_defaults(func=cmd_assets_show)
+    fidelity = asset_commands.add_parser(
+        "fidelity", help="how far each object's collision hulls stand outside the visual mesh the camera renders")
+    fidelity.add_argument("--sets", nargs="+", default=list(DEFAULT_SETS), help="object sets to measure")
+    fidelity.add_argument("--tolerance-mm", type=float, default=5.0,
+                          help="a ray counts where a hull stands more than this in front of the visual surface")
+    fidelity.add_argument("--out", help="also write the table as CSV here")
+    fidelity.set_defaults(func=cmd_assets_fidelity)
 
     scene = commands.add_parser("scene", help="drop objects into the bin and write one RGB-D observation")
     scene.add_argument("--objects", type=int, default=10, help="how many objects (M)")

@@ -49,6 +49,19 @@ def test_every_pixel_and_the_axis_reach_the_labeller():
         LabelSettings()
 
 
+@pytest.mark.slow
+def test_assets_fidelity_measures_every_object_of_a_set_and_writes_the_table(tmp_path, capsys):
+    import pandas as pd
+
+    out = tmp_path / "fidelity.csv"
+    assert main(["assets", "fidelity", "--sets", "adversarial", "--out", str(out)]) == 0
+    table = pd.read_csv(out)
+    assert len(table) == 5 and set(table["set"]) == {"adversarial"}
+    assert (table["rays"] > 0).all() and table["hull_in_front"].between(0, 1).all()
+    assert (table["deep_in_front"] <= table["hull_in_front"]).all()
+    assert "in front of the visual surface" in capsys.readouterr().out
+
+
 def test_assets_list_shows_every_default_set(capsys):
     assert main(["assets", "list"]) == 0
     out = capsys.readouterr().out
