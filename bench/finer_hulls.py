@@ -16,15 +16,8 @@ import argparse
 import time
 from dataclasses import replace
 
-import harness  # noqa: F401  (before MuJoCo, which reads MUJOCO_GL when it loads)
-
-# isort: split
-import mujoco
-import numpy as np
-
 from harness.sim import assets
-from harness.sim.collision_fidelity import hull_departure
-from harness.sim.physics import PhysicsOptions
+from harness.sim.collision_fidelity import object_departure
 
 
 def main() -> None:
@@ -43,10 +36,7 @@ def main() -> None:
         start = time.perf_counter()
         hulls = assets.decompose(mesh, params)
         took = time.perf_counter() - start
-        asset = replace(shipped, hulls=tuple(hulls))
-        root = assets.object_model(asset, PhysicsOptions())
-        model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
-        found = hull_departure(model, np.vstack([asset.visual_vertices, *hulls]))
+        found = object_departure(replace(shipped, hulls=tuple(hulls)))
         print(f"{args.object}: concavity {threshold}, at most {most} hulls: {len(hulls)} hulls in {took:.0f} s; "
               f"hull in front in {100 * found.share(found.hull_in_front):.1f} % of the rays, "
               f"by more than 2 cm in {100 * found.share(found.deep_in_front):.1f} %, "

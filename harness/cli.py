@@ -120,22 +120,16 @@ def cmd_assets_show(args: argparse.Namespace) -> int:
 
 def cmd_assets_fidelity(args: argparse.Namespace) -> int:
     """``assets fidelity``: how far each object's collision hulls depart from what the camera renders."""
-    import mujoco
-    import numpy as np
     import pandas as pd
 
     from harness.progress import progress_bar
-    from harness.sim.collision_fidelity import DEEP_M, hull_departure
-    from harness.sim.physics import PhysicsOptions
+    from harness.sim.collision_fidelity import DEEP_M, object_departure
 
     rows = []
     for name in args.sets:
         for spec in progress_bar(assets.load_object_set(name).objects, desc=f"{name}: objects"):
             asset = assets.load_object(spec)
-            root = assets.object_model(asset, PhysicsOptions())
-            model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
-            found = hull_departure(model, np.vstack([asset.visual_vertices, *asset.hulls]),
-                                   tolerance_m=args.tolerance_mm / 1000)
+            found = object_departure(asset, tolerance_m=args.tolerance_mm / 1000)
             rows.append({"set": name, "object": spec.name, "hulls": len(asset.hulls), "rays": found.rays,
                          "hull_in_front": round(found.share(found.hull_in_front), 4),
                          "deep_in_front": round(found.share(found.deep_in_front), 4),

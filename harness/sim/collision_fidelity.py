@@ -16,6 +16,9 @@ import mujoco
 import numpy as np
 from scipy import ndimage
 
+from harness.sim.assets import ObjectAsset, object_model
+from harness.sim.physics import PhysicsOptions
+
 VISUAL_GROUP, HULL_GROUP = 1, 3
 """The geom groups :func:`harness.sim.assets.object_model` puts the visual mesh and the hulls in."""
 DIRECTIONS = tuple((axis, sign) for axis in range(3) for sign in (-1.0, 1.0))
@@ -99,3 +102,10 @@ def hull_departure(model: mujoco.MjModel, vertices: np.ndarray, spacing_m: float
              for axis, sign in DIRECTIONS]
     return Departure(*(sum(getattr(p, name) for p in parts)
                        for name in ("rays", "hull_in_front", "deep_in_front", "visual_only")))
+
+
+def object_departure(asset: ObjectAsset, tolerance_m: float = 0.005) -> Departure:
+    """:func:`hull_departure` of one object's asset, built alone as a scene builds it."""
+    root = object_model(asset, PhysicsOptions())
+    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+    return hull_departure(model, np.vstack([asset.visual_vertices, *asset.hulls]), tolerance_m=tolerance_m)
