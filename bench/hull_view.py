@@ -30,7 +30,7 @@ import numpy as np
 
 from harness.contract import ImageGrasp, JawGeometry, Observation, surface_heights
 from harness.sim.camera import OverheadCamera
-from harness.sim.collision_fidelity import HULL_GROUP
+from harness.sim.collision_fidelity import HULL_GROUP, hulls_opaque
 from harness.trials import protocols, trial
 from harness.trials import runner as runner_module
 from harness.trials.conversion import Conversion, ConversionSettings
@@ -40,20 +40,16 @@ from harness.trials.trial import TrialResult
 
 def hull_depth(camera: OverheadCamera) -> np.ndarray:
     """The overhead camera's depth with the objects drawn as their hulls (the bin and the hand as they are)."""
-    model = camera.scene.model
-    hulls = np.flatnonzero(model.geom_group == HULL_GROUP)
     option = mujoco.MjvOption()
     option.geomgroup[:] = 0
     option.geomgroup[0] = option.geomgroup[HULL_GROUP] = 1
-    alpha = model.geom_rgba[hulls, 3].copy()
-    model.geom_rgba[hulls, 3] = 1.0  # the hulls are drawn clear, and a clear geom leaves no depth
-    try:
+    with hulls_opaque(camera.scene.model):
         camera.renderer.update_scene(camera.scene.data, camera=camera.camera_id, scene_option=option)
-        camera.renderer.enable_depth_rendering()
+    camera.renderer.enable_depth_rendering()
+    try:
         return camera.renderer.render().astype(np.float32)
     finally:
         camera.renderer.disable_depth_rendering()
-        model.geom_rgba[hulls, 3] = alpha
 
 
 class _Stop(Exception):

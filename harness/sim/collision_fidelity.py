@@ -10,6 +10,8 @@ the visual mesh alone and at the hulls alone (``mujoco.mj_ray``).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mujoco
@@ -89,17 +91,31 @@ def _hits(model: mujoco.MjModel, data: mujoco.MjData, group: int, axis: int, sig
     return out
 
 
+@contextmanager
+def hulls_opaque(model: mujoco.MjModel) -> Iterator[None]:
+    """The hulls made opaque for as long as it lasts: they are drawn clear, and a clear geom is passed over
+    by ``mj_ray`` and leaves no depth in a render."""
+    hulls = np.flatnonzero(model.geom_group == HULL_GROUP)
+    alpha = model.geom_rgba[hulls, 3].copy()
+    model.geom_rgba[hulls, 3] = 1.0
+    try:
+        yield
+    finally:
+        model.geom_rgba[hulls, 3] = alpha
+
+
 def hull_departure(model: mujoco.MjModel, vertices: np.ndarray, spacing_m: float = 0.001,
                    tolerance_m: float = 0.005) -> Departure:
     """``model``: one object alone at the origin (its visual mesh and hulls in their groups); ``vertices``
     the visual mesh's and the hulls', which bound the rays (a ray must start outside both)."""
     data = mujoco.MjData(model)
-    model.geom_rgba[:, 3] = 1.0  # mj_ray passes over transparent geoms, and the hulls are drawn clear
     mujoco.mj_forward(model, data)
     lower, upper = vertices.min(axis=0) - 0.01, vertices.max(axis=0) + 0.01
-    parts = [compare_hits(_hits(model, data, VISUAL_GROUP, axis, sign, lower, upper, spacing_m),
-                          _hits(model, data, HULL_GROUP, axis, sign, lower, upper, spacing_m), spacing_m, tolerance_m)
-             for axis, sign in DIRECTIONS]
+    with hulls_opaque(model):
+        parts = [compare_hits(_hits(model, data, VISUAL_GROUP, axis, sign, lower, upper, spacing_m),
+                              _hits(model, data, HULL_GROUP, axis, sign, lower, upper, spacing_m), spacing_m,
+                              tolerance_m)
+                 for axis, sign in DIRECTIONS]
     return Departure(*(sum(getattr(p, name) for p in parts)
                        for name in ("rays", "hull_in_front", "deep_in_front", "visual_only")))
 
