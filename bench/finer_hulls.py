@@ -1,6 +1,7 @@
 """One object decomposed again at other CoACD settings, and its hulls measured against its visual mesh.
 
-The shipped decompositions use ``harness.sim.assets.DEFAULT_PARAMS``; ``python -m harness assets fidelity``
+The shipped decompositions use ``harness.sim.assets.DEFAULT_PARAMS``, or an object's own settings over them
+(its catalogue ``decomposition`` table); ``python -m harness assets fidelity``
 says where their hulls stand outside what the camera renders. This says what finer settings would buy and
 cost, one object at a time, without touching the shipped assets: the same pipeline (repair, decimate,
 CoACD), the same visual mesh, only the decomposition changed.
@@ -29,10 +30,10 @@ def main() -> None:
     spec = assets.catalog()[args.object]
     shipped = assets.load_object(spec)
     mesh = assets.decimate(assets.repair(assets.load_source(spec), spec.name, spec.scale),
-                           assets.DEFAULT_PARAMS.target_faces)
+                           spec.params().target_faces)
     for setting in args.settings:
         threshold, most = setting.split(":")
-        params = replace(assets.DEFAULT_PARAMS, threshold=float(threshold), max_hulls=int(most))
+        params = replace(spec.params(), threshold=float(threshold), max_hulls=int(most))
         start = time.perf_counter()
         hulls = assets.decompose(mesh, params)
         took = time.perf_counter() - start

@@ -33,6 +33,37 @@ def test_second_build_decomposes_nothing_and_changed_parameter_rebuilds(mesh_fol
     assert fresh and len(calls) == 2
 
 
+def test_an_objects_own_decomposition_settings_reach_coacd_and_its_key(mesh_folder, monkeypatch):
+    calls = []
+    real = assets.decompose
+    monkeypatch.setattr(assets, "decompose", lambda mesh, params: calls.append(params) or real(mesh, params))
+    plain = _spec(mesh_folder / "box.stl")
+    finer = replace(plain, decomposition=(("max_hulls", 4), ("threshold", 0.2)))
+    assert finer.params() == replace(assets.DEFAULT_PARAMS, threshold=0.2, max_hulls=4)
+    assert assets.cache_key(plain, plain.params()) != assets.cache_key(finer, finer.params())
+    assets.build_object(plain)
+    asset, fresh = assets.build_object(finer)
+    assert fresh and calls[-1].threshold == 0.2 and calls[-1].max_hulls == 4
+    assert asset.cache_key == assets.cache_key(finer, finer.params())
+    assert not assets.build_object(finer)[1]
+
+
+@pytest.mark.parametrize(("table", "message"), [
+    ("{ thresh = 0.02 }", r"unknown decomposition setting\(s\) \['thresh'\]; allowed: .*threshold"),
+    ("{ max_hulls = 6.5 }", r"decomposition.max_hulls must be an integer, not 6.5"),
+    ("{ threshold = 'fine' }", r"decomposition.threshold must be a number, not 'fine'"),
+    ("{ threshold = -0.1 }", r"decomposition.threshold must be positive"),
+    ("0.02", r"'decomposition' must be a table"),
+])
+def test_a_bad_decomposition_table_names_the_file_object_and_setting(user_home, table, message):
+    folder = user_home / "sets"
+    folder.mkdir(parents=True)
+    (folder / "mine.toml").write_text(
+        f'objects = [{{name = "box", source = "procedural:box", decomposition = {table}}}]\n')
+    with pytest.raises(ObjectSetError, match=rf"mine.toml: object 'box': {message}"):
+        assets.load_object_set("mine")
+
+
 def test_changed_mesh_content_rebuilds(mesh_folder, monkeypatch):
     spec = _spec(mesh_folder / "box.stl")
     assets.build_object(spec)
@@ -182,7 +213,7 @@ def test_shipped_objects_match_the_catalog_so_a_first_run_decomposes_nothing():
         for spec in assets.load_object_set(set_name).objects:
             shipped = assets.SHIPPED_OBJECTS_DIR / f"{spec.name}.npz"
             assert shipped.exists(), f"{spec.name} is not shipped; run python -m harness assets build"
-            assert assets.load_asset(shipped).cache_key == assets.cache_key(spec, assets.DEFAULT_PARAMS)
+            assert assets.load_asset(shipped).cache_key == assets.cache_key(spec, spec.params())
 
 
 def test_paper_a_test_objects_weigh_under_200_g():

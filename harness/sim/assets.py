@@ -18,7 +18,7 @@ import os
 import re
 import tomllib
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -75,6 +75,14 @@ class ObjectSpec:
     density_kg_m3: float = DEFAULT_DENSITY_KG_M3
     scale: float = 1.0
     note: str = ""
+    decomposition: tuple[tuple[str, float], ...] = ()
+    """This object's own decomposition settings, over the defaults (the catalogue's ``decomposition``
+    table): hollow and thin-walled objects need finer hulls than the rest (``assets fidelity``)."""
+
+    def params(self, base: DecompositionParams = DEFAULT_PARAMS) -> DecompositionParams:
+        """The decomposition settings this object is built with: ``base`` with its own over them."""
+        own: dict[str, Any] = dict(self.decomposition)
+        return replace(base, **own) if own else base
 
 
 @dataclass(frozen=True)
@@ -325,7 +333,7 @@ def _matching(path: Path, key: str) -> ObjectAsset | None:
 def find_cached(spec: ObjectSpec, params: DecompositionParams = DEFAULT_PARAMS,
                 key: str | None = None) -> ObjectAsset | None:
     """The shipped or user-cached asset whose key matches the spec and parameters, if any."""
-    key = key or cache_key(spec, params)
+    key = key or cache_key(spec, spec.params(params))
     return _matching(SHIPPED_OBJECTS_DIR / f"{spec.name}.npz", key) or _matching(_user_cache_path(spec, key), key)
 
 
@@ -360,6 +368,7 @@ def build_object(
     default sets) or else to the user cache; a cached one is copied to ``destination``
     only when that file does not already hold the same key.
     """
+    params = spec.params(params)
     key = cache_key(spec, params)
     asset = find_cached(spec, params, key)
     if asset is None:
@@ -406,14 +415,36 @@ def _read_toml(path: Path) -> dict:
 
 
 def _spec_from_table(name: str, table: dict, where: Path) -> ObjectSpec:
-    allowed = {"source", "mass_kg", "density_kg_m3", "scale", "note"}
+    allowed = {"source", "mass_kg", "density_kg_m3", "scale", "note", "decomposition"}
     unknown = set(table) - allowed
     if unknown:
         raise ObjectSetError(f"{where}: object {name!r} has unknown field(s) {sorted(unknown)}; "
                              f"allowed: {sorted(allowed)}")
     if "source" not in table:
         raise ObjectSetError(f"{where}: object {name!r} has no 'source'")
-    return ObjectSpec(name=name, **table)
+    entry = dict(table)
+    entry["decomposition"] = _decomposition(name, entry.get("decomposition", {}), where)
+    return ObjectSpec(name=name, **entry)
+
+
+def _decomposition(name: str, table: object, where: Path) -> tuple[tuple[str, float], ...]:
+    """An object's ``decomposition`` table, checked against :class:`DecompositionParams` (name and type)."""
+    if not isinstance(table, dict):
+        raise ObjectSetError(f"{where}: object {name!r}: 'decomposition' must be a table of settings")
+    kinds = {f.name: type(getattr(DEFAULT_PARAMS, f.name)) for f in fields(DecompositionParams)}
+    unknown = set(table) - set(kinds)
+    if unknown:
+        raise ObjectSetError(f"{where}: object {name!r}: unknown decomposition setting(s) {sorted(unknown)}; "
+                             f"allowed: {sorted(kinds)}")
+    for key, value in table.items():
+        whole = kinds[key] is int
+        if isinstance(value, bool) or not isinstance(value, int if whole else (int, float)):
+            raise ObjectSetError(f"{where}: object {name!r}: decomposition.{key} must be "
+                                 f"{'an integer' if whole else 'a number'}, not {value!r}")
+        if value < 0 or (value == 0 and key != "seed"):
+            raise ObjectSetError(f"{where}: object {name!r}: decomposition.{key} must be "
+                                 f"{'at least 0' if key == 'seed' else 'positive'}, not {value!r}")
+    return tuple(sorted((key, kinds[key](value)) for key, value in table.items()))
 
 
 def catalog() -> dict[str, ObjectSpec]:
