@@ -56,6 +56,8 @@ class DecompositionParams:
     threshold: float = 0.08
     max_hulls: int = 16
     max_hull_vertices: int = 64
+    """CoACD's ``max_ch_vertex``, which CoACD applies only when it decimates (it does not here): the hulls
+    keep every vertex CoACD finds, up to several hundred on a curved wall. Kept: it is in the cache key."""
     preprocess_resolution: int = 40
     mcts_iterations: int = 100
     seed: int = 1

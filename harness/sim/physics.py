@@ -46,8 +46,6 @@ class PhysicsOptions:
     """Objects and furniture: a 5 ms contact time constant (MuJoCo's 20 ms default let a marker dropped
     into the receptacle sink 10 mm into the floor and spring out of the box)."""
     contact_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
-    max_hull_vertices: int = 64
-    """Cap on vertices per collision hull: fewer vertices, faster collision, same shape to 1 mm."""
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     sleep: bool = True
     """MuJoCo's island sleeping: objects at rest in the pile stop costing solver time (a settled
