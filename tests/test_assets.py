@@ -48,6 +48,39 @@ def test_an_objects_own_decomposition_settings_reach_coacd_and_its_key(mesh_fold
     assert not assets.build_object(finer)[1]
 
 
+def test_an_objects_hull_vertex_cap_reaches_the_compiled_hulls_and_not_its_key(mesh_folder):
+    import mujoco
+    import trimesh
+
+    from harness.sim.physics import PhysicsOptions
+
+    trimesh.creation.icosphere(subdivisions=3, radius=0.03).export(mesh_folder / "ball.stl")
+    plain = _spec(mesh_folder / "ball.stl")
+    capped = replace(plain, hull_vertices=12)
+    assert assets.cache_key(plain, plain.params()) == assets.cache_key(capped, capped.params())
+
+    def hull_vertices(spec: assets.ObjectSpec) -> int:
+        asset = assets.load_object(spec)
+        model = assets.object_model(asset, PhysicsOptions())
+        compiled = mujoco.MjModel.from_xml_string(model.to_xml_string(), model.get_assets())
+        graphs = [int(compiled.mesh_graphadr[compiled.mesh(f"hull_{i}").id]) for i in range(len(asset.hulls))]
+        return max(int(compiled.mesh_graph[adr]) for adr in graphs)  # a graph starts with its hull's vertex count
+
+    assert hull_vertices(plain) > 12 >= hull_vertices(capped)
+
+
+@pytest.mark.parametrize(("entry", "message"), [
+    ("hull_vertices = 3", r"hull_vertices must be an integer of at least 4 \(a hull needs four vertices\), not 3"),
+    ("hull_vertices = 40.5", r"hull_vertices must be an integer of at least 4"),
+])
+def test_a_bad_hull_vertex_cap_names_the_file_and_object(user_home, entry, message):
+    folder = user_home / "sets"
+    folder.mkdir(parents=True)
+    (folder / "mine.toml").write_text(f'objects = [{{name = "box", source = "procedural:box", {entry}}}]\n')
+    with pytest.raises(ObjectSetError, match=rf"mine.toml: object 'box': {message}"):
+        assets.load_object_set("mine")
+
+
 @pytest.mark.parametrize(("table", "message"), [
     ("{ thresh = 0.02 }", r"unknown decomposition setting\(s\) \['thresh'\]; allowed: .*threshold"),
     ("{ max_hulls = 6.5 }", r"decomposition.max_hulls must be an integer, not 6.5"),

@@ -80,6 +80,11 @@ class ObjectSpec:
     decomposition: tuple[tuple[str, float], ...] = ()
     """This object's own decomposition settings, over the defaults (the catalogue's ``decomposition``
     table): hollow and thin-walled objects need finer hulls than the rest (``assets fidelity``)."""
+    hull_vertices: int | None = None
+    """Most vertices MuJoCo keeps of each collision hull (its ``maxhullvert``), None: every vertex
+    CoACD gives. Many small hulls of hundreds of vertices each make contacts costly; one large round
+    hull cut down to a few dozen leaves its outline short of the visual mesh. So it is per object, and
+    not part of the decomposition's cache key: it is applied when a scene compiles."""
 
     def params(self, base: DecompositionParams = DEFAULT_PARAMS) -> DecompositionParams:
         """The decomposition settings this object is built with: ``base`` with its own over them."""
@@ -98,6 +103,8 @@ class ObjectAsset:
     mass_kg: float
     cache_key: str
     source: str
+    hull_vertices: int | None = None
+    """:attr:`ObjectSpec.hull_vertices` of the spec it was loaded for (not stored in the cache)."""
 
     @property
     def extents(self) -> np.ndarray:
@@ -376,10 +383,10 @@ def build_object(
     if asset is None:
         asset = _process(spec, params, key)
         save_asset(asset, destination or _user_cache_path(spec, key))
-        return asset, True
+        return replace(asset, hull_vertices=spec.hull_vertices), True
     if destination is not None and _matching(destination, key) is None:
         save_asset(asset, destination)
-    return asset, False
+    return replace(asset, hull_vertices=spec.hull_vertices), False
 
 
 def load_object(spec: ObjectSpec, params: DecompositionParams = DEFAULT_PARAMS) -> ObjectAsset:
@@ -417,7 +424,7 @@ def _read_toml(path: Path) -> dict:
 
 
 def _spec_from_table(name: str, table: dict, where: Path) -> ObjectSpec:
-    allowed = {"source", "mass_kg", "density_kg_m3", "scale", "note", "decomposition"}
+    allowed = {"source", "mass_kg", "density_kg_m3", "scale", "note", "decomposition", "hull_vertices"}
     unknown = set(table) - allowed
     if unknown:
         raise ObjectSetError(f"{where}: object {name!r} has unknown field(s) {sorted(unknown)}; "
@@ -426,7 +433,15 @@ def _spec_from_table(name: str, table: dict, where: Path) -> ObjectSpec:
         raise ObjectSetError(f"{where}: object {name!r} has no 'source'")
     entry = dict(table)
     entry["decomposition"] = _decomposition(name, entry.get("decomposition", {}), where)
+    cap = entry.get("hull_vertices")
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < MIN_HULL_VERTICES):
+        raise ObjectSetError(f"{where}: object {name!r}: hull_vertices must be an integer of at least "
+                             f"{MIN_HULL_VERTICES} (a hull needs four vertices), not {cap!r}")
     return ObjectSpec(name=name, **entry)
+
+
+MIN_HULL_VERTICES = 4
+"""MuJoCo's least ``maxhullvert``: a tetrahedron."""
 
 
 def _decomposition(name: str, table: object, where: Path) -> tuple[tuple[str, float], ...]:
@@ -591,7 +606,8 @@ def object_model(asset: ObjectAsset, options: PhysicsOptions) -> mjcf.RootElemen
     )
     density = asset.mass_kg / asset.hull_volume
     for index, hull in enumerate(asset.hulls):
-        root.asset.add("mesh", name=f"hull_{index}", file=mjcf.Asset(msh_bytes(hull), ".msh"))
+        root.asset.add("mesh", name=f"hull_{index}", file=mjcf.Asset(msh_bytes(hull), ".msh"),
+                       maxhullvert=asset.hull_vertices)
         root.worldbody.add(
             "geom", name=f"hull_{index}", type="mesh", mesh=f"hull_{index}", group=3,
             density=density, friction=options.object_friction, condim=options.object_condim, rgba=(0.5, 0.5, 0.5, 0.0),
