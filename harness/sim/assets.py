@@ -380,13 +380,13 @@ def build_object(
     params = spec.params(params)
     key = cache_key(spec, params)
     asset = find_cached(spec, params, key)
+    fresh = asset is None
     if asset is None:
         asset = _process(spec, params, key)
         save_asset(asset, destination or _user_cache_path(spec, key))
-        return replace(asset, hull_vertices=spec.hull_vertices), True
-    if destination is not None and _matching(destination, key) is None:
+    elif destination is not None and _matching(destination, key) is None:
         save_asset(asset, destination)
-    return replace(asset, hull_vertices=spec.hull_vertices), False
+    return replace(asset, hull_vertices=spec.hull_vertices), fresh
 
 
 def load_object(spec: ObjectSpec, params: DecompositionParams = DEFAULT_PARAMS) -> ObjectAsset:
