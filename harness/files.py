@@ -8,7 +8,9 @@ a write must leave either the old file or the new one, never a torn one, and no 
 from __future__ import annotations
 
 import os
+import queue
 import secrets
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
@@ -51,3 +53,45 @@ def atomic_write(path: Path | str, data: bytes | str | Writer) -> Path:
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+class OrderedWrites:
+    """File writes done one after another on a thread of their own, so that the caller computes on
+    while the disk confirms (``fsync``): a set's checkpoint and row are written so, in the order
+    handed over.
+
+    At most ``backlog`` writes wait; :meth:`submit` then waits for room. The first write that fails
+    stops every write after it (a row must never land without the checkpoint before it), and its
+    error is raised by the next :meth:`submit` or by :meth:`close`, which waits for the writes
+    handed over first.
+    """
+
+    def __init__(self, backlog: int = 2) -> None:
+        self._jobs: queue.Queue[Callable[[], object] | None] = queue.Queue(backlog)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="ordered-writes", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            if self._error is None:
+                try:
+                    job()
+                except BaseException as exc:  # handed to the caller's thread, which raises it
+                    self._error = exc
+
+    def submit(self, job: Callable[[], object]) -> None:
+        self._raise()
+        self._jobs.put(job)
+
+    def close(self, raise_error: bool = True) -> None:
+        """Wait for every write handed over; ``raise_error=False`` when the caller is already failing."""
+        if self._thread.is_alive():
+            self._jobs.put(None)
+            self._thread.join()
+        if raise_error:
+            self._raise()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error

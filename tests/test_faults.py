@@ -155,6 +155,32 @@ def test_ten_random_kills_and_resumes_end_with_the_rows_of_an_uninterrupted_run(
     pd.testing.assert_frame_equal(_rows(tmp_path / "whole" / "trials.csv"), _rows(out / "trials.csv"))
 
 
+@pytest.mark.slow
+def test_a_disk_that_fills_mid_run_keeps_every_row_written_and_the_resume_ends_as_an_uninterrupted_run(
+        tmp_path, monkeypatch):
+    """Checkpoints and rows are written on a thread of their own: a failed checkpoint still stops the
+    run with the disk's error, and no row lands after it."""
+    from harness.trials import runner
+
+    specs = _specs("oracle", {"successes_per_object": "2"})
+    run_campaign(specs, tmp_path / "whole", show_progress=False)
+    real, calls = runner._atomic_write, []
+
+    def fills(path, data):
+        calls.append(path)
+        if len(calls) == 4:  # the checkpoint after the third step
+            raise OSError(28, "No space left on device")
+        real(path, data)
+
+    monkeypatch.setattr(runner, "_atomic_write", fills)
+    with pytest.raises(OSError, match="No space left on device"):
+        run_campaign(specs, tmp_path / "full", show_progress=False)
+    assert _rows_written(tmp_path / "full") == 2
+    monkeypatch.setattr(runner, "_atomic_write", real)
+    run_campaign(specs, tmp_path / "full", resume=True, show_progress=False)
+    pd.testing.assert_frame_equal(_rows(tmp_path / "whole" / "trials.csv"), _rows(tmp_path / "full" / "trials.csv"))
+
+
 def test_a_full_disk_is_refused_at_start(tmp_path, monkeypatch):
     from harness.contract import HarnessError
 

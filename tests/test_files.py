@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import os
 import stat
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from harness.files import atomic_write
+from harness.files import OrderedWrites, atomic_write
 
 
 def _litter(folder: Path) -> list[str]:
@@ -80,3 +82,42 @@ def test_the_new_file_has_the_usual_permissions_not_owner_only(tmp_path: Path):
     finally:
         os.umask(previous)
     assert stat.S_IMODE(path.stat().st_mode) == 0o644
+
+
+def test_ordered_writes_land_in_order_and_close_waits_for_them(tmp_path: Path):
+    log = tmp_path / "log"
+    writes = OrderedWrites(backlog=1)
+
+    def append(index: int) -> None:
+        with log.open("a") as stream:
+            stream.write(f"{index}\n")
+
+    for index in range(50):
+        writes.submit(lambda index=index: append(index))
+    writes.close()
+    assert log.read_text().split() == [str(i) for i in range(50)]
+
+
+def test_a_failed_write_stops_the_writes_after_it_and_is_raised_by_the_next_submit_or_close(tmp_path: Path):
+    done: list[int] = []
+
+    def fail() -> None:
+        raise OSError(28, "No space left on device")
+
+    gate = threading.Event()
+    writes = OrderedWrites()
+    writes.submit(lambda: (gate.wait(), done.append(1)))
+    writes.submit(fail)
+    writes.submit(lambda: done.append(3))  # handed over before the failure: never runs
+    gate.set()
+    with pytest.raises(OSError, match="No space left"):
+        writes.close()
+    assert done == [1]
+    writes = OrderedWrites()
+    writes.submit(fail)
+    with pytest.raises(OSError, match="No space left"):
+        for _ in range(100):  # raised by the first submit after the failed write has run
+            writes.submit(lambda: done.append(4))
+            time.sleep(0.01)
+    writes.close(raise_error=False)
+    assert done == [1]

@@ -116,7 +116,7 @@ class GroundTruth:
     of the object."""
     rehearse: Callable[..., Rehearsal] | None = None
     """``rehearse(candidate, stop_early=True)``: run the candidate's attempt in a copy of the current
-    physics state and say how it went (stopping at the first sign of failure unless told not to); the
+    physics state and say how it went (stopping at the first sure sign of failure unless told not to); the
     real scene is untouched. The harness's code, handed to privileged policies only."""
     blocked: tuple[ImageGrasp, ...] = ()
     """The grasps of the attempts just before this one that were blocked on the way down, since anything
@@ -137,7 +137,8 @@ class Rehearsal:
     """An attempt outcome (``success``, ``blocked``, ``dropped``...) or ``refused`` (it does not convert)."""
     success: bool
     stopped_early: bool = False
-    """The rehearsal stopped at the first sign of failure; the outcome is the failure it saw."""
+    """The rehearsal stopped at the first sure sign of failure (a blocked descent, or the object not held
+    between the jaws at the end of the lift or over the receptacle); the outcome is the failure it saw."""
     detail: str = ""
     sim_seconds: float = 0.0
     counted: bool = False

@@ -319,9 +319,10 @@ class Executor:
         the grasp pixel); None casts a ray down onto the grasp point instead. With ``require_target``
         a grasp that transports another object is a ``wrong_object`` failure, not a success.
         ``hold_seconds`` > 0 holds still after the lift and measures slip. ``stop_early`` (rehearsals)
-        ends the attempt at the first sign of failure: nothing between the jaws after the close, the
-        object to transport no longer held after the lift or over the receptacle. Success is only
-        ever judged on a whole attempt, so a stopped attempt never says success where a whole one would not.
+        ends the attempt at the first sure sign of failure: a blocked descent, or the object to
+        transport not held between the jaws at the end of the lift or over the receptacle, both of which
+        success requires (:meth:`_judge`). Success is only ever judged on a whole attempt, so a stopped
+        attempt says success exactly where a whole one does.
         """
         self.hold_seconds, self.stop_early = hold_seconds, stop_early
         wall_start, sim_start = time.perf_counter(), self.scene.time
@@ -402,10 +403,8 @@ class Executor:
         self._phase("close", lambda: self._hold_still("close", hold, config.close_timeout, until=stalled))
         held = self._held()
         self.record.held_after_close = [names[i] for i in sorted(held)]
-        if not held:
-            self._stop_if_early("close", Outcome.PUSHED if self._moved(target, start_positions) else Outcome.EMPTY,
-                                "nothing between the jaws after the close")
-
+        # Nothing between the jaws yet is no failure: the fingers close on while the hand lifts, and can
+        # still take the object (a rehearsal stopped here had failed where the attempt succeeded).
         lift = np.array([*grasp_wrist[:2], self._carry_height(held, target) - offset[2], hand_yaw])
         self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
         lifted = self._held()

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from harness.contract import FailedGrasp, HarnessError, ImageGrasp, Policy, SceneError, WorldGrasp
-from harness.files import atomic_write
+from harness.files import OrderedWrites, atomic_write
 from harness.seeding import DEPTH_NOISE, POLICY, stream
 from harness.sim import assets
 from harness.sim.world import build_world
@@ -172,6 +172,8 @@ class SetRunner:
         self.state_path = out / "sets" / f"{spec.set_id}.state.npz"
         self.policy = policy_factory()
         self.on_row = on_row
+        self._writes: OrderedWrites
+        """The set's checkpoint and row writes, while :meth:`run` runs."""
         object_set = assets.load_object_set(spec.group)
         self.rng = stream("evaluation", spec.seed)
         self.settings = ConversionSettings(jaw_clearance_m=self.protocol.jaw_clearance_m)
@@ -211,7 +213,8 @@ class SetRunner:
                            for f in self.failed]}
         buffer = io.BytesIO()
         np.savez(buffer, physics=state, meta=np.array(json.dumps(meta, default=int)))
-        _atomic_write(self.state_path, buffer.getvalue())
+        data = buffer.getvalue()
+        self._writes.submit(lambda: _atomic_write(self.state_path, data))
 
     def _load(self) -> bool:
         if not self.state_path.exists():
@@ -237,28 +240,40 @@ class SetRunner:
             return max(0, sum(1 for _ in csv.reader(stream)) - 1)
 
     def _append(self, row: dict) -> None:
-        new = not self.rows_path.exists()
-        with self.rows_path.open("a", newline="") as stream:
-            writer = csv.DictWriter(stream, fieldnames=COLUMNS)
-            if new:
-                writer.writeheader()
-            writer.writerow(row)
-            stream.flush()
-            os.fsync(stream.fileno())
+        """The row, appended and fsynced after the checkpoint handed over before it."""
+        def append() -> None:
+            new = not self.rows_path.exists()
+            with self.rows_path.open("a", newline="") as stream:
+                writer = csv.DictWriter(stream, fieldnames=COLUMNS)
+                if new:
+                    writer.writeheader()
+                writer.writerow(row)
+                stream.flush()
+                os.fsync(stream.fileno())
+
+        self._writes.submit(append)
         if self.on_row:
             self.on_row(row)
 
     # ------------------------------------------------------------ the set
 
     def run(self) -> None:
+        """Every step's checkpoint and row are written on a thread of their own (:class:`OrderedWrites`),
+        so that the next step starts while the disk confirms them; all are on disk when this returns."""
         self.rows_path.parent.mkdir(parents=True, exist_ok=True)
-        if not self._load():
-            self.rules.start(self.workspace)
-            self._checkpoint(None)
-        while not self.rules.done:
-            row = self._one_attempt()
-            self._checkpoint(row)
-            self._append(row)
+        self._writes = OrderedWrites()
+        try:
+            if not self._load():
+                self.rules.start(self.workspace)
+                self._checkpoint(None)
+            while not self.rules.done:
+                row = self._one_attempt()
+                self._checkpoint(row)
+                self._append(row)
+        except BaseException:
+            self._writes.close(raise_error=False)  # what was handed over still lands, for the resume
+            raise
+        self._writes.close()
         self.camera.close()
 
     @property
