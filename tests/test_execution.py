@@ -46,6 +46,24 @@ def test_a_grasp_3_cm_beside_the_object_is_judged_empty():
 
 
 @pytest.mark.slow
+def test_a_rehearsal_goes_on_past_a_close_that_holds_nothing():
+    """The fingers close on while the hand lifts and can still take the object (a rehearsal that gave up
+    at the close once called a failure what the attempt made a success); with nothing after the lift
+    either, it stops there, with the whole attempt's outcome."""
+    scene = _placed([("061_foam_brick", 0.0, 0.0)])
+    extent_y = scene.objects[0].extents[1] / 2
+    point = np.array([0.0, extent_y + 0.03 + 0.01, _top(scene, 0)])
+    grasp = WorldGrasp(point, yaw=0.0, opening=0.06,
+                       depth=scene.arena.floor_z + scene.gripper.reach_below_tcp(0.06) + 0.004)
+    start = scene.save_state()
+    rehearsal = Executor(scene).attempt(grasp, stop_early=True)
+    scene.restore_state(start)
+    whole = Executor(scene).attempt(grasp)
+    assert rehearsal.stopped_early == "lift" and "lift" in rehearsal.phase_seconds
+    assert rehearsal.outcome is whole.outcome is Outcome.EMPTY
+
+
+@pytest.mark.slow
 def test_a_grasp_whose_jaw_comes_down_on_another_object_is_blocked():
     scene = _placed([("056_tennis_ball", 0.0, 0.0), ("077_rubiks_cube", 0.085, 0.0)])
     top = _top(scene, 0)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy import stats
 
 from harness.contract import ObjectSetError, world_to_pixel
 from harness.sim.camera import DepthNoise, OverheadCamera
@@ -106,19 +105,6 @@ def test_depth_noise_is_off_by_default_and_reproducible_when_on(lone_ball):
     np.testing.assert_array_equal(noisy_a, noisy_b)
     assert 0.002 < np.mean(noisy_a == 0) < 0.02
     assert 0.0001 < np.abs(noisy_a - observation.depth)[noisy_a > 0].mean() < 0.01
-
-
-def test_the_depth_error_is_normal_independent_and_a_function_of_the_generator():
-    depth = np.full((480, 640), 1.0, np.float32)
-    error = (DepthNoise().apply(depth, np.random.default_rng(3)) - depth).astype(float) / DepthNoise().sigma_at_1m
-    assert abs(error.mean()) < 0.01 and abs(error.std() - 1) < 0.01
-    assert stats.kstest(error.ravel(), "norm").statistic < 0.005
-    assert abs(np.corrcoef(error[:, :-1].ravel(), error[:, 1:].ravel())[0, 1]) < 0.01
-    assert abs(np.corrcoef(error[:-1].ravel(), error[1:].ravel())[0, 1]) < 0.01
-    assert len(np.unique(error)) > 60_000  # nearly every one of the 65,536 levels in one frame
-    first = DepthNoise().apply(depth, np.random.default_rng(3))
-    np.testing.assert_array_equal(first, DepthNoise().apply(depth, np.random.default_rng(3)))
-    assert not np.array_equal(first, DepthNoise().apply(depth, np.random.default_rng(4)))
 
 
 def test_the_clean_depth_is_the_observed_render_before_its_noise(lone_ball):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import time
 from dataclasses import dataclass
 
@@ -31,11 +30,6 @@ class DepthNoise:
     scenes. That gives 4.7 mm RMS at 1 m and 3.4 mm at the overhead camera's 0.85 m. ``dropout``
     pixels read 0, as pixels without a stereo match do (off by default: the renderer has no
     texture-less or specular failures to place them by).
-
-    Each pixel's error is one of :data:`NORMAL_LEVELS` equally likely values, the standard normal's
-    quantiles (:func:`normal_levels`), picked by 16 random bits: the normal distribution to within
-    1/65,536 in every quantile, and six times cheaper than NumPy's ziggurat on a 640 x 480 frame
-    (0.6 ms against 3.5), which had been the largest part of a step's harness overhead.
     """
 
     subpixel: float = 0.08
@@ -49,29 +43,13 @@ class DepthNoise:
 
     def apply(self, depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``depth`` (float32) plus its error, computed in the noise's own array (no temporaries)."""
-        codes = rng.bit_generator.random_raw(-(-depth.size // 4)).view(np.uint16)[:depth.size]
-        noisy = np.take(normal_levels(), codes).reshape(depth.shape)
+        noisy = rng.standard_normal(depth.shape, dtype=np.float32)
         noisy *= np.float32(self.sigma_at_1m)
         noisy *= np.square(depth, dtype=np.float32)
         noisy += depth
         if self.dropout > 0:
             noisy[rng.random(depth.shape) < self.dropout] = 0.0
         return noisy
-
-
-NORMAL_LEVELS = 1 << 16
-"""How many values a pixel's depth error can take: one per 16-bit code."""
-
-
-@functools.cache
-def normal_levels() -> np.ndarray:
-    """The standard normal's quantiles at the centres of :data:`NORMAL_LEVELS` equal-probability bins,
-    scaled to unit variance (float32). The outermost lie at 4.3 sigma, where a normal puts 5 of a
-    frame's 307,200 pixels beyond."""
-    from scipy import special
-
-    levels = special.ndtri((np.arange(NORMAL_LEVELS) + 0.5) / NORMAL_LEVELS)
-    return (levels / levels.std()).astype(np.float32)
 
 
 def denoise_depth(depth: np.ndarray) -> np.ndarray:

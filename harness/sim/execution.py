@@ -409,6 +409,9 @@ class Executor:
         self._phase("lift", lambda: self._move("lift", lift, config.lift_speed, None))
         lifted = self._held()
         self.record.held_after_lift = {names[i]: self._touching(i) for i in sorted(lifted)}
+        if not held and not lifted:
+            self._stop_if_early("lift", Outcome.PUSHED if self._moved(target, start_positions) else Outcome.EMPTY,
+                                "nothing between the jaws after the close or the lift")
         self._stop_unless_carrying("lift", set(lifted), target, require_target, "at the end of the lift")
         if self.hold_seconds > 0 and lifted:
             self._phase("hold", lambda: self._hold(lift, min(lifted)))
