@@ -92,6 +92,14 @@ class OrderedWrites:
         if raise_error:
             self._raise()
 
+    def __enter__(self) -> OrderedWrites:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        """Closes: what was handed over still lands when the block fails (for a resume), and the block's own
+        error is the one raised."""
+        self.close(raise_error=kind is None)
+
     def _raise(self) -> None:
         if self._error is not None:
             raise self._error

@@ -203,7 +203,7 @@ class SetRunner:
 
     def _checkpoint(self, pending_row: dict | None) -> None:
         """Pass the state through what a checkpoint keeps, so an uninterrupted run continues exactly
-        as a resumed one does, and write the checkpoint (with the row about to be appended)."""
+        as a resumed one does, and hand the checkpoint (with the row about to be appended) to the writes."""
         state = self.scene.save_state()
         self.scene.restore_state(state)
         meta = {"counters": self.counters.__dict__, "rng": self.rng.bit_generator.state,
@@ -261,8 +261,7 @@ class SetRunner:
         """Every step's checkpoint and row are written on a thread of their own (:class:`OrderedWrites`),
         so that the next step starts while the disk confirms them; all are on disk when this returns."""
         self.rows_path.parent.mkdir(parents=True, exist_ok=True)
-        self._writes = OrderedWrites()
-        try:
+        with OrderedWrites() as self._writes:
             if not self._load():
                 self.rules.start(self.workspace)
                 self._checkpoint(None)
@@ -270,10 +269,6 @@ class SetRunner:
                 row = self._one_attempt()
                 self._checkpoint(row)
                 self._append(row)
-        except BaseException:
-            self._writes.close(raise_error=False)  # what was handed over still lands, for the resume
-            raise
-        self._writes.close()
         self.camera.close()
 
     @property
