@@ -146,12 +146,12 @@ def load_checkpoint(path: Path, kind: str):
 SETTING_BOUNDS = {"widen": (0.0, False, "a positive factor"), "blur": (0.0, True, "zero or more pixels"),
                   "wider": (1.0, True, "a factor of 1 or more"), "angles": (1.0, True, "a whole number, 1 or more"),
                   "centre": (0.0, True, "0 (off) or 1 (on)"), "fallback": (0.0, True, "0 (off) or 1 (on)"),
-                  "deeper": (0.0, True, "0 (off) or 1 (on)")}
+                  "deeper": (0.0, True, "a whole number of depth steps, 0 (off) to 10")}
 """Each read-out setting's least value, whether that value is allowed, and how an error says so."""
 READ_OUT = ("widen", "blur", "wider", "angles", "centre")
 """The settings that shape the candidates read from the maps (``deeper`` is how the harness chooses among
 them; ``fallback`` a rule on top of both, never calibrated)."""
-WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0, "fallback": 1.0, "deeper": 1.0}
+WHOLE_SETTINGS = {"angles": math.inf, "centre": 1.0, "fallback": 1.0, "deeper": 10.0}
 """Settings that count or switch something, so take whole numbers only, and the most each takes."""
 
 
@@ -230,9 +230,10 @@ class _NetworkPolicy(Policy):
         ``angles``: how many distinct angles are read at each pixel, the best first (by default the
         card's ``angles``, else 1; :func:`policies.postprocess.oar_read`). ``centre``: 1 ranks each
         confident region's pixels from its centre outwards, the regions by their peaks (by default the
-        card's ``centre``, else 0: every pixel by its own confidence). ``deeper``: 1 asks the harness to
-        execute a shallow grasp only where no later candidate comes down deeper
-        (:meth:`defers_shallow_grasps`; by default the card's ``deeper``, else 0). ``fallback``: 1 (the default) follows
+        card's ``centre``, else 0: every pixel by its own confidence). ``deeper``: N asks the harness to
+        execute a grasp that something stops within N depth steps of the surface only where no later
+        candidate comes down deeper (:meth:`defers_shallow_grasps`; by default the card's ``deeper``,
+        else 0). ``fallback``: 1 (the default) follows
         the candidates of a hand's calibrated read-out, where it differs from the released one, by the
         released read-out's (:func:`with_fallback`), so that a pile state in which a calibrated setting
         (a wider blur, wider widths) leaves no grasp that converts is not a certain failure; training's
@@ -293,8 +294,8 @@ class _NetworkPolicy(Policy):
         """``widen``, ``blur``, ``wider``, ``angles``, ``centre`` or ``deeper`` for the hand ``jaws`` belongs to."""
         return self.by_hand[name].get(jaws.hand, getattr(self, name))
 
-    def defers_shallow_grasps(self, jaws: JawGeometry) -> bool:
-        return self.setting("deeper", jaws) == 1
+    def defers_shallow_grasps(self, jaws: JawGeometry) -> int:
+        return int(self.setting("deeper", jaws))
 
     def plan(self, observation: Observation, jaws: JawGeometry,
              ground_truth: GroundTruth | None = None) -> list[ImageGrasp]:

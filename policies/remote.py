@@ -64,8 +64,8 @@ class RemotePolicy(Policy):
         self._step = (observation, jaws, body, answer)
         return [to_image_grasp(*row) for row in answer.rows]
 
-    def defers_shallow_grasps(self, jaws: JawGeometry) -> bool:
-        return self._step is not None and self._step[1] == jaws and self._step[3].defers_shallow_grasps
+    def defers_shallow_grasps(self, jaws: JawGeometry) -> int:
+        return self._step[3].defers_shallow_grasps if self._step is not None and self._step[1] == jaws else 0
 
     def plan_again(self, observation: Observation, jaws: JawGeometry) -> list[ImageGrasp]:
         """The server's ``/plan_again`` for the step's observation, if its answer to ``/plan`` offered one."""

@@ -233,6 +233,40 @@ def test_a_privileged_policy_is_told_how_far_below_its_point_each_grasp_comes_do
             assert math.isnan(below[0])
 
 
+def test_a_descent_that_something_stops_is_shallow_and_one_the_floor_stops_is_not():
+    """A jaw that lands on a low neighbour stops the hand 6 mm below the surface: shallow within two
+    depth steps, not within one. A low object's grasp, which the floor stops above its surface, is
+    not shallow at all: its pads reach as low as any grasp of it could."""
+    observation = _scene([(-0.02, 0.02, -0.02, 0.02, 0.05), (0.022, 0.06, -0.04, 0.04, 0.025)])
+    stopped = image_to_world(_grasp_across_box(), observation, JAWS, 0.0)
+    assert stopped.ok, stopped.reason
+    assert stopped.grasp.point[2] - stopped.grasp.depth == pytest.approx(0.006, abs=1e-6)
+    assert stopped.unobstructed_depth == pytest.approx(0.05 - 0.03, abs=1e-6)
+    assert not stopped.shallow(0.0035) and stopped.shallow(0.0065) and stopped.shallow(0.0305)
+    free = image_to_world(_grasp_across_box(), _scene([(-0.02, 0.02, -0.02, 0.02, 0.05)]), JAWS, 0.0)
+    assert not free.shallow(0.0305)
+    low = image_to_world(_grasp_across_box(height=0.012), _scene([(-0.02, 0.02, -0.02, 0.02, 0.012)]), JAWS, 0.0)
+    assert low.ok and low.grasp.depth > low.grasp.point[2] and not low.shallow(0.0305)
+
+
+def test_a_policy_that_defers_ten_steps_waits_for_a_grasp_that_nothing_stops():
+    """With ``deeper`` 10 the 18 mm descent (a jaw on the object's own narrow end) waits for the
+    unobstructed 30 mm one behind it; with 1 it does not."""
+    from harness.trials.conversion import Conversion
+    from harness.trials.trial import select_grasp
+
+    surface = 0.065
+    depths = [surface - 0.018, surface - 0.030]
+    candidates = [ImageGrasp(float(i), 0.0, 0.0, 10.0, confidence=0.9 - 0.1 * i) for i in range(2)]
+
+    def convert(grasp):
+        point = np.array([0.0, 0.0, surface])
+        return Conversion(WorldGrasp(point, 0.0, 0.11, depths[int(grasp.u)]), "", {}, surface - 0.030)
+
+    assert select_grasp(candidates, convert, 0.5, shallow_m=0.0035)[0] == 0
+    assert select_grasp(candidates, convert, 0.5, shallow_m=10 * 0.003 + 0.0005)[0] == 1
+
+
 def test_a_shallow_grasp_is_executed_only_where_no_later_candidate_comes_down_deeper():
     """A grasp whose hand something stops within a depth step of the surface pinches only the object's
     top: with ``shallow_m`` the selection looks on for a deeper one, and takes the first shallow one only

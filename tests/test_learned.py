@@ -384,5 +384,8 @@ def test_a_card_can_ask_the_harness_to_take_shallow_grasps_last_for_one_hand(tmp
     assert policy.defers_shallow_grasps(jaws("parallel")) and not policy.defers_shallow_grasps(jaws("three-finger"))
     assert not make_policy("affga", weights=str(weights), deeper="0").defers_shallow_grasps(jaws("parallel"))
     assert policy.provenance().settings["deeper_by_hand"] == {"parallel": 1.0}
-    with pytest.raises(HarnessError, match=re.escape("affga: deeper must be 0 (off) or 1 (on)")):
-        make_policy("affga", weights=str(weights), deeper=3)
+    assert make_policy("affga", weights=str(weights), deeper=10).defers_shallow_grasps(jaws("three-finger")) == 10
+    message = "affga: deeper must be a whole number of depth steps, 0 (off) to 10"
+    for bad in (11, 2.5, -1):
+        with pytest.raises(HarnessError, match=re.escape(message)):
+            make_policy("affga", weights=str(weights), deeper=bad)

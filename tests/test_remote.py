@@ -60,6 +60,7 @@ def _faulty(behaviour: str) -> HTTPServer:
                       "unknown kind": json.dumps({"candidates": [{"representation": "ellipse", "x": 1}]}).encode(),
                       "missing field": json.dumps({"candidates": [{"representation": "oar", "x": 1.0}]}).encode(),
                       "bad flag": json.dumps({"candidates": [], "plans_again": "yes"}).encode(),
+                      "bad steps": json.dumps({"candidates": [], "defers_shallow_grasps": 2.5}).encode(),
                       "out of range": json.dumps({"candidates": [
                           {"u": math.nan, "v": 3.0, "theta": 0.0, "width_px": 20.0, "confidence": 0.9},
                           {"u": 5000.0, "v": -20.0, "theta": 0.0, "width_px": 20.0, "confidence": 0.9}]}).encode()}
@@ -125,6 +126,7 @@ def test_every_representation_arrives_as_its_image_grasp():
 @pytest.mark.parametrize(("behaviour", "message"), [
     ("malformed", "not JSON"), ("no list", 'no list "candidates"'), ("unknown kind", "unknown representation"),
     ("missing field", "field 'y' is missing"), ("bad flag", "'plans_again' is 'yes', not true or false"),
+    ("bad steps", "'defers_shallow_grasps' is 2.5, not a whole number of depth steps"),
     ("slow", "did not answer within 0.5 s"),
     ("drop", "dropped the connection mid-reply"), ("error", "answered 500: CUDA out of memory"),
 ])
@@ -173,7 +175,7 @@ class _AskedAgain(Policy):
         return [ImageGrasp(30.0, 20.0, 2.0, 25.0, (4.0, 6.0), 0.7)]
 
     def defers_shallow_grasps(self, jaws):
-        return jaws.hand == "parallel"
+        return 10 if jaws.hand == "parallel" else 0  # depth steps, as AFFGA-Net's card may say
 
 
 def test_a_served_policy_is_asked_again_and_defers_as_it_does_in_process():

@@ -67,11 +67,14 @@ class Policy(abc.ABC):
         """What the manifest records of the policy (nothing, for a policy without weights)."""
         return Provenance()
 
-    def defers_shallow_grasps(self, jaws: JawGeometry) -> bool:
-        """True: the harness executes a grasp of this policy whose descent something stops within one
-        depth step of the grasp point's surface (the pads would pinch only the object's top) only where no
-        later candidate comes down deeper. Whether that helps depends on the policy and the hand."""
-        return False
+    def defers_shallow_grasps(self, jaws: JawGeometry) -> int:
+        """How many depth steps (3 mm each) below the grasp point's surface make a grasp shallow; 0 (or
+        False): none, True counts as 1. The harness executes a grasp of this policy whose descent
+        something other than the floor stops within that many steps of the grasp point's surface (the
+        pads would pinch only what lies above) only where no later candidate comes down deeper; 10 (the
+        whole descent) defers every grasp stopped short. Whether that helps depends on the policy and
+        the hand."""
+        return 0
 
     @abc.abstractmethod
     def plan(self, observation: Observation, jaws: JawGeometry,

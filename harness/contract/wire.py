@@ -20,11 +20,12 @@ The answer, ``application/json``: ``{"candidates": [...]}``, best first, each an
 - ``triangle`` (paper B): ``x, y, w, theta, d``, the base point, the apex ``w`` away along ``theta``;
 - ``rectangle`` (GG-CNN): ``x, y, w, h, theta``.
 
-Two optional booleans in the answer carry what a policy in the harness's own process says besides
+Two optional flags in the answer carry what a policy in the harness's own process says besides
 its candidates (:class:`harness.contract.Policy`), so that a served policy is judged as it would be in
-process; a server that sends neither is taken to mean false for both:
+process; a server that sends neither is taken to mean 0 and false:
 
-- ``defers_shallow_grasps``: its :meth:`~harness.contract.Policy.defers_shallow_grasps` for these jaws;
+- ``defers_shallow_grasps``: its :meth:`~harness.contract.Policy.defers_shallow_grasps` for these jaws,
+  a whole number of depth steps (true and false are taken as 1 and 0);
 - ``plans_again``: it answers ``POST /plan_again``. The harness then sends that request, with the
   same body, when none of the step's candidates can be executed; the answer (the same form) is its
   :meth:`~harness.contract.Policy.plan_again`. A server that never says so is never asked.
@@ -86,7 +87,7 @@ def decode_request(body: bytes) -> tuple[Observation, JawGeometry, int]:
         raise PolicyError(f"a malformed plan request ({type(exc).__name__}: {exc})") from exc
 
 
-def encode_candidates(candidates: list[ImageGrasp], defers_shallow_grasps: bool = False,
+def encode_candidates(candidates: list[ImageGrasp], defers_shallow_grasps: int = 0,
                       plans_again: bool = False) -> bytes:
     """Candidates as ``image`` grasps (what a served harness policy returns), with the policy's two flags."""
     rows = []
@@ -96,7 +97,7 @@ def encode_candidates(candidates: list[ImageGrasp], defers_shallow_grasps: bool 
         if c.jaw_sizes_px is not None:
             row["d1_px"], row["d2_px"] = c.jaw_sizes_px
         rows.append(row)
-    return json.dumps({"candidates": rows, "defers_shallow_grasps": defers_shallow_grasps,
+    return json.dumps({"candidates": rows, "defers_shallow_grasps": int(defers_shallow_grasps),
                        "plans_again": plans_again}).encode()
 
 
@@ -105,14 +106,14 @@ class Answer:
     """A decoded answer: each candidate as (representation, fields, confidence), and the policy's flags."""
 
     rows: list[tuple[str, dict[str, float], float]] = field(default_factory=list)
-    defers_shallow_grasps: bool = False
+    defers_shallow_grasps: int = 0
     plans_again: bool = False
 
 
 def decode_answer(body: bytes) -> Answer:
     """The server's answer. Values are passed on as they are (a NaN or a grasp outside the image is the
     trial's to refuse, with its reason in the row); anything that is not a list of candidates of a known
-    representation with numeric fields, or a flag that is not a boolean, is a :class:`PolicyError`."""
+    representation with numeric fields, or a flag of the wrong kind, is a :class:`PolicyError`."""
     try:
         answer = json.loads(body)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -129,12 +130,13 @@ def decode_answer(body: bytes) -> Answer:
         names = FIELDS[kind] + tuple(n for n in ("d1_px", "d2_px") if kind == "image" and n in row)
         values = {name: _number(index, row, name) for name in names}
         rows.append((kind, values, _number(index, row, "confidence") if "confidence" in row else 1.0))
-    flags = {}
-    for name in ("defers_shallow_grasps", "plans_again"):
-        flags[name] = answer.get(name, False)
-        if not isinstance(flags[name], bool):
-            raise PolicyError(f"the policy server's {name!r} is {flags[name]!r}, not true or false")
-    return Answer(rows, **flags)
+    steps, plans_again = answer.get("defers_shallow_grasps", 0), answer.get("plans_again", False)
+    if not isinstance(steps, int) or steps < 0:
+        raise PolicyError(f"the policy server's 'defers_shallow_grasps' is {steps!r}, not a whole number of depth "
+                          "steps (or true or false)")
+    if not isinstance(plans_again, bool):
+        raise PolicyError(f"the policy server's 'plans_again' is {plans_again!r}, not true or false")
+    return Answer(rows, int(steps), plans_again)
 
 
 def _number(index: int, row: dict, name: str) -> float:

@@ -15,10 +15,11 @@ Six options of the network policies are calibrated this way:
   whose best angle sets a jaw on a neighbour may be free turned the other way.
 - ``centre``, 1 to rank each confident region's pixels from its centre outwards (0: by their own
   confidence): a parallel jaw holds a part best through its centre of mass.
-- ``deeper``, 1 to have the harness execute a grasp whose descent something stops within one depth step
-  of the surface only where no later candidate comes down deeper (0: the first that converts). The
-  parallel jaw's pads pinching an object's top let it go; a hand opened wide and taken deeper meets more
-  on the way down.
+- ``deeper``, N to have the harness execute a grasp whose descent something other than the floor stops
+  within N depth steps of the surface only where no later candidate comes down deeper (0: the first that
+  converts; 10: every grasp stopped short of the full descent). The parallel jaw's pads pinching an
+  object's top let it go, and so do a jaw that lands on an object's own narrow end; a hand opened wide
+  and taken deeper meets more on the way down.
 
 Each value in turn runs the same trials (by default ``single`` and ``clutter5`` on the ``train`` objects,
 on a seed no reported table uses, with a reduced quota; ``protocols`` and ``seeds`` widen them), with

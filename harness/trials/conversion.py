@@ -48,10 +48,24 @@ class Conversion:
     grasp: WorldGrasp | None
     reason: str = ""
     heights: dict[str, float] = field(default_factory=dict)
+    unobstructed_depth: float = -math.inf
+    """The TCP height the stepped descent reaches where nothing is in the way: the full descent, or as low
+    as the floor lets the pads go (-inf: not known, so every stop counts as made by something)."""
 
     @property
     def ok(self) -> bool:
         return self.grasp is not None
+
+    def shallow(self, within_m: float) -> bool:
+        """Whether something other than the floor stopped the hand's descent within ``within_m`` below the
+        grasp point's surface: its pads would pinch only what lies above that."""
+        grasp = self.grasp
+        return (grasp is not None and grasp.depth >= grasp.point[2] - within_m
+                and grasp.depth > self.unobstructed_depth + UNOBSTRUCTED_SLACK_M)
+
+
+UNOBSTRUCTED_SLACK_M = 1e-4
+"""A descent that ends this close to the unobstructed one was not stopped by anything (rounding)."""
 
 
 def _median_depth(depth: np.ndarray, u: float, v: float, radius: int = 2) -> float:
@@ -375,6 +389,8 @@ def image_to_world(
     if not free(tcp_z):
         return Conversion(None, blocked, record)
     steps = int(settings.max_descent_m / settings.depth_step_m + 1e-9)
+    bottom = max(float(point[2]) - settings.max_descent_m, lowest)
+    unobstructed = tcp_z - settings.depth_step_m * min(steps, int((tcp_z - bottom + 1e-9) / settings.depth_step_m))
     for _ in range(steps):
         if (tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9
                 or not free(tcp_z - settings.depth_step_m)):
@@ -401,4 +417,4 @@ def image_to_world(
         return Conversion(None, f"the pads would not reach below the grasp point's surface{why}", record)
     record["grasp_depth"] = tcp_z - floor_z
     return Conversion(WorldGrasp(point=np.array([centre[0], centre[1], point[2]]), yaw=yaw, opening=opening,
-                                 depth=float(tcp_z), width=width), "", record)
+                                 depth=float(tcp_z), width=width), "", record, unobstructed)

@@ -59,8 +59,8 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
     refusals are still explained exactly. It is asked in rank order, in batches that grow
     (:data:`SCREEN_BATCHES`): a dense network's ten thousand candidates are seldom all needed.
 
-    ``shallow_m``: a grasp whose hand comes down no more than this below the grasp point's surface
-    (something in the way stopped its descent, so the pads would pinch only the object's top) is
+    ``shallow_m``: a grasp whose hand something other than the floor stops no more than this below the
+    grasp point's surface (:meth:`Conversion.shallow`: the pads would pinch only the object's top) is
     executed only where no candidate ranked after it converts deeper; the first of those is then.
     """
     rejections: list[str] = []
@@ -80,7 +80,7 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
         index = int(ranked[position])
         conversion = conversion_for(candidates[index])
         if conversion.grasp is not None:
-            if shallow_m is None or conversion.grasp.depth < conversion.grasp.point[2] - shallow_m:
+            if shallow_m is None or not conversion.shallow(shallow_m):
                 return index, conversion, rejections
             shallow = shallow or (index, conversion)
         elif len(rejections) < reasons:
@@ -95,7 +95,8 @@ def select_grasp(candidates: list[ImageGrasp], conversion_for, confidence_thresh
 
 
 SHALLOW_SLACK_M = 5e-4
-"""A shallow grasp comes down at most one depth step (:class:`ConversionSettings`), give or take this."""
+"""A shallow grasp comes down at most its policy's number of depth steps (:class:`ConversionSettings`),
+give or take this."""
 SCREEN_BATCHES = (64, 4)
 """The first screened batch, and the factor each next one grows by."""
 EXPLAINED_REFUSALS = 2
@@ -148,8 +149,9 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     policies see both in the truth). ``multiple_counts``: the protocol credits several objects in one grasp
     (what a rehearsal reports as counted). ``shallow_last`` (or the policy's own
     :meth:`~harness.contract.Policy.defers_shallow_grasps`): an unprivileged policy's candidate whose hand
-    would come down at most one depth step below the grasp point's surface is executed only where no
-    later candidate goes deeper (:func:`select_grasp`); a privileged policy is told each candidate's
+    something other than the floor would stop within one depth step of the grasp point's surface (or
+    within as many as the policy says) is executed only where no later candidate goes deeper
+    (:func:`select_grasp`); a privileged policy is told each candidate's
     descent and orders by it itself. Where none of the policy's candidates can be executed, it is asked
     once more (:meth:`~harness.contract.Policy.plan_again`) before the step abstains. ``reasons``: how
     many of the first refusals are explained (:func:`select_grasp`)."""
@@ -199,8 +201,8 @@ def run_trial(executor: Executor, camera: OverheadCamera, policy: Policy, target
     candidates = proposals(lambda: policy.plan(observation, jaws, truth))
     if isinstance(candidates, TrialResult):
         return candidates
-    defer = (shallow_last or policy.defers_shallow_grasps(jaws)) and not policy.needs_ground_truth
-    shallow_m = settings.depth_step_m + SHALLOW_SLACK_M if defer else None
+    steps = 0 if policy.needs_ground_truth else max(int(shallow_last), int(policy.defers_shallow_grasps(jaws)))
+    shallow_m = steps * settings.depth_step_m + SHALLOW_SLACK_M if steps > 0 else None
     index, conversion, rejections = select_grasp(candidates, convert, confidence_threshold, screen=eq11,
                                                  reasons=reasons, shallow_m=shallow_m)
     if index is None:  # nothing could be executed: the policy may propose more (Policy.plan_again)
