@@ -26,8 +26,11 @@ W=results/train-affga-ep15-pw20/affga.pt
 $PY -m harness calibrate --policy affga --weights $W --gripper all --workers 2 --out results/calibrate-affga-ep15
 $PY -m harness calibrate --policy affga --weights $W --gripper all --option blur --per-hand --workers 2 \
   --out results/calibrate-affga-ep15
-$PY -m harness calibrate --policy affga --weights $W --gripper all --per-hand --option deeper \
-  --protocols single clutter5 clutter10 --seeds 2 --workers 2 --out results/calibrate-affga-ep15-wide
+# deeper over 0, 1 and 10 depth steps since 2026-12-25, at 0e83eba, where a stop by the floor stopped
+# counting as shallow (8 min; the card's figures; it chose 1 for both hands, where 0 and 1 alone at
+# 4efff45 had chosen 1 for the parallel jaw and 0 for three fingers).
+$PY -m harness calibrate --policy affga --weights $W --gripper all --per-hand --option deeper --values 0 1 10 \
+  --protocols single clutter5 clutter10 --seeds 2 --workers 2 --out results/calibrate-affga-deeper10
 cp $W results/train-affga-ep15-pw20/affga.card.json policies/weights/
 cp results/train-affga-ep15-pw20/training_curve.png policies/weights/affga.training_curve.png
 
@@ -44,8 +47,9 @@ for option in blur "wider --values 1 1.25 1.5 1.75 2 2.5" "angles --values 1 2 3
   $PY -m harness calibrate --policy triangle --weights $T --gripper three-finger --option $option --workers 2 \
     --out results/calibrate-triangle-ep15
 done
-$PY -m harness calibrate --policy triangle --weights $T --gripper three-finger --option deeper \
-  --protocols single clutter5 clutter10 --seeds 2 --workers 2 --out results/calibrate-triangle-ep15-wide
+# deeper over 0, 1 and 10 since 2026-12-25, at 0e99363 (4 min; chose 1, as 0 and 1 alone had).
+$PY -m harness calibrate --policy triangle --weights $T --gripper three-finger --per-hand --option deeper \
+  --values 0 1 10 --protocols single clutter5 clutter10 --seeds 2 --workers 2 --out results/calibrate-triangle-deeper10
 cp $T results/train-triangle-ep15/triangle.card.json policies/weights/
 cp results/train-triangle-ep15/training_curve.png policies/weights/triangle.training_curve.png
 
@@ -88,8 +92,9 @@ $PY -m harness calibrate --policy rectangle --gripper parallel --option wider --
 # the card as "centre" with its figures in "centre_calibration".
 $PY -m harness calibrate --policy rectangle --gripper parallel --option centre --values 0 1 --workers 2 \
   --out results/calibrate-rectangle
-# And whether the harness executes a grasp whose descent something stops within one depth step of the surface
-# only where no later candidate comes down deeper (1) or the first that converts (0), written on the card as
-# "deeper" with its figures in "deeper_calibration" (for the shipped weights: 0, at c78c960; centre chose 1).
-$PY -m harness calibrate --policy rectangle --gripper parallel --option deeper --protocols single clutter5 clutter10 \
-  --seeds 2 --workers 2 --out results/calibrate-rectangle-wide3
+# And whether the harness executes a grasp whose descent something other than the floor stops within N depth
+# steps of the surface only where no later candidate comes down deeper (1 or 10) or the first that converts
+# (0), written on the card as "deeper" with its figures in "deeper_calibration" (for the shipped weights: 0,
+# at c78c960 over 0 and 1, and again at e03f41c over 0, 1 and 10; centre chose 1).
+$PY -m harness calibrate --policy rectangle --gripper parallel --per-hand --option deeper --values 0 1 10 \
+  --protocols single clutter5 clutter10 --seeds 2 --workers 2 --out results/calibrate-rectangle-deeper10
