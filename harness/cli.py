@@ -764,8 +764,8 @@ def build_parser() -> argparse.ArgumentParser:
                                   "map's Gaussian blur, px; wider: each candidate followed by one this much wider; "
                                   "angles: how many distinct angles are read at each pixel; centre: 1 reads each "
                                   "confident region from its centre outwards; deeper: N executes a grasp whose "
-                                  "descent something stops within N depth steps of the surface only where none "
-                                  "later goes deeper (10: any grasp stopped short)")
+                                  "descent something but the floor stops within N depth steps of the surface only "
+                                  "where none later goes deeper (10: any grasp stopped short)")
     calibration.add_argument("--values", "--factors", type=float, nargs="+",
                              help="values to try (default: widen 0.7 0.85 1 1.15 1.3 1.45; blur 1 2 4 6 8; "
                                   "wider 1 1.25 1.5 1.75; angles 1 2 3; centre 0 1; deeper 0 1)")

@@ -18,7 +18,7 @@ Six options of the network policies are calibrated this way:
 - ``deeper``, N to have the harness execute a grasp whose descent something other than the floor stops
   within N depth steps of the surface only where no later candidate comes down deeper (0: the first that
   converts; 10: every grasp stopped short of the full descent). The parallel jaw's pads pinching an
-  object's top let it go, and so do a jaw that lands on an object's own narrow end; a hand opened wide
+  object's top let it go, and so does a jaw that lands on an object's own narrow end; a hand opened wide
   and taken deeper meets more on the way down.
 
 Each value in turn runs the same trials (by default ``single`` and ``clutter5`` on the ``train`` objects,
