@@ -388,12 +388,13 @@ def image_to_world(
     record["pads_lowest_tcp"] = pads_tcp - floor_z
     if not free(tcp_z):
         return Conversion(None, blocked, record)
-    steps = int(settings.max_descent_m / settings.depth_step_m + 1e-9)
+    # Down in steps to the full descent or the floor, whichever comes first, while nothing is in the way.
     bottom = max(float(point[2]) - settings.max_descent_m, lowest)
-    unobstructed = tcp_z - settings.depth_step_m * min(steps, int((tcp_z - bottom + 1e-9) / settings.depth_step_m))
+    steps = min(int(settings.max_descent_m / settings.depth_step_m + 1e-9),
+                int((tcp_z - bottom + 1e-9) / settings.depth_step_m))
+    unobstructed = tcp_z - settings.depth_step_m * steps
     for _ in range(steps):
-        if (tcp_z - settings.depth_step_m < point[2] - settings.max_descent_m - 1e-9
-                or not free(tcp_z - settings.depth_step_m)):
+        if not free(tcp_z - settings.depth_step_m):
             break
         tcp_z -= settings.depth_step_m
     # The palm comes down over the whole opening: it must stay above what is under it.
