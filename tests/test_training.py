@@ -13,7 +13,7 @@ from harness.contract import HarnessError, ImageGrasp
 from harness.learning import dataset
 from harness.learning.labelling import ANGLE_BINS, ONE_WAY, SYMMETRIC, GraspLabels, angle_bin
 from harness.learning.metrics import grasp_correct, jaccard, rectangle_polygon
-from harness.learning.training import History, Recipe, Warp, random_warp, train, warp_image, warp_labels
+from harness.learning.training import History, Recipe, Warp, random_warp, spread_bins, train, warp_image, warp_labels
 from harness.trials.results import git_commit
 from policies.registry import make_policy
 
@@ -53,6 +53,24 @@ def test_a_warp_moves_labels_with_the_image_and_turns_their_arrows(rotation_deg,
     u, v = col + far * math.cos(new_theta), row - far * math.sin(new_theta)
     bright_rows, bright_cols = np.nonzero(warped > 0.3)
     assert np.hypot(bright_cols.mean() - u, bright_rows.mean() - v) < 2.5
+
+
+def test_a_spread_admits_the_neighbouring_bins_around_the_circle_and_nothing_else():
+    angles = np.zeros((3, ANGLE_BINS), bool)
+    angles[0, 0] = True  # wraps around to the last bins
+    angles[1, [30, 90]] = True  # a symmetric label: both arrows spread
+    spread = spread_bins(angles, 2)
+    assert np.nonzero(spread[0])[0].tolist() == [0, 1, 2, ANGLE_BINS - 2, ANGLE_BINS - 1]
+    assert np.nonzero(spread[1])[0].tolist() == [28, 29, 30, 31, 32, 88, 89, 90, 91, 92]
+    assert not spread[2].any()
+    assert np.array_equal(spread_bins(angles, 0), angles)
+    assert angles.sum() == 3  # the labels themselves are left as they are
+
+
+@pytest.mark.parametrize("spread", [-1.0, 180.0])
+def test_an_angle_spread_outside_a_half_turn_is_refused(spread):
+    with pytest.raises(HarnessError, match="--angle-spread"):
+        Recipe("affga", angle_spread_deg=spread)
 
 
 def test_validation_sees_the_policys_centred_crop():
@@ -119,6 +137,21 @@ def test_generated_scenes_are_stored_reproducibly_and_labelled(tiny_dataset, tmp
     assert dataset.show(sample).size == (640, 480)
     with pytest.raises(HarnessError, match="other settings"):
         dataset.generate(dataset.DatasetSpec("train", 10, seed=4, max_objects=3), tiny_dataset)
+
+
+@pytest.mark.slow
+def test_the_angle_loss_target_spreads_each_label_bin_to_its_neighbours(tiny_dataset):
+    from harness.learning.training import SceneCrops
+
+    files = dataset.scene_files(tiny_dataset, "val")
+    plain, spread = (SceneCrops(files, Recipe("affga", angle_spread_deg=deg), train=False)[0][1] for deg in (0, 6))
+    labelled = plain["confidence"][0] > 0
+    assert labelled.any() and torch.equal(plain["confidence"], spread["confidence"])
+    plain_bins, spread_bins_ = plain["angles"][:, labelled].sum(0), spread["angles"][:, labelled].sum(0)
+    narrow = plain_bins < ANGLE_BINS  # any-angle labels have nothing to spread to
+    # One 3-degree bin each side of every admissible bin, or fewer where two arrows' spreads meet.
+    assert (spread_bins_[narrow] > plain_bins[narrow]).all() and (spread_bins_ <= 5 * plain_bins).all()
+    assert (spread["angles"] | ~plain["angles"]).all()  # every label bin is still admissible
 
 
 @pytest.mark.slow

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from pathlib import Path
 from typing import cast
@@ -63,6 +63,12 @@ class Recipe:
     """Weight of labelled pixels in the confidence (quality) loss. The papers use 1; after the few
     epochs a CPU affords, plain losses leave the region peaks below the protocols' 0.5 threshold
     (labelled pixels are about 2 % of a crop), so the compact recipe weighs them 4x."""
+    angle_spread_deg: float = 0.0
+    """Each admissible angle bin's neighbours within this many degrees are admissible in the angle loss's
+    target too (the papers: 0, one 3-degree bin per arrow). With one bin in 120 positive and a few CPU
+    epochs the angle head learns only the base rate (sigmoid 0.02 at every bin of the pixels it is read
+    at), so its argmax is no better than a random angle; a wider target gives it a gradient toward the
+    right side of the circle. The image metric reads the labels as they are."""
     masked_geometry_loss: bool = True
     """Angle and width losses only where there is a label. The papers take them over every pixel
     (labels are 0 elsewhere); with labels on about 2 % of the pixels and a few CPU epochs that leaves
@@ -91,6 +97,8 @@ class Recipe:
             raise HarnessError(f"--lr-halvings must be at least 0, got {self.lr_halvings}")
         if self.select_by not in ("physics", "image"):
             raise HarnessError(f"--select-by must be physics or image, got {self.select_by!r}")
+        if not 0 <= self.angle_spread_deg < 180:
+            raise HarnessError(f"--angle-spread must be at least 0 and under 180 degrees, got {self.angle_spread_deg}")
         if self.recheck_top < 0:
             raise HarnessError(f"--recheck-top must be at least 0, got {self.recheck_top}")
         for name in ("epochs", "batch_size", "crop", "physics_steps", "recheck_seeds", "recheck_steps"):
@@ -191,6 +199,15 @@ def warp_labels(labels: GraspLabels, shape: tuple[int, int], warp: Warp) -> Targ
     return Targets(labelled.astype(np.float32), angles, width, theta)
 
 
+def spread_bins(angles: np.ndarray, half_width: int) -> np.ndarray:
+    """(N, K) admissible bins -> the same with every bin within ``half_width`` of an admissible one (around
+    the circle) admissible too."""
+    spread = angles.copy()
+    for shift in range(1, half_width + 1):
+        spread |= np.roll(angles, shift, axis=1) | np.roll(angles, -shift, axis=1)
+    return spread
+
+
 def random_warp(recipe: Recipe, image_shape: tuple[int, int], rng: np.random.Generator, train: bool) -> Warp:
     """A training warp, or the policy's centred crop for validation."""
     centre = ((image_shape[1] - 1) / 2, (image_shape[0] - 1) / 2)
@@ -226,7 +243,11 @@ class SceneCrops:
         sample = load_sample(self.files[item])
         rng = np.random.default_rng([self.recipe.seed, self.epoch, item, int(self.train)])
         warp = random_warp(self.recipe, sample.observation.depth.shape, rng, self.train)
-        targets = warp_labels(sample.labels, sample.observation.depth.shape, warp)
+        labels = sample.labels
+        if self.recipe.angle_spread_deg > 0:
+            half_width = round(self.recipe.angle_spread_deg / (360.0 / labels.angles.shape[1]))
+            labels = replace(labels, angles=spread_bins(labels.angles, half_width))
+        targets = warp_labels(labels, sample.observation.depth.shape, warp)
         if self.recipe.inputs == "depth":
             network_input = depth_input(warp_image(sample.observation.depth, warp))
         else:
