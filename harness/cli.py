@@ -474,7 +474,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "backbone": args.backbone, "channels": args.channels, "epochs": args.epochs, "batch_size": args.batch_size,
         "learning_rate": args.lr, "lr_halvings": args.lr_halvings, "crop": args.crop, "seed": args.seed,
         "max_scenes": args.max_scenes, "threads": args.threads, "confidence_pos_weight": args.pos_weight,
-        "angle_spread_deg": args.angle_spread,
+        "angle_spread_deg": args.angle_spread, "angle_loss": args.angle_loss,
         "precision": args.precision, "select_by": args.select_by, "physics_steps": args.physics_steps,
         "recheck_top": args.recheck_top, "recheck_seeds": args.recheck_seeds, "recheck_steps": args.recheck_steps,
         "loss_weights": tuple(args.loss_weights) if args.loss_weights else None}.items() if v is not None})
@@ -737,6 +737,9 @@ def build_parser() -> argparse.ArgumentParser:
     training.add_argument("--angle-spread", type=float, metavar="DEG",
                           help="also count angle bins within DEG degrees of a label's as admissible in the angle "
                                "loss (default 0: the papers' one bin)")
+    training.add_argument("--angle-loss", choices=["bce", "softmax"],
+                          help="the angle bins' loss: the papers' sigmoid per bin (bce, the default) or a softmax over "
+                               "them (softmax)")
     training.add_argument("--max-scenes", type=int, help="use only this many training scenes")
     training.add_argument("--threads", type=int)
     training.add_argument("--precision", choices=["auto", "fp32", "bf16"])

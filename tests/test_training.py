@@ -67,6 +67,36 @@ def test_a_spread_admits_the_neighbouring_bins_around_the_circle_and_nothing_els
     assert angles.sum() == 3  # the labels themselves are left as they are
 
 
+def test_the_softmax_angle_loss_trains_the_bins_order_and_a_flat_guess_is_no_resting_point():
+    from harness.learning.training import loss_terms
+
+    bins, size = ANGLE_BINS, 4
+    labelled = torch.zeros(1, 1, size, size)
+    labelled[0, 0, 1, 2] = 1.0
+    admissible = torch.zeros(1, bins, size, size, dtype=torch.bool)
+    admissible[0, [10, 70], 1, 2] = True  # a symmetric label
+    target = {"confidence": labelled, "angles": admissible, "width": torch.zeros(1, 1, size, size)}
+    recipe = Recipe("affga", angle_loss="softmax", loss_weights=(1.0, 1.0, 1.0))
+    zeros = torch.zeros(1, 1, size, size)
+
+    def angle_loss(logits):
+        return float(loss_terms("affga", (zeros, logits, zeros), target, recipe)["angle"])
+
+    flat = torch.zeros(1, bins, size, size)
+    assert angle_loss(flat) == pytest.approx(math.log(bins), rel=1e-5)
+    right, wrong = flat.clone(), flat.clone()
+    right[0, 10, 1, 2] = right[0, 70, 1, 2] = 5.0
+    wrong[0, 40, 1, 2] = wrong[0, 100, 1, 2] = 5.0
+    assert angle_loss(right) < angle_loss(flat) < angle_loss(wrong)
+    elsewhere = flat.clone()
+    elsewhere[0, 40, 0, 0] = 50.0  # an unlabelled pixel is not counted
+    assert angle_loss(elsewhere) == pytest.approx(math.log(bins), rel=1e-5)
+    bce = Recipe("affga", loss_weights=(1.0, 1.0, 1.0))
+    assert float(loss_terms("affga", (zeros, flat, zeros), target, bce)["angle"]) == pytest.approx(math.log(2))
+    with pytest.raises(HarnessError, match="--angle-loss"):
+        Recipe("affga", angle_loss="hinge")
+
+
 @pytest.mark.parametrize("spread", [-1.0, 180.0])
 def test_an_angle_spread_outside_a_half_turn_is_refused(spread):
     with pytest.raises(HarnessError, match="--angle-spread"):

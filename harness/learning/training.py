@@ -69,6 +69,11 @@ class Recipe:
     epochs the angle head learns only the base rate (sigmoid 0.02 at every bin of the pixels it is read
     at), so its argmax is no better than a random angle; a wider target gives it a gradient toward the
     right side of the circle. The image metric reads the labels as they are."""
+    angle_loss: str = "bce"
+    """``bce``: the papers' multi-label sigmoid cross-entropy, bin by bin. ``softmax``: cross-entropy of a
+    softmax over the bins against the label's admissible bins, each an equal share: only the bins' order
+    is trained, which is all the read-out's argmax uses, and a constant prediction is no resting point.
+    The policy reads the best bin either way; ``angles`` above 1 reads the others' sigmoids and assumes bce."""
     masked_geometry_loss: bool = True
     """Angle and width losses only where there is a label. The papers take them over every pixel
     (labels are 0 elsewhere); with labels on about 2 % of the pixels and a few CPU epochs that leaves
@@ -99,6 +104,8 @@ class Recipe:
             raise HarnessError(f"--select-by must be physics or image, got {self.select_by!r}")
         if not 0 <= self.angle_spread_deg < 180:
             raise HarnessError(f"--angle-spread must be at least 0 and under 180 degrees, got {self.angle_spread_deg}")
+        if self.angle_loss not in ("bce", "softmax"):
+            raise HarnessError(f"--angle-loss must be bce or softmax, got {self.angle_loss!r}")
         if self.recheck_top < 0:
             raise HarnessError(f"--recheck-top must be at least 0, got {self.recheck_top}")
         for name in ("epochs", "batch_size", "crop", "physics_steps", "recheck_seeds", "recheck_steps"):
@@ -285,20 +292,25 @@ def loss_terms(network: str, outputs, target, recipe: Recipe) -> dict:
         def geometry(values):
             return values.mean()
 
+    def angle_term(angles):
+        admissible = target["angles"].float()
+        if recipe.angle_loss == "bce":
+            return geometry(F.binary_cross_entropy_with_logits(angles, admissible, reduction="none"))
+        shares = admissible / admissible.sum(1, keepdim=True).clamp_min(1.0)
+        return geometry(-(shares * F.log_softmax(angles.float(), dim=1)).sum(1, keepdim=True))
+
     if network == "affga":
         confidence, angles, width = outputs
         a, b, c = recipe.loss_weights
         pos = torch.tensor(recipe.confidence_pos_weight, device=confidence.device)
         return {"confidence": a * F.binary_cross_entropy_with_logits(confidence, labelled, pos_weight=pos),
-                "angle": b * geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(),
-                                                                         reduction="none")),
+                "angle": b * angle_term(angles),
                 "width": c * geometry(F.binary_cross_entropy_with_logits(width, target["width"], reduction="none"))}
     if network == "triangle":
         confidence, angles, width = outputs
         weight = torch.tensor([1.0, recipe.confidence_pos_weight], device=confidence.device)
         return {"confidence": F.cross_entropy(confidence, labelled[:, 0].long(), weight=weight),
-                "angle": geometry(F.binary_cross_entropy_with_logits(angles, target["angles"].float(),
-                                                                     reduction="none")),
+                "angle": angle_term(angles),
                 "width": geometry((width - target["width"]) ** 2)}
     quality, cos2, sin2, width = outputs
     weight = 1 + (recipe.confidence_pos_weight - 1) * labelled
