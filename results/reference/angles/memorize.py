@@ -12,9 +12,9 @@ import sys
 import torch
 
 sys.path.insert(0, ".")
-from harness.learning.dataset import scene_files  # noqa: E402
-from harness.learning.training import Recipe, SceneCrops, loss_terms  # noqa: E402
-from policies.learned import build_network  # noqa: E402
+from harness.learning.dataset import scene_files
+from harness.learning.training import Recipe, SceneCrops, loss_terms
+from policies.learned import build_network
 
 torch.manual_seed(0)
 torch.set_num_threads(1)

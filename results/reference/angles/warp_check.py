@@ -10,8 +10,8 @@ import sys
 import numpy as np
 
 sys.path.insert(0, ".")
-from harness.learning.dataset import load_sample, scene_files  # noqa: E402
-from harness.learning.training import Warp, warp_image, warp_labels  # noqa: E402
+from harness.learning.dataset import load_sample, scene_files
+from harness.learning.training import Warp, warp_image, warp_labels
 
 
 def chord(mask: np.ndarray, row: int, col: int, dx: float, dy: float) -> int:
@@ -19,7 +19,7 @@ def chord(mask: np.ndarray, row: int, col: int, dx: float, dy: float) -> int:
     length = 0
     for sign in (1, -1):
         for t in range(1, 200):
-            x, y = int(round(col + sign * t * dx)), int(round(row + sign * t * dy))
+            x, y = round(col + sign * t * dx), round(row + sign * t * dy)
             if not (0 <= y < mask.shape[0] and 0 <= x < mask.shape[1]) or not mask[y, x]:
                 break
             length += 1
@@ -34,7 +34,7 @@ for rotation, flip in ((0, False), (30, False), (-30, False), (0, True), (25, Tr
         targets = warp_labels(sample.labels, sample.observation.depth.shape, warp)
         segmentation = warp_image(sample.segmentation.astype(float), warp, order=0)
         rows, cols = np.nonzero(targets.confidence)
-        for row, col in list(zip(rows, cols))[::9]:
+        for row, col in list(zip(rows, cols, strict=False))[::9]:
             bins = np.nonzero(targets.angles[:, row, col])[0]
             if len(bins) == 0 or len(bins) > 2:
                 continue
