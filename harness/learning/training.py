@@ -67,13 +67,15 @@ class Recipe:
     """Each admissible angle bin's neighbours within this many degrees are admissible in the angle loss's
     target too (the papers: 0, one 3-degree bin per arrow). With one bin in 120 positive and a few CPU
     epochs the angle head learns only the base rate (sigmoid 0.02 at every bin of the pixels it is read
-    at), so its argmax is no better than a random angle; a wider target gives it a gradient toward the
-    right side of the circle. The image metric reads the labels as they are."""
+    at), so its argmax is no better than a random angle. A wider target was meant to give it a gradient
+    toward the right side of the circle; at 15 degrees and five epochs it learnt no more (measured in
+    results/reference/angles/). The image metric reads the labels as they are."""
     angle_loss: str = "bce"
     """``bce``: the papers' multi-label sigmoid cross-entropy, bin by bin. ``softmax``: cross-entropy of a
     softmax over the bins against the label's admissible bins, each an equal share: only the bins' order
-    is trained, which is all the read-out's argmax uses, and a constant prediction is no resting point.
-    The policy reads the best bin either way; ``angles`` above 1 reads the others' sigmoids and assumes bce."""
+    is trained, which is all the read-out's argmax uses, and no guess of the bins' base rate lowers it
+    (two pilot epochs still read ln K: results/reference/angles/). The policy reads the best bin either
+    way; ``angles`` above 1 reads the others' sigmoids and assumes bce."""
     masked_geometry_loss: bool = True
     """Angle and width losses only where there is a label. The papers take them over every pixel
     (labels are 0 elsewhere); with labels on about 2 % of the pixels and a few CPU epochs that leaves
