@@ -60,12 +60,10 @@ def angle_accuracy(policy_name: str, weights: str | None, data: Path, tolerances
             chance = near.mean(axis=1)
             for kind in np.unique(labels.kind[keep]):
                 of_kind = labels.kind[keep] == kind
-                entry = counts.setdefault((KIND_NAMES[int(kind)], tolerance, "network"), [0.0, 0.0])
-                entry[0] += float(right[of_kind].sum())
-                entry[1] += float(of_kind.sum())
-                entry = counts.setdefault((KIND_NAMES[int(kind)], tolerance, "chance"), [0.0, 0.0])
-                entry[0] += float(chance[of_kind].sum())
-                entry[1] += float(of_kind.sum())
+                for reader, scores in (("network", right), ("chance", chance)):
+                    entry = counts.setdefault((KIND_NAMES[int(kind)], tolerance, reader), [0.0, 0.0])
+                    entry[0] += float(scores[of_kind].sum())
+                    entry[1] += float(of_kind.sum())
     rows_out = []
     for (kind, tolerance, who), (right_sum, pixels) in sorted(counts.items()):
         rows_out.append({"label": kind, "tolerance_deg": tolerance, "reader": who, "pixels": int(pixels),
